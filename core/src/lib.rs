@@ -1,0 +1,24 @@
+//! LapTrace's tracker core: everything between raw sensor counts and a 3-D instrument path.
+//!
+//! Pure and deterministic: no I/O, no clocks, no threads. The bridge runs it natively and the
+//! browser runs the very same code as wasm, so both must give the same numbers.
+//!
+//! | module | job |
+//! | --- | --- |
+//! | [`protocol`] | the wire format: COBS frames with CRC-16, encoder and resynchronising decoder |
+//! | [`profile`] | sensor profiles: raw counts → SI units in the sensor frame |
+//! | [`rest`] | rest detection (for bias estimation and zero-velocity updates) |
+//! | [`tracker`] | orientation fusion and free-mode position, one sample at a time |
+//! | [`stream`] | a decoder plus one tracker per device: what a live view needs |
+//! | [`sim`] | a simulated instrument through a pivot and its sensor errors: ground truth |
+
+pub mod profile;
+pub mod protocol;
+pub mod rest;
+pub mod sim;
+pub mod stream;
+pub mod tracker;
+
+/// Standard gravity, m/s² (CGPM 1901). The tracker estimates the local magnitude at rest;
+/// this is only the starting value and the simulator's truth.
+pub const STANDARD_GRAVITY_M_S2: f64 = 9.80665;
