@@ -1,0 +1,22 @@
+//! LapTrace browser app.
+//!
+//! The bridge relays the device's raw wire frames over a WebSocket; this crate feeds them to
+//! `laptrace-core`'s [`StreamTracker`](laptrace_core::stream::StreamTracker) and draws the
+//! reconstructed 3-D path with wgpu (WebGPU where the browser has it, WebGL2 otherwise).
+//!
+//! Everything that can be decided without a browser (camera maths, scene geometry, the path
+//! buffer, rate meters, status text, URL handling) lives in target-independent modules so that
+//! a plain `cargo test -p laptrace-web` checks it. Only [`app`] (DOM, WebSocket, wgpu) is
+//! compiled for `wasm32` alone.
+
+pub mod backoff;
+pub mod camera;
+pub mod colormap;
+pub mod config;
+pub mod geometry;
+pub mod path;
+pub mod rate;
+pub mod status;
+
+#[cfg(target_arch = "wasm32")]
+mod app;
