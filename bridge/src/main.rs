@@ -1,0 +1,33 @@
+//! `laptrace`: see `laptrace --help`.
+
+use clap::Parser as _;
+use laptrace_bridge::cli::{Cli, Command};
+use tracing_subscriber::filter::Targets;
+use tracing_subscriber::prelude::*;
+
+fn main() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    init_logging();
+    match cli.command {
+        Command::Ports => {
+            print!("{}", laptrace_bridge::ports::list()?);
+            Ok(())
+        }
+        Command::Serve(args) => {
+            tokio::runtime::Runtime::new()?.block_on(laptrace_bridge::serve::serve(args))
+        }
+    }
+}
+
+/// Logs go to stderr (stdout carries the URL line); `RUST_LOG=debug` or
+/// `RUST_LOG=laptrace_bridge=debug` for more.
+fn init_logging() {
+    let filter = std::env::var("RUST_LOG")
+        .ok()
+        .and_then(|s| s.parse::<Targets>().ok())
+        .unwrap_or_else(|| Targets::new().with_default(tracing::Level::INFO));
+    tracing_subscriber::registry()
+        .with(tracing_subscriber::fmt::layer().with_writer(std::io::stderr))
+        .with(filter)
+        .init();
+}

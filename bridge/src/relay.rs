@@ -1,0 +1,210 @@
+//! The relay: every source's raw wire bytes go out on one broadcast channel to every browser.
+//!
+//! A producer never waits for a client: [`tokio::sync::broadcast`] overwrites the oldest
+//! chunk when a receiver falls behind, and that receiver then skips ahead (the browser sees
+//! the sequence gap and counts it). The relay also decodes each source's stream, only to keep
+//! the last [`Info`] of every device (sent first to a new client) and per-source counters.
+
+use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex, MutexGuard};
+
+use bytes::Bytes;
+use laptrace_core::protocol::{
+    encode, Decoder, DecoderStats, Event, Info, Message, DELIMITER, MAX_WIRE_FRAME_LEN,
+};
+use tokio::sync::broadcast;
+
+/// Chunks the channel holds for a lagging client: a serial reader at 1 kHz makes at most
+/// about 1000 chunks a second, so this is several seconds of data.
+pub const CHANNEL_CAPACITY_CHUNKS: usize = 8192;
+
+/// A source's bytes after its last frame delimiter are held back until the frame completes,
+/// so chunks of different sources never interleave inside a frame. Past this many bytes
+/// without a delimiter the line carries garbage, which is passed on (the decoder drops it).
+const MAX_HELD_BACK_BYTES: usize = 16 * MAX_WIRE_FRAME_LEN;
+
+/// Where a source stands, as `/api/health` reports it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SourceState {
+    /// Open, no data yet.
+    Open,
+    /// Data arriving.
+    Streaming,
+    /// Open, but no data for a while (firmware stopped, or the writer closed its end).
+    Stalled,
+    /// The device is gone; the source is trying to reopen it.
+    Disconnected,
+}
+
+impl SourceState {
+    /// Lower-case name used in JSON.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Open => "open",
+            Self::Streaming => "streaming",
+            Self::Stalled => "stalled",
+            Self::Disconnected => "disconnected",
+        }
+    }
+}
+
+/// What the relay knows about one source.
+#[derive(Clone, Debug)]
+pub struct SourceStatus {
+    /// Human name: `simulator` or the port path.
+    pub name: String,
+    /// Where it stands now.
+    pub state: SourceState,
+    /// Bytes received from it, as received.
+    pub bytes_received: u64,
+    /// Times the device came back after being gone.
+    pub reconnects: u64,
+    /// Counters of the relay's own decoding of this source's stream.
+    pub decoder: DecoderStats,
+}
+
+#[derive(Debug, Default)]
+struct Shared {
+    /// Last Info per device id, whichever source sent it.
+    devices: BTreeMap<u8, Info>,
+    sources: Vec<SourceStatus>,
+}
+
+/// Handle to the relay; cheap to clone.
+#[derive(Clone, Debug)]
+pub struct Relay {
+    tx: broadcast::Sender<Bytes>,
+    shared: Arc<Mutex<Shared>>,
+}
+
+impl Default for Relay {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Relay {
+    /// A relay with no sources and no clients.
+    pub fn new() -> Self {
+        let (tx, _) = broadcast::channel(CHANNEL_CAPACITY_CHUNKS);
+        Self {
+            tx,
+            shared: Arc::default(),
+        }
+    }
+
+    /// Registers a source; it publishes through the returned [`Feed`].
+    pub fn add_source(&self, name: impl Into<String>) -> Feed {
+        let mut shared = self.lock();
+        let index = shared.sources.len();
+        shared.sources.push(SourceStatus {
+            name: name.into(),
+            state: SourceState::Open,
+            bytes_received: 0,
+            reconnects: 0,
+            decoder: DecoderStats::default(),
+        });
+        Feed {
+            relay: self.clone(),
+            index,
+            decoder: Decoder::new(),
+            held_back: Vec::new(),
+        }
+    }
+
+    /// A receiver of every chunk published from now on.
+    pub fn subscribe(&self) -> broadcast::Receiver<Bytes> {
+        self.tx.subscribe()
+    }
+
+    /// The latest Info frame of every known device, encoded and concatenated (empty if none).
+    pub fn info_frames(&self) -> Vec<u8> {
+        let mut out = Vec::new();
+        for info in self.lock().devices.values() {
+            encode(&Message::Info(*info), &mut out);
+        }
+        out
+    }
+
+    /// The latest Info of every known device, by device id.
+    pub fn devices(&self) -> Vec<Info> {
+        self.lock().devices.values().copied().collect()
+    }
+
+    /// A snapshot of every source's status.
+    pub fn sources(&self) -> Vec<SourceStatus> {
+        self.lock().sources.clone()
+    }
+
+    fn lock(&self) -> MutexGuard<'_, Shared> {
+        // The lock is never held across a panic-prone call; a poisoned one still holds valid data.
+        self.shared.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+/// A source's way into the relay: it owns the source's decoder and its held-back bytes.
+#[derive(Debug)]
+pub struct Feed {
+    relay: Relay,
+    index: usize,
+    decoder: Decoder,
+    held_back: Vec<u8>,
+}
+
+impl Feed {
+    /// Publishes bytes exactly as the source produced them (the raw stream is the record of
+    /// truth); only the chunk boundaries move, to the last frame delimiter.
+    pub fn push(&mut self, bytes: &[u8]) {
+        let mut infos = Vec::new();
+        self.decoder.push(bytes, |event| {
+            if let Event::Message(Message::Info(info)) = event {
+                infos.push(info);
+            }
+        });
+        {
+            let mut shared = self.relay.lock();
+            for info in infos {
+                shared.devices.insert(info.device_id, info);
+            }
+            let status = &mut shared.sources[self.index];
+            status.bytes_received += bytes.len() as u64;
+            status.decoder = self.decoder.stats();
+            status.state = SourceState::Streaming;
+        }
+
+        self.held_back.extend_from_slice(bytes);
+        let cut = match self.held_back.iter().rposition(|&b| b == DELIMITER) {
+            Some(last_delimiter) => last_delimiter + 1,
+            None if self.held_back.len() > MAX_HELD_BACK_BYTES => self.held_back.len(),
+            None => return,
+        };
+        let tail = self.held_back.split_off(cut);
+        let chunk = Bytes::from(std::mem::replace(&mut self.held_back, tail));
+        // An error only means that no client is connected right now.
+        let _ = self.relay.tx.send(chunk);
+    }
+
+    /// The device went away: its torn last frame is dropped, not glued to what comes next.
+    pub fn device_gone(&mut self) {
+        self.held_back.clear();
+        // A delimiter ends the torn frame in the decoder too, where it counts as malformed.
+        self.decoder.push(&[DELIMITER], |_| {});
+        let mut shared = self.relay.lock();
+        let status = &mut shared.sources[self.index];
+        status.decoder = self.decoder.stats();
+        status.state = SourceState::Disconnected;
+    }
+
+    /// The device is back after [`Feed::device_gone`].
+    pub fn device_back(&mut self) {
+        let mut shared = self.relay.lock();
+        let status = &mut shared.sources[self.index];
+        status.reconnects += 1;
+        status.state = SourceState::Open;
+    }
+
+    /// No data for a while, though the device is still open.
+    pub fn stalled(&mut self) {
+        self.relay.lock().sources[self.index].state = SourceState::Stalled;
+    }
+}
