@@ -1,1 +1,345 @@
-//! todo
+//! The live tracker, one sample at a time: orientation from the gyro with the tilt pulled
+//! towards the accelerometer's gravity direction, gyro bias and gravity re-estimated at every
+//! rest, gravity removed in the world frame, and position by strapdown integration with
+//! zero-velocity updates at rest.
+//!
+//! This is the first, causal tracker: a complementary filter (Mahony, Hamel & Pflimlin,
+//! "Nonlinear complementary filters on the special orthogonal group", IEEE TAC 53(5), 2008,
+//! with the proportional term only) whose gain drops when the accelerometer reads more than
+//! gravity. Heading is unobservable without a magnetometer and drifts with the gyro bias.
+
+use glam::{DQuat, DVec3};
+
+use crate::profile::ImuSample;
+use crate::rest::{low_pass_gain, RestDetector, RestSettings};
+use crate::STANDARD_GRAVITY_M_S2;
+
+/// Tuning of the tracker; every field has a unit, and the defaults suit both sensor profiles.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackerSettings {
+    /// Rate at which the tilt is pulled towards the accelerometer at rest, 1/s.
+    pub tilt_gain_rest_per_s: f64,
+    /// The same during motion, where the accelerometer also sees linear acceleration, 1/s.
+    pub tilt_gain_motion_per_s: f64,
+    /// No tilt correction while `| |acc| − g |` exceeds this, m/s² (taps, fast moves).
+    pub acc_rejection_m_s2: f64,
+    /// Time constant of the gyro-bias and gravity estimates during rests, seconds.
+    pub rest_estimate_tau_s: f64,
+    /// Rest detector thresholds.
+    pub rest: RestSettings,
+    /// Start-up: the first rest must last this long before the tracker starts, seconds
+    /// (its mean gives the first bias, gravity and tilt).
+    pub initial_rest_s: f64,
+    /// Start anyway (bias 0, tilt from one sample) if no rest has come after this, seconds.
+    pub initial_rest_timeout_s: f64,
+}
+
+impl Default for TrackerSettings {
+    fn default() -> Self {
+        Self {
+            tilt_gain_rest_per_s: 2.0,
+            tilt_gain_motion_per_s: 0.3,
+            acc_rejection_m_s2: 1.0,
+            rest_estimate_tau_s: 1.0,
+            rest: RestSettings::default(),
+            initial_rest_s: 0.5,
+            initial_rest_timeout_s: 3.0,
+        }
+    }
+}
+
+/// Everything the tracker carries from one sample to the next; save it and restore it to
+/// continue a stream exactly where it stopped.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackerState {
+    /// `v_world = world_from_sensor * v_sensor`; world Z up, heading arbitrary.
+    pub world_from_sensor: DQuat,
+    /// Gyro bias estimate, sensor frame, rad/s.
+    pub gyr_bias_rad_s: DVec3,
+    /// Local gravity magnitude as this accelerometer reads it at rest, m/s².
+    pub gravity_m_s2: f64,
+    /// Sensor velocity, world frame, m/s.
+    pub velocity_m_s: DVec3,
+    /// Sensor position, world frame, metres (origin where the tracker started).
+    pub position_m: DVec3,
+    /// Rest detector.
+    pub rest: RestDetector,
+    /// Whether the start-up rest has been seen and the estimates initialised.
+    pub started: bool,
+    /// Time since the first sample, seconds.
+    pub elapsed_s: f64,
+    /// Sums over the start-up rest: accelerometer, gyro and sample count.
+    initial_acc_sum: DVec3,
+    initial_gyr_sum: DVec3,
+    initial_count: u32,
+}
+
+impl Default for TrackerState {
+    fn default() -> Self {
+        Self {
+            world_from_sensor: DQuat::IDENTITY,
+            gyr_bias_rad_s: DVec3::ZERO,
+            gravity_m_s2: STANDARD_GRAVITY_M_S2,
+            velocity_m_s: DVec3::ZERO,
+            position_m: DVec3::ZERO,
+            rest: RestDetector::default(),
+            started: false,
+            elapsed_s: 0.0,
+            initial_acc_sum: DVec3::ZERO,
+            initial_gyr_sum: DVec3::ZERO,
+            initial_count: 0,
+        }
+    }
+}
+
+/// The tracker's estimate after one sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pose {
+    /// Orientation, `v_world = world_from_sensor * v_sensor`.
+    pub world_from_sensor: DQuat,
+    /// Sensor position, world frame, metres.
+    pub position_m: DVec3,
+    /// Sensor velocity, world frame, m/s.
+    pub velocity_m_s: DVec3,
+    /// Acceleration with gravity removed, world frame, m/s².
+    pub free_acc_m_s2: DVec3,
+    /// Whether this sample was at rest (a zero-velocity update was applied).
+    pub at_rest: bool,
+    /// Whether the tracker has started (false during the start-up rest).
+    pub started: bool,
+}
+
+/// The live (causal) tracker of one IMU.
+#[derive(Debug, Clone, Default)]
+pub struct Tracker {
+    settings: TrackerSettings,
+    state: TrackerState,
+}
+
+/// Orientation whose tilt makes `acc_m_s2` (sensor frame) point up, heading zero.
+fn tilt_from_acc(acc_m_s2: DVec3) -> DQuat {
+    DQuat::from_rotation_arc(acc_m_s2.normalize(), DVec3::Z)
+}
+
+impl Tracker {
+    /// A tracker that has seen nothing.
+    pub fn new(settings: TrackerSettings) -> Self {
+        Self {
+            settings,
+            state: TrackerState::default(),
+        }
+    }
+
+    /// A tracker continuing from a saved state.
+    pub fn from_state(settings: TrackerSettings, state: TrackerState) -> Self {
+        Self { settings, state }
+    }
+
+    /// The state to save.
+    pub fn state(&self) -> &TrackerState {
+        &self.state
+    }
+
+    /// Processes one sample, taken `dt_s` after the previous one.
+    pub fn update(&mut self, imu: &ImuSample, dt_s: f64) -> Pose {
+        let s = &self.settings;
+        let st = &mut self.state;
+        st.elapsed_s += dt_s;
+        let gyr_rad_s = imu.gyr_rad_s - st.gyr_bias_rad_s;
+        let at_rest = st
+            .rest
+            .update(&s.rest, gyr_rad_s, imu.acc_m_s2, dt_s, st.started);
+
+        if !st.started {
+            if at_rest {
+                st.initial_acc_sum += imu.acc_m_s2;
+                st.initial_gyr_sum += imu.gyr_rad_s;
+                st.initial_count += 1;
+            }
+            let rest_long_enough = f64::from(st.initial_count) * dt_s >= s.initial_rest_s;
+            if rest_long_enough || st.elapsed_s >= s.initial_rest_timeout_s {
+                let (acc, gyr) = if st.initial_count > 0 {
+                    let n = f64::from(st.initial_count);
+                    (st.initial_acc_sum / n, st.initial_gyr_sum / n)
+                } else {
+                    (imu.acc_m_s2, DVec3::ZERO)
+                };
+                st.gyr_bias_rad_s = gyr;
+                st.gravity_m_s2 = acc.length();
+                st.world_from_sensor = tilt_from_acc(acc);
+                st.started = true;
+            }
+            return Pose {
+                world_from_sensor: st.world_from_sensor,
+                position_m: st.position_m,
+                velocity_m_s: DVec3::ZERO,
+                free_acc_m_s2: DVec3::ZERO,
+                at_rest,
+                started: st.started,
+            };
+        }
+
+        // Gyro: the exact exponential map of the rotation over one period.
+        st.world_from_sensor =
+            (st.world_from_sensor * DQuat::from_scaled_axis(gyr_rad_s * dt_s)).normalize();
+
+        // Accelerometer: rotate the measured "up" towards world Z, by a fraction per second.
+        let acc_world_m_s2 = st.world_from_sensor * imu.acc_m_s2;
+        let acc_norm_m_s2 = acc_world_m_s2.length();
+        if acc_norm_m_s2 > 0.0 && (acc_norm_m_s2 - st.gravity_m_s2).abs() < s.acc_rejection_m_s2 {
+            let gain_per_s = if at_rest {
+                s.tilt_gain_rest_per_s
+            } else {
+                s.tilt_gain_motion_per_s
+            };
+            let up = acc_world_m_s2 / acc_norm_m_s2;
+            let axis = up.cross(DVec3::Z);
+            let angle_rad = axis.length().atan2(up.dot(DVec3::Z));
+            if angle_rad > 0.0 {
+                let step = DQuat::from_axis_angle(
+                    axis.normalize(),
+                    angle_rad * low_pass_gain(dt_s, 1.0 / gain_per_s),
+                );
+                st.world_from_sensor = (step * st.world_from_sensor).normalize();
+            }
+        }
+
+        // Rest: refine bias and gravity, and hold the sensor still.
+        if at_rest {
+            let k = low_pass_gain(dt_s, s.rest_estimate_tau_s);
+            st.gyr_bias_rad_s += k * (imu.gyr_rad_s - st.gyr_bias_rad_s);
+            st.gravity_m_s2 += k * (imu.acc_m_s2.length() - st.gravity_m_s2);
+        }
+        let free_acc_m_s2 =
+            st.world_from_sensor * imu.acc_m_s2 - DVec3::new(0.0, 0.0, st.gravity_m_s2);
+        if at_rest {
+            st.velocity_m_s = DVec3::ZERO;
+        } else {
+            // Trapezoid-free Euler step: the sample rate (≥ 250 Hz) makes the difference
+            // negligible next to the drift this tracker has anyway.
+            st.velocity_m_s += free_acc_m_s2 * dt_s;
+            st.position_m += st.velocity_m_s * dt_s;
+        }
+        Pose {
+            world_from_sensor: st.world_from_sensor,
+            position_m: st.position_m,
+            velocity_m_s: st.velocity_m_s,
+            free_acc_m_s2,
+            at_rest,
+            started: true,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::profile::SensorProfile;
+    use crate::sim::{SimConfig, Simulator};
+
+    /// Runs the tracker over `seconds` of simulated task; returns the worst tilt error (°)
+    /// and the RMS error of the displacement over the first `window_s` of each motion that
+    /// starts from a rest.
+    fn run_sim(seed: u64, seconds: f64, window_s: f64) -> (f64, f64) {
+        let mut sim = Simulator::new(SimConfig {
+            seed,
+            ..SimConfig::default()
+        });
+        let profile = SensorProfile::from_info(&sim.info());
+        let mut tracker = Tracker::new(TrackerSettings::default());
+        let dt = 1e-3;
+        let n = (seconds / dt) as usize;
+        let mut worst_tilt_deg = 0.0f64;
+        let mut sq_sum = 0.0;
+        let mut count = 0usize;
+        let mut anchor: Option<(DVec3, DVec3, f64)> = None;
+        for i in 0..n {
+            let s = sim.next_sample();
+            let pose = tracker.update(&profile.to_si(&s.raw), dt);
+            let truth = sim.truth_at(i as f64 * dt);
+            if !pose.started {
+                continue;
+            }
+            let up_est = pose.world_from_sensor.inverse() * DVec3::Z;
+            let up_true = truth.world_from_sensor.inverse() * DVec3::Z;
+            worst_tilt_deg = worst_tilt_deg.max(up_est.angle_between(up_true).to_degrees());
+            let t = i as f64 * dt;
+            if pose.at_rest {
+                anchor = Some((pose.position_m, truth.sensor_position_m, t));
+            } else if let Some((p_est0, p_true0, _)) = anchor.filter(|a| t - a.2 <= window_s) {
+                // Compare displacements since the last rest, heading-free (horizontal norm
+                // and vertical component), since heading is unobservable.
+                let d_est = pose.position_m - p_est0;
+                let d_true = truth.sensor_position_m - p_true0;
+                let e_h = d_est.truncate().length() - d_true.truncate().length();
+                let e_v = d_est.z - d_true.z;
+                sq_sum += e_h * e_h + e_v * e_v;
+                count += 1;
+            }
+        }
+        (worst_tilt_deg, (sq_sum / count.max(1) as f64).sqrt())
+    }
+
+    #[test]
+    fn tilt_stays_within_a_few_degrees_on_the_simulated_task() {
+        let (worst_tilt_deg, _) = run_sim(11, 60.0, 1.0);
+        assert!(
+            worst_tilt_deg < 3.0,
+            "worst tilt error {worst_tilt_deg:.2}°"
+        );
+    }
+
+    #[test]
+    fn zero_velocity_updates_keep_position_bounded_between_rests() {
+        // Free mode is good for a second or two, not for minutes: within the first second
+        // after a rest the sensor's displacement is right to a few centimetres. (Without
+        // gravity removal a 1° tilt error alone would give 9 cm in that second.)
+        for window_s in [0.5, 1.0, 2.0, 4.0] {
+            let (_, rms_m) = run_sim(12, 60.0, window_s);
+            eprintln!("displacement RMS over the first {window_s} s of a move: {rms_m:.3} m");
+        }
+        let (_, displacement_rms_m) = run_sim(12, 60.0, 1.0);
+        assert!(
+            displacement_rms_m < 0.03,
+            "displacement RMS {displacement_rms_m:.3} m"
+        );
+    }
+
+    #[test]
+    fn start_up_estimates_bias_and_gravity_from_the_first_rest() {
+        let mut sim = Simulator::new(SimConfig::default());
+        let profile = SensorProfile::from_info(&sim.info());
+        let mut tracker = Tracker::new(TrackerSettings::default());
+        let mut gyr_mean = DVec3::ZERO;
+        for _ in 0..2000 {
+            let imu = profile.to_si(&sim.next_sample().raw);
+            gyr_mean += imu.gyr_rad_s / 2000.0;
+            tracker.update(&imu, 1e-3);
+        }
+        let st = tracker.state();
+        assert!(st.started);
+        // The simulated zero-rate offsets are ~2 °/s; the estimate matches the 2 s mean.
+        assert!(gyr_mean.length() > 0.005);
+        assert!((st.gyr_bias_rad_s - gyr_mean).length() < 0.004);
+        assert!((st.gravity_m_s2 - STANDARD_GRAVITY_M_S2).abs() < 0.4);
+    }
+
+    #[test]
+    fn saved_state_continues_identically() {
+        let mut sim = Simulator::new(SimConfig::default());
+        let profile = SensorProfile::from_info(&sim.info());
+        let samples: Vec<ImuSample> = (0..6000)
+            .map(|_| profile.to_si(&sim.next_sample().raw))
+            .collect();
+        let mut whole = Tracker::new(TrackerSettings::default());
+        let out_whole: Vec<Pose> = samples.iter().map(|s| whole.update(s, 1e-3)).collect();
+        let mut first = Tracker::new(TrackerSettings::default());
+        let mut out_split: Vec<Pose> = samples[..3500]
+            .iter()
+            .map(|s| first.update(s, 1e-3))
+            .collect();
+        let mut second = Tracker::from_state(TrackerSettings::default(), *first.state());
+        out_split.extend(samples[3500..].iter().map(|s| second.update(s, 1e-3)));
+        assert_eq!(out_whole, out_split);
+    }
+}

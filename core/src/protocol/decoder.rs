@@ -265,12 +265,8 @@ mod tests {
 
     #[test]
     fn sequence_gaps_are_reported_with_their_size_and_wrap() {
-        let (events, stats) = decode_all(&wire(&[
-            sample(65534),
-            sample(65535),
-            sample(0),
-            sample(5),
-        ]));
+        let (events, stats) =
+            decode_all(&wire(&[sample(65534), sample(65535), sample(0), sample(5)]));
         assert_eq!(seqs(&events), [65534, 65535, 0, 5]);
         assert_eq!(stats.gaps, 1);
         assert_eq!(stats.samples_missing, 4);

@@ -257,7 +257,10 @@ fn parse(frame: &[u8]) -> Result<Message, FrameError> {
         return Err(FrameError::Malformed);
     }
     let payload = &body[HEADER_LEN..];
-    let mut r = Reader { buf: payload, pos: 0 };
+    let mut r = Reader {
+        buf: payload,
+        pos: 0,
+    };
     let msg = match (body[1], payload.len()) {
         (msg_type::SAMPLE, SAMPLE_PAYLOAD_LEN) => {
             let device_id = r.u8();
