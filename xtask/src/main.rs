@@ -1,1 +1,100 @@
-fn main() {}
+//! The project's commands (cargo xtask pattern): `cargo xtask run`, `cargo xtask test`,
+//! `cargo xtask bench`.
+//!
+//! Each one first installs what it needs and can install here (the wasm32 target, the
+//! pinned wasm-bindgen-cli, Debian packages when running as root, npm packages for the
+//! browser tests), and otherwise says exactly what to install.
+
+mod browser;
+mod setup;
+mod sh;
+mod wasm;
+
+use anyhow::{bail, Result};
+
+const USAGE: &str = "\
+usage: cargo xtask <command>
+
+commands:
+  run [-- SERVE-ARGS]   build the web app and start `laptrace serve --simulate`
+                        (or with SERVE-ARGS, e.g. `-- --port /dev/ttyACM0`)
+  test                  everything CI runs: fmt, clippy (native + wasm), cargo tests,
+                        shader validation, browser tests in headless Chromium
+  build-web             build the wasm app into web/dist/pkg only
+";
+
+fn main() -> Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let Some(command) = args.first() else {
+        print!("{USAGE}");
+        return Ok(());
+    };
+    let rest = &args[1..];
+    match command.as_str() {
+        "run" => run(rest),
+        "test" => test(),
+        "build-web" => {
+            setup::ensure_web_toolchain()?;
+            wasm::build_web()
+        }
+        "-h" | "--help" | "help" => {
+            print!("{USAGE}");
+            Ok(())
+        }
+        other => bail!("unknown command `{other}`\n\n{USAGE}"),
+    }
+}
+
+/// `cargo xtask run`: the main job.
+fn run(args: &[String]) -> Result<()> {
+    setup::ensure_web_toolchain()?;
+    wasm::build_web()?;
+    sh::cargo(&["build", "--release", "-p", "laptrace-bridge"])?;
+    let serve_args: Vec<&str> = match args.iter().position(|a| a == "--") {
+        Some(i) => args[i + 1..].iter().map(String::as_str).collect(),
+        None => args.iter().map(String::as_str).collect(),
+    };
+    let mut cmd = std::process::Command::new(sh::target_dir().join("release/laptrace"));
+    cmd.arg("serve");
+    if serve_args.is_empty() {
+        cmd.arg("--simulate");
+    } else {
+        cmd.args(&serve_args);
+    }
+    sh::exec(cmd)
+}
+
+/// `cargo xtask test`: the whole suite, as CI runs it.
+fn test() -> Result<()> {
+    let started = std::time::Instant::now();
+    setup::ensure_system_packages()?;
+    setup::ensure_web_toolchain()?;
+    setup::ensure_browser_test_deps()?;
+
+    sh::step("format", || sh::cargo(&["fmt", "--all", "--check"]))?;
+    sh::step("clippy (native)", || {
+        sh::cargo(&["clippy", "--workspace", "--all-targets", "--", "-D", "warnings"])
+    })?;
+    sh::step("clippy (wasm32)", || {
+        sh::cargo(&[
+            "clippy",
+            "-p",
+            "laptrace-core",
+            "-p",
+            "laptrace-web",
+            "--target",
+            "wasm32-unknown-unknown",
+            "--",
+            "-D",
+            "warnings",
+        ])
+    })?;
+    sh::step("web app (wasm)", wasm::build_web)?;
+    // Built after the wasm app so that the binary embeds it.
+    sh::step("cargo tests (includes WGSL validation with naga)", || {
+        sh::cargo(&["test", "--workspace"])
+    })?;
+    sh::step("browser tests (headless Chromium, WebGPU and WebGL2)", browser::run_all)?;
+    println!("\nall checks passed in {:.0} s", started.elapsed().as_secs_f64());
+    Ok(())
+}

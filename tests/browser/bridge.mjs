@@ -1,0 +1,21 @@
+// Starting the real `laptrace serve` on a free port and reading the URL it prints.
+import { spawn } from 'node:child_process';
+
+export function startBridge(args, listen = '127.0.0.1:0') {
+  const bin = process.env.LAPTRACE_BIN;
+  if (!bin) throw new Error('LAPTRACE_BIN is not set (cargo xtask test sets it)');
+  const child = spawn(bin, ['serve', '--listen', listen, ...args], {
+    stdio: ['ignore', 'pipe', 'inherit'],
+  });
+  const url = new Promise((resolve, reject) => {
+    let out = '';
+    const timer = setTimeout(() => reject(new Error(`no URL from laptrace serve; it printed: ${out}`)), 15000);
+    child.stdout.on('data', (chunk) => {
+      out += chunk;
+      const m = out.match(/http:\/\/[^\s]+/);
+      if (m) { clearTimeout(timer); resolve(m[0].replace(/\/$/, '')); }
+    });
+    child.on('exit', (code) => reject(new Error(`laptrace serve exited (${code}) before printing its URL: ${out}`)));
+  });
+  return { child, url };
+}

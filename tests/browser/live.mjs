@@ -1,0 +1,140 @@
+// The live view, end to end: `laptrace serve --simulate` → WebSocket → wasm tracker → wgpu,
+// in headless Chromium, once forced to WebGPU and once to WebGL2.
+//
+// Asserts the status line (1000 ± 50 samples/s, 0 frames dropped, the backend asked for),
+// that the path is drawn (the canvas differs from the empty scene), and that the page
+// reconnects by itself when the bridge restarts. Screenshots go to $SCREENSHOT_DIR.
+import { mkdirSync } from 'node:fs';
+import { join } from 'node:path';
+import { launch } from './chromium.mjs';
+import { startBridge } from './bridge.mjs';
+
+const SCREENSHOT_DIR = process.env.SCREENSHOT_DIR || 'screenshots';
+mkdirSync(SCREENSHOT_DIR, { recursive: true });
+
+let passed = 0;
+let failed = 0;
+async function check(name, fn) {
+  try {
+    await fn();
+    passed += 1;
+    console.log(`ok - ${name}`);
+  } catch (err) {
+    failed += 1;
+    console.log(`not ok - ${name}\n  ${String(err && err.stack || err).replace(/\n/g, '\n  ')}`);
+  }
+}
+function assert(cond, msg) { if (!cond) throw new Error(msg); }
+
+const status = (page) => page.evaluate(() => {
+  const el = document.getElementById('status');
+  return el && { ...el.dataset, text: el.textContent };
+});
+
+async function waitForStatus(page, pred, what, timeoutMs = 20000) {
+  const t0 = Date.now();
+  let last;
+  while (Date.now() - t0 < timeoutMs) {
+    last = await status(page);
+    if (last && pred(last)) return last;
+    await page.waitForTimeout(100);
+  }
+  throw new Error(`timed out waiting for ${what}; status was ${JSON.stringify(last)}`);
+}
+
+async function waitForFrames(page, n) {
+  await page.waitForFunction((n) => {
+    const c = document.getElementById('view');
+    return c && Number(c.dataset.framesRendered || 0) >= n;
+  }, n, { timeout: 20000 });
+}
+
+/// Counts pixels that differ by more than `tol` (any channel) between two PNG screenshots,
+/// decoded by the browser itself.
+async function differingPixels(page, pngA, pngB, tol = 24) {
+  return page.evaluate(async ([a, b, tol]) => {
+    const load = async (b64) => {
+      const img = new Image();
+      img.src = `data:image/png;base64,${b64}`;
+      await img.decode();
+      const c = new OffscreenCanvas(img.width, img.height);
+      const ctx = c.getContext('2d');
+      ctx.drawImage(img, 0, 0);
+      return ctx.getImageData(0, 0, img.width, img.height);
+    };
+    const [ia, ib] = [await load(a), await load(b)];
+    if (ia.width !== ib.width || ia.height !== ib.height) return -1;
+    let n = 0;
+    for (let i = 0; i < ia.data.length; i += 4) {
+      for (let k = 0; k < 3; k += 1) {
+        if (Math.abs(ia.data[i + k] - ib.data[i + k]) > tol) { n += 1; break; }
+      }
+    }
+    return n;
+  }, [pngA.toString('base64'), pngB.toString('base64'), tol]);
+}
+
+async function runBackend(backend) {
+  const bridge = startBridge(['--simulate']);
+  const base = await bridge.url;
+  const context = await launch(backend);
+  const page = await context.newPage();
+  const consoleLines = [];
+  page.on('console', (m) => consoleLines.push(`[${m.type()}] ${m.text()}`));
+  try {
+    await page.goto(`${base}/?backend=${backend}`);
+
+    await check(`${backend}: status line reports 1000 ± 50 samples/s, 0 dropped, backend ${backend}`, async () => {
+      await waitForStatus(page, (s) => s.connected === 'true', 'connected');
+      // Let the meter fill a whole window after ≥ 2 s of data.
+      await page.waitForTimeout(3000);
+      const s = await status(page);
+      const sps = Number(s.sps);
+      assert(Math.abs(sps - 1000) <= 50, `samples/s ${sps} (status: ${s.text})`);
+      assert(s.dropped === '0', `frames dropped ${s.dropped} (status: ${s.text})`);
+      assert(s.backend === backend, `backend ${s.backend}, asked for ${backend}`);
+      assert(s.text.includes(backend === 'webgpu' ? 'WebGPU' : 'WebGL2'), `status text names the backend: ${s.text}`);
+    });
+
+    await check(`${backend}: the path is drawn (canvas differs from the empty scene)`, async () => {
+      await waitForFrames(page, 30);
+      const live = await page.locator('#view').screenshot({ path: join(SCREENSHOT_DIR, `live-${backend}.png`) });
+      const empty = await context.newPage();
+      await empty.goto(`${base}/?backend=${backend}&connect=0`);
+      await waitForFrames(empty, 10);
+      const s = await status(empty);
+      assert(s.backend === backend, `empty scene backend ${s.backend}`);
+      const emptyPng = await empty.locator('#view').screenshot({ path: join(SCREENSHOT_DIR, `empty-${backend}.png`) });
+      await empty.close();
+      const changed = await differingPixels(page, live, emptyPng);
+      console.log(`  ${backend}: ${changed} pixels differ from the empty scene`);
+      assert(changed > 300, `only ${changed} pixels differ from the empty scene: no path drawn?`);
+    });
+
+    await check(`${backend}: reconnects by itself when the bridge restarts`, async () => {
+      const port = new URL(base).port;
+      bridge.child.kill('SIGTERM');
+      await waitForStatus(page, (s) => s.connected === 'false', 'disconnected after the bridge stopped', 10000);
+      const again = startBridge(['--simulate'], `127.0.0.1:${port}`);
+      try {
+        await again.url;
+        await waitForStatus(page, (s) => s.connected === 'true', 'reconnected', 10000);
+        await page.waitForTimeout(1500);
+        const s = await status(page);
+        assert(Number(s.sps) > 500, `samples flowing again after reconnect: ${s.text}`);
+      } finally {
+        again.child.kill('SIGTERM');
+      }
+    });
+  } finally {
+    if (failed) console.log(consoleLines.slice(-30).join('\n'));
+    await context.close();
+    bridge.child.kill('SIGTERM');
+  }
+}
+
+for (const backend of ['webgpu', 'webgl2']) {
+  await runBackend(backend);
+}
+console.log(`\nbrowser tests: ${passed} passed, ${failed} failed`);
+process.exit(failed ? 1 : 0);
