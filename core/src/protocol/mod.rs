@@ -354,8 +354,12 @@ mod tests {
         assert_eq!(&frame[..21], &expected_frame[..21]);
         let crc = crc16::checksum(&frame[..21]);
         assert_eq!(&frame[21..], &crc.to_le_bytes());
-        assert_eq!(*wire.last().unwrap(), 0);
-        assert!(!wire[..wire.len() - 1].contains(&0));
+        assert_eq!(crc, 0xB636);
+        let expected_wire: [u8; 25] = [
+            0x03, 0x01, 0x01, 0x05, 0x02, 0x01, 0xE8, 0x03, 0x01, 0x01, 0x0E, 0x02, 0xFF, 0x01,
+            0x6C, 0x02, 0x7D, 0x01, 0x7E, 0x01, 0xFF, 0xFF, 0x36, 0xB6, 0x00,
+        ];
+        assert_eq!(wire, expected_wire);
     }
 
     #[test]
