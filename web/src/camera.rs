@@ -61,14 +61,15 @@ impl OrbitCamera {
     /// more from above.
     pub fn rotate_by_drag_px(&mut self, dx: f32, dy: f32) {
         self.yaw_rad = (self.yaw_rad - dx * RAD_PER_DRAG_PX).rem_euclid(std::f32::consts::TAU);
-        self.pitch_rad = (self.pitch_rad + dy * RAD_PER_DRAG_PX).clamp(-MAX_PITCH_RAD, MAX_PITCH_RAD);
+        self.pitch_rad =
+            (self.pitch_rad + dy * RAD_PER_DRAG_PX).clamp(-MAX_PITCH_RAD, MAX_PITCH_RAD);
     }
 
     /// Wheel by `delta_px` CSS pixels (positive: away from the user, zoom out). The user has
     /// chosen a view, so auto-framing stops.
     pub fn zoom_by_wheel_px(&mut self, delta_px: f32) {
-        self.distance_m =
-            (self.distance_m * (delta_px * ZOOM_PER_WHEEL_PX).exp()).clamp(MIN_DISTANCE_M, MAX_DISTANCE_M);
+        self.distance_m = (self.distance_m * (delta_px * ZOOM_PER_WHEEL_PX).exp())
+            .clamp(MIN_DISTANCE_M, MAX_DISTANCE_M);
         self.auto_frame = false;
     }
 
@@ -194,7 +195,10 @@ mod tests {
         let mut camera = OrbitCamera::default();
         let before = camera.eye_m();
         camera.rotate_by_drag_px(50.0, 0.0);
-        assert!((camera.eye_m().z - before.z).abs() < 1e-6, "horizontal drag keeps height");
+        assert!(
+            (camera.eye_m().z - before.z).abs() < 1e-6,
+            "horizontal drag keeps height"
+        );
         assert!((camera.eye_m().distance(camera.target_m) - camera.distance_m).abs() < 1e-5);
         camera.rotate_by_drag_px(0.0, 10_000.0);
         assert_eq!(camera.pitch_rad, MAX_PITCH_RAD);
@@ -229,9 +233,17 @@ mod tests {
         assert!(camera.target_m.distance(Vec3::new(1.0, 1.0, 0.5)) < 1e-3);
         let m = camera.clip_from_world(1.5);
         let size = Vec2::new(1500.0, 1000.0);
-        for corner in [bounds.0, bounds.1, Vec3::new(0.5, 1.5, 1.0), Vec3::new(1.5, 0.5, 0.0)] {
+        for corner in [
+            bounds.0,
+            bounds.1,
+            Vec3::new(0.5, 1.5, 1.0),
+            Vec3::new(1.5, 0.5, 0.0),
+        ] {
             let px = project_to_css_px(m, corner, size).unwrap();
-            assert!(px.cmpge(Vec2::ZERO).all() && px.cmple(size).all(), "{corner} at {px}");
+            assert!(
+                px.cmpge(Vec2::ZERO).all() && px.cmple(size).all(),
+                "{corner} at {px}"
+            );
         }
     }
 

@@ -42,16 +42,27 @@ pub enum ConfigError {
     UnknownBackend(String),
 }
 
+/// The value of `key` in a `location.search` string such as `"?backend=webgl2&x=1"`
+/// (`""` for a bare `?key`). Values here are plain words, so no percent-decoding.
+fn query_value<'a>(search: &'a str, key: &str) -> Option<&'a str> {
+    let query = search.strip_prefix('?').unwrap_or(search);
+    query
+        .split('&')
+        .map(|pair| pair.split_once('=').unwrap_or((pair, "")))
+        .find(|(k, _)| *k == key)
+        .map(|(_, value)| value)
+}
+
+/// Whether to connect to the bridge: `?connect=0` shows the empty scene only, which is
+/// what a test compares a live view against.
+pub fn connect_from_query(search: &str) -> bool {
+    !matches!(query_value(search, "connect"), Some("0" | "false" | "no"))
+}
+
 impl BackendRequest {
-    /// Reads `backend=` from a `location.search` string such as `"?backend=webgl2&x=1"`.
+    /// Reads `backend=` from a `location.search` string.
     pub fn from_query(search: &str) -> Result<Self, ConfigError> {
-        let query = search.strip_prefix('?').unwrap_or(search);
-        let value = query
-            .split('&')
-            .filter_map(|pair| pair.split_once('=').or(Some((pair, ""))))
-            .find(|(key, _)| *key == "backend")
-            .map(|(_, value)| value);
-        match value {
+        match query_value(search, "backend") {
             None | Some("") | Some("auto") => Ok(Self::Auto),
             Some("webgpu") => Ok(Self::Force(GraphicsBackend::WebGpu)),
             Some("webgl2") | Some("webgl") => Ok(Self::Force(GraphicsBackend::WebGl2)),
@@ -63,7 +74,11 @@ impl BackendRequest {
 /// The bridge's WebSocket on the host that served the page: `wss:` when the page came over
 /// `https:` (browsers refuse mixed content), `ws:` otherwise.
 pub fn websocket_url(page_protocol: &str, page_host: &str) -> String {
-    let scheme = if page_protocol == "https:" { "wss" } else { "ws" };
+    let scheme = if page_protocol == "https:" {
+        "wss"
+    } else {
+        "ws"
+    };
     format!("{scheme}://{page_host}/ws")
 }
 
@@ -105,12 +120,24 @@ mod tests {
     }
 
     #[test]
+    fn connects_unless_told_not_to() {
+        assert!(connect_from_query(""));
+        assert!(connect_from_query("?backend=webgpu"));
+        assert!(connect_from_query("?connect=1"));
+        assert!(!connect_from_query("?backend=webgpu&connect=0"));
+        assert!(!connect_from_query("?connect=false"));
+    }
+
+    #[test]
     fn websocket_follows_page_scheme_and_host() {
         assert_eq!(
             websocket_url("http:", "127.0.0.1:8080"),
             "ws://127.0.0.1:8080/ws"
         );
-        assert_eq!(websocket_url("https:", "lab.example"), "wss://lab.example/ws");
+        assert_eq!(
+            websocket_url("https:", "lab.example"),
+            "wss://lab.example/ws"
+        );
     }
 
     #[test]

@@ -82,6 +82,17 @@ impl GridSpec {
         self.minor_step_m * self.major_every as f32
     }
 
+    /// The scale, in words, for the page: `grid: 1 cm squares, bold lines every 10 cm`.
+    pub fn caption(&self) -> String {
+        // To the millimetre, and without a trailing ".0" for whole centimetres.
+        let cm = |m: f32| (m * 1000.0).round() / 10.0;
+        format!(
+            "grid: {} cm squares, bold lines every {} cm",
+            cm(self.minor_step_m),
+            cm(self.major_step_m())
+        )
+    }
+
     /// Line-list vertices (pairs) of all grid lines, parallel to X and to Y.
     pub fn line_list(&self) -> Vec<LineVertex> {
         let steps = (self.half_extent_m / self.minor_step_m).round() as i32;
@@ -134,8 +145,14 @@ pub fn marker_segments(position_m: Vec3, size_m: f32, out: &mut Vec<LineVertex>)
     out.push(LineVertex::new(position_m, MARKER_SHADOW_SRGBA));
     out.push(LineVertex::new(foot_m, MARKER_SHADOW_SRGBA));
     for axis in [Vec3::X, Vec3::Y] {
-        out.push(LineVertex::new(foot_m - axis * size_m * 0.6, MARKER_SHADOW_SRGBA));
-        out.push(LineVertex::new(foot_m + axis * size_m * 0.6, MARKER_SHADOW_SRGBA));
+        out.push(LineVertex::new(
+            foot_m - axis * size_m * 0.6,
+            MARKER_SHADOW_SRGBA,
+        ));
+        out.push(LineVertex::new(
+            foot_m + axis * size_m * 0.6,
+            MARKER_SHADOW_SRGBA,
+        ));
     }
 }
 
@@ -225,6 +242,7 @@ mod tests {
             .count();
         assert_eq!(majors, 11 * 4);
         assert!((grid.major_step_m() - 0.1).abs() < 1e-6);
+        assert_eq!(grid.caption(), "grid: 1 cm squares, bold lines every 10 cm");
     }
 
     #[test]
@@ -248,9 +266,7 @@ mod tests {
         for pair in out[..6].chunks(2) {
             assert!(((pair[0].position_m + pair[1].position_m) * 0.5 - p).length() < 1e-7);
         }
-        assert!(out
-            .iter()
-            .any(|v| v.position_m == Vec3::new(p.x, p.y, 0.0)));
+        assert!(out.iter().any(|v| v.position_m == Vec3::new(p.x, p.y, 0.0)));
     }
 
     #[test]
@@ -291,6 +307,9 @@ mod tests {
             ["X", "Y", "Z", "10 cm", "20 cm", "30 cm", "40 cm", "50 cm"]
         );
         assert!((labels[4].position_m.x - 0.2).abs() < 1e-6);
-        assert!(labels[0].position_m.x < 0.1, "axis name clear of the first figure");
+        assert!(
+            labels[0].position_m.x < 0.1,
+            "axis name clear of the first figure"
+        );
     }
 }

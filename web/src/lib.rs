@@ -6,8 +6,8 @@
 //!
 //! Everything that can be decided without a browser (camera maths, scene geometry, the path
 //! buffer, rate meters, status text, URL handling) lives in target-independent modules so that
-//! a plain `cargo test -p laptrace-web` checks it. Only [`app`] (DOM, WebSocket, wgpu) is
-//! compiled for `wasm32` alone.
+//! a plain `cargo test -p laptrace-web` checks it. Only `app` (DOM, WebSocket) and `render`
+//! (wgpu) are compiled for `wasm32` alone.
 
 pub mod backoff;
 pub mod camera;
@@ -20,3 +20,5 @@ pub mod status;
 
 #[cfg(target_arch = "wasm32")]
 mod app;
+#[cfg(target_arch = "wasm32")]
+mod render;

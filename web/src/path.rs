@@ -80,7 +80,9 @@ impl PathBuffer {
 
     /// Points to draw, oldest first: the kept ones, then the newest pose if it is not kept.
     pub fn points(&self) -> impl Iterator<Item = PathPoint> + '_ {
-        let tail = self.latest.filter(|latest| self.kept.back() != Some(latest));
+        let tail = self
+            .latest
+            .filter(|latest| self.kept.back() != Some(latest));
         self.kept.iter().copied().chain(tail)
     }
 
@@ -150,7 +152,9 @@ mod tests {
         }
         // The one kept point, then the newest pose at the same place.
         assert_eq!(path.len(), 2);
-        assert!(path.points().all(|p| p.position_m == DVec3::new(0.01, 0.02, 0.03)));
+        assert!(path
+            .points()
+            .all(|p| p.position_m == DVec3::new(0.01, 0.02, 0.03)));
         assert!((path.time_span_s() - 9.999).abs() < 1e-9);
     }
 

@@ -11,6 +11,8 @@ pub enum Link {
     Connected,
     /// The link closed (or never opened); a retry is scheduled.
     Reconnecting,
+    /// The page was asked not to connect (`?connect=0`).
+    Off,
 }
 
 /// Everything the status line shows.
@@ -41,13 +43,16 @@ impl StatusLine {
             Link::Connecting => "connecting",
             Link::Connected => "connected",
             Link::Reconnecting => "disconnected, reconnecting",
+            Link::Off => "not connecting (connect=0)",
         };
         let frames = if self.frames_dropped == 1 {
             "frame"
         } else {
             "frames"
         };
-        let backend = self.backend.map_or("starting graphics", GraphicsBackend::label);
+        let backend = self
+            .backend
+            .map_or("starting graphics", GraphicsBackend::label);
         format!(
             "{link} · {} samples/s · {} {frames} dropped · {backend}",
             self.samples_per_s, self.frames_dropped
@@ -78,6 +83,17 @@ impl Default for StatusLine {
 /// page never just stays blank.
 pub fn failure_text(reason: &str) -> String {
     format!("LapTrace stopped: {reason}. Reload the page to try again.")
+}
+
+/// Caption of the path's colour legend, e.g. `path: last 42 s, old → new`.
+pub fn path_legend_text(span_s: f64) -> String {
+    if span_s < 0.5 {
+        "path: old → new".to_owned()
+    } else if span_s < 120.0 {
+        format!("path: last {span_s:.0} s, old → new")
+    } else {
+        format!("path: last {:.1} min, old → new", span_s / 60.0)
+    }
 }
 
 #[cfg(test)]
@@ -124,6 +140,16 @@ mod tests {
     }
 
     #[test]
+    fn off_when_asked_not_to_connect() {
+        let status = StatusLine {
+            link: Link::Off,
+            ..StatusLine::new()
+        };
+        assert!(status.text().starts_with("not connecting (connect=0) · "));
+        assert_eq!(status.attributes()[0].1, "false");
+    }
+
+    #[test]
     fn before_graphics_start() {
         let status = StatusLine::new();
         assert_eq!(
@@ -131,6 +157,13 @@ mod tests {
             "connecting · 0 samples/s · 0 frames dropped · starting graphics"
         );
         assert_eq!(status.attributes()[3].1, "");
+    }
+
+    #[test]
+    fn legend_says_how_much_time_the_colours_span() {
+        assert_eq!(path_legend_text(0.0), "path: old → new");
+        assert_eq!(path_legend_text(41.6), "path: last 42 s, old → new");
+        assert_eq!(path_legend_text(210.0), "path: last 3.5 min, old → new");
     }
 
     #[test]
