@@ -1,6 +1,6 @@
 //! The running app: the page, the bridge's WebSocket, the tracker and the renderer, wired
-//! together. Bytes from the socket go through [`StreamTracker`] into one [`PathBuffer`] per
-//! device; every animation frame draws the paths and refreshes the status line.
+//! together. Bytes from the socket go through a [`StreamTracker`] into one [`PathBuffer`]
+//! per device; every animation frame draws the paths and refreshes the status line.
 
 mod dom;
 mod input;
@@ -29,7 +29,7 @@ use crate::geometry::{
 };
 use crate::path::PathBuffer;
 use crate::rate::RateMeter;
-use crate::render::{FrameInput, RenderError, Renderer};
+use crate::render::{FixedScene, FrameInput, RenderError, Renderer};
 use crate::status::{path_legend_text, Link, StatusLine};
 
 /// Length of the drawn X/Y/Z axes: half a major grid square, so the axis names sit clear
@@ -52,7 +52,9 @@ pub fn start() {
     }));
     wasm_bindgen_futures::spawn_local(async {
         if let Err(error) = run().await {
-            web_sys::console::error_1(&format!("LapTrace could not start: {error}").into());
+            web_sys::console::error_1(
+                &format!("LapTrace could not start: {error} ({error:?})").into(),
+            );
             dom::show_failure(&error.to_string());
         }
     });
@@ -104,8 +106,11 @@ async fn run() -> Result<(), StartError> {
         canvas.clone(),
         request,
         size_px,
-        &grid.line_list(),
-        &axes_segments(AXIS_LENGTH_M),
+        &FixedScene {
+            grid: &grid.line_list(),
+            grid_fade_m: [grid.half_extent_m * 0.55, grid.half_extent_m],
+            axes: &axes_segments(AXIS_LENGTH_M),
+        },
     )
     .await?;
     status.backend = Some(renderer.backend());
@@ -125,6 +130,7 @@ async fn run() -> Result<(), StartError> {
         renderer,
         camera,
         tracker: StreamTracker::new(),
+        dropped_before: 0,
         paths: BTreeMap::new(),
         paths_changed: false,
         paths_bounds_m: None,
@@ -187,9 +193,13 @@ struct App {
     canvas: HtmlCanvasElement,
     renderer: Renderer,
     camera: Rc<RefCell<OrbitCamera>>,
-    /// One tracker for the page's whole life: a reconnect resumes the same device stream
-    /// (the gap counts as dropped frames), so the path and its world frame carry on.
+    /// A fresh tracker per connection: after a reconnect the stream may be a new one (a
+    /// restarted bridge or device starts its sequence numbers and clock again), the bytes of
+    /// a frame cut by the close must not be glued to the next stream, and frames missed
+    /// while disconnected were not lost (the bridge records them).
     tracker: StreamTracker,
+    /// Frames dropped on earlier connections, so the status shows the page's total.
+    dropped_before: u64,
     paths: BTreeMap<u8, PathBuffer>,
     paths_changed: bool,
     paths_bounds_m: Option<(Vec3, Vec3)>,
@@ -212,10 +222,23 @@ struct App {
 impl App {
     fn on_link(&mut self, event: LinkEvent<'_>) {
         match event {
-            LinkEvent::Opened => self.status.link = Link::Connected,
+            LinkEvent::Opened => {
+                self.start_stream();
+                self.status.link = Link::Connected;
+            }
             LinkEvent::Closed => self.status.link = Link::Reconnecting,
             LinkEvent::Bytes(bytes) => self.ingest(bytes),
         }
+    }
+
+    /// Starts tracking a new stream. Its poses are in a new world frame (heading and origin
+    /// restart), so the old paths are cleared rather than joined to the new ones.
+    fn start_stream(&mut self) {
+        self.dropped_before += self.tracker.stats().frames_dropped;
+        self.tracker = StreamTracker::new();
+        self.samples_counted = 0;
+        self.paths.clear();
+        self.paths_changed = true;
     }
 
     fn ingest(&mut self, bytes: &[u8]) {
@@ -235,7 +258,7 @@ impl App {
         self.rate
             .record(now_ms, stats.samples.saturating_sub(self.samples_counted));
         self.samples_counted = stats.samples;
-        self.status.frames_dropped = stats.frames_dropped;
+        self.status.frames_dropped = self.dropped_before + stats.frames_dropped;
     }
 
     fn frame(&mut self, now_ms: f64) {

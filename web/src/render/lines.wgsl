@@ -13,6 +13,9 @@ struct Globals {
     // 1.0 when the surface is sRGB-encoded (it encodes what we write, so we hand it linear
     // values); 0.0 when it stores our values as they are.
     decode_srgb: f32,
+    // The grid fades out between these distances from the origin (m), so its edge and the
+    // crowded lines near the horizon recede instead of ending in a hard square.
+    grid_fade_m: vec2<f32>,
 }
 
 @group(0) @binding(0) var<uniform> globals: Globals;
@@ -29,9 +32,22 @@ fn surface_colour(srgba: vec4<f32>) -> vec4<f32> {
     return vec4<f32>(select(c, linear, globals.decode_srgb > 0.5), srgba.a);
 }
 
+struct GridOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) colour: vec4<f32>,
+    @location(1) plane_m: vec2<f32>,
+}
+
 @vertex
-fn vs_thin(@location(0) position_m: vec3<f32>, @location(1) colour: vec4<f32>) -> VertexOut {
-    return VertexOut(globals.clip_from_world * vec4<f32>(position_m, 1.0), surface_colour(colour));
+fn vs_thin(@location(0) position_m: vec3<f32>, @location(1) colour: vec4<f32>) -> GridOut {
+    let clip = globals.clip_from_world * vec4<f32>(position_m, 1.0);
+    return GridOut(clip, surface_colour(colour), position_m.xy);
+}
+
+@fragment
+fn fs_grid(in: GridOut) -> @location(0) vec4<f32> {
+    let fade = 1.0 - smoothstep(globals.grid_fade_m.x, globals.grid_fade_m.y, length(in.plane_m));
+    return vec4<f32>(in.colour.rgb, in.colour.a * fade);
 }
 
 // `a` moved along the segment onto the near plane (clip z = 0) if it lies behind it, so a

@@ -15,8 +15,9 @@ use web_sys::HtmlCanvasElement;
 use crate::config::{BackendRequest, GraphicsBackend};
 use crate::geometry::{write_vertex_bytes, LineVertex, BACKGROUND_SRGB, LINE_VERTEX_SIZE_BYTES};
 
-/// Size of the `Globals` uniform in `lines.wgsl`: a mat4x4, a vec2 and two f32.
-const GLOBALS_SIZE_BYTES: u64 = 80;
+/// Size of the `Globals` uniform in `lines.wgsl`: a mat4x4, a vec2, two f32 and a vec2,
+/// rounded up to the struct's 16-byte alignment.
+const GLOBALS_SIZE_BYTES: u64 = 96;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth24Plus;
 /// Multisampling smooths the 1-pixel grid lines; used where the formats allow it.
 const PREFERRED_SAMPLE_COUNT: u32 = 4;
@@ -24,9 +25,15 @@ const PREFERRED_SAMPLE_COUNT: u32 = 4;
 /// Why the GPU side could not start; each message says what the user can do.
 #[derive(Debug, Error)]
 pub enum RenderError {
-    #[error("the canvas cannot be drawn on: {0}")]
-    Surface(#[from] wgpu::CreateSurfaceError),
-    #[error("no {wanted} graphics adapter in this browser ({source}); {advice}")]
+    // wgpu's own messages list every backend it tried; they go to the console (the Debug
+    // form), the page gets the short version.
+    #[error("this browser cannot draw on the canvas with {wanted}; {advice}")]
+    Surface {
+        wanted: &'static str,
+        advice: &'static str,
+        source: wgpu::CreateSurfaceError,
+    },
+    #[error("no {wanted} graphics adapter in this browser; {advice}")]
     NoAdapter {
         wanted: &'static str,
         advice: &'static str,
@@ -38,6 +45,17 @@ pub enum RenderError {
     SurfaceUnsupported,
     #[error("unexpected graphics backend {0:?} in a browser")]
     UnexpectedBackend(wgpu::Backend),
+}
+
+/// What never changes while the page is open.
+#[derive(Debug)]
+pub struct FixedScene<'a> {
+    /// Line-list vertices of the ground grid.
+    pub grid: &'a [LineVertex],
+    /// Distances from the origin over which the grid fades out (m).
+    pub grid_fade_m: [f32; 2],
+    /// Segment pairs of the axes.
+    pub axes: &'a [LineVertex],
 }
 
 /// What one frame draws besides the fixed grid and axes.
@@ -60,6 +78,7 @@ pub struct Renderer {
     backend: GraphicsBackend,
     max_size_px: u32,
     sample_count: u32,
+    grid_fade_m: [f32; 2],
     targets: RenderTargets,
     globals: wgpu::Buffer,
     globals_bind_group: wgpu::BindGroup,
@@ -82,8 +101,7 @@ impl Renderer {
         canvas: HtmlCanvasElement,
         request: BackendRequest,
         size_px: (u32, u32),
-        grid: &[LineVertex],
-        axes: &[LineVertex],
+        fixed: &FixedScene<'_>,
     ) -> Result<Self, RenderError> {
         let (instance, wanted, advice) = match request {
             BackendRequest::Auto => (
@@ -105,7 +123,13 @@ impl Renderer {
                 "enable hardware acceleration or WebGL in the browser's settings",
             ),
         };
-        let surface = instance.create_surface(wgpu::SurfaceTarget::Canvas(canvas))?;
+        let surface = instance
+            .create_surface(wgpu::SurfaceTarget::Canvas(canvas))
+            .map_err(|source| RenderError::Surface {
+                wanted,
+                advice,
+                source,
+            })?;
         let adapter = instance
             .request_adapter(&wgpu::RequestAdapterOptions {
                 power_preference: wgpu::PowerPreference::HighPerformance,
@@ -173,7 +197,7 @@ impl Renderer {
             label: Some("globals"),
             entries: &[wgpu::BindGroupLayoutEntry {
                 binding: 0,
-                visibility: wgpu::ShaderStages::VERTEX,
+                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
                 ty: wgpu::BindingType::Buffer {
                     ty: wgpu::BufferBindingType::Uniform,
                     has_dynamic_offset: false,
@@ -221,11 +245,12 @@ impl Renderer {
             backend,
             max_size_px,
             sample_count,
+            grid_fade_m: fixed.grid_fade_m,
             globals,
             globals_bind_group,
         };
-        renderer.upload(Slot::Grid, grid);
-        renderer.upload(Slot::Axes, axes);
+        renderer.upload(Slot::Grid, fixed.grid);
+        renderer.upload(Slot::Axes, fixed.axes);
         Ok(renderer)
     }
 
@@ -391,6 +416,10 @@ impl Renderer {
             self.config.height as f32,
             frame.line_width_px * 0.5,
             decode_srgb,
+            self.grid_fade_m[0],
+            self.grid_fade_m[1],
+            0.0,
+            0.0,
         ]);
         for value in values {
             bytes.extend_from_slice(&value.to_le_bytes());
@@ -555,7 +584,7 @@ impl PipelineFactory<'_> {
         // lines blend evenly and never hide the path.
         self.build(
             "thin lines",
-            "vs_thin",
+            ("vs_thin", "fs_grid"),
             &buffers,
             wgpu::PrimitiveTopology::LineList,
             false,
@@ -569,7 +598,7 @@ impl PipelineFactory<'_> {
         match kind {
             ThickKind::Strip => self.build(
                 "thick strip",
-                "vs_thick",
+                ("vs_thick", "fs_main"),
                 &[
                     per_segment(LINE_VERTEX_SIZE_BYTES, &start[..]),
                     per_segment(LINE_VERTEX_SIZE_BYTES, &end[..]),
@@ -579,7 +608,7 @@ impl PipelineFactory<'_> {
             ),
             ThickKind::List => self.build(
                 "thick list",
-                "vs_thick",
+                ("vs_thick", "fs_main"),
                 &[per_segment(2 * LINE_VERTEX_SIZE_BYTES, &pair[..])],
                 wgpu::PrimitiveTopology::TriangleList,
                 true,
@@ -590,7 +619,7 @@ impl PipelineFactory<'_> {
     fn build(
         &self,
         label: &str,
-        vertex_entry: &str,
+        (vertex_entry, fragment_entry): (&str, &str),
         buffers: &[Option<wgpu::VertexBufferLayout<'_>>],
         topology: wgpu::PrimitiveTopology,
         depth_write: bool,
@@ -624,7 +653,7 @@ impl PipelineFactory<'_> {
                 },
                 fragment: Some(wgpu::FragmentState {
                     module: self.shader,
-                    entry_point: Some("fs_main"),
+                    entry_point: Some(fragment_entry),
                     compilation_options: Default::default(),
                     targets: &[Some(wgpu::ColorTargetState {
                         format: self.format,
