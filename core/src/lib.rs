@@ -12,6 +12,8 @@
 //! | [`stream`] | a decoder plus one tracker per device: what a live view needs |
 //! | [`sim`] | a simulated instrument through a pivot and its sensor errors: ground truth |
 
+pub mod eval;
+pub mod fusion;
 pub mod profile;
 pub mod protocol;
 pub mod rest;

@@ -1,0 +1,342 @@
+//! Accuracy and throughput on the BROAD trials: LapTrace live and offline, the seed's
+//! method, and (with `--peers DIR`) the peers' outputs written by `xtask/peers/run_peers.py`,
+//! all scored by the same code (`laptrace_core::eval`, BROAD's definitions).
+//!
+//! `cargo bench -p laptrace-core --bench broad -- [--peers DIR] [--trials SUBSTR]
+//! [--only NAME,...] [--set KEY=VALUE ...] [--per-trial]`; `cargo xtask bench` runs it with
+//! the peers.
+
+#[path = "../tests/support/broad.rs"]
+mod broad;
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use glam::{DQuat, DVec3};
+use laptrace_core::eval;
+use laptrace_core::fusion::{self, Algorithm, Mode, Output, Settings};
+
+/// Scores of one algorithm on one trial.
+#[derive(Debug, Clone, Default)]
+struct Score {
+    tilt_deg: f64,
+    heading_deg: f64,
+    total_deg: f64,
+    /// Whole-trial position RMSE (motion samples), metres.
+    pos_rmse_m: Option<f64>,
+    /// RMSE over the first 5 s of each motion, one value per motion onset, metres.
+    pos_5s_m: Vec<f64>,
+}
+
+struct Row {
+    name: String,
+    per_trial: Vec<(String, Score)>,
+    samples: usize,
+    seconds: f64,
+    with_breaks: Vec<bool>,
+    note: &'static str,
+}
+
+fn score(trial: &broad::Trial, quat: &[DQuat], pos: Option<&[DVec3]>) -> Score {
+    let e = eval::orientation_errors(quat, &trial.truth_quat, &trial.motion);
+    let mut s = Score {
+        tilt_deg: e.tilt_rmse_rad.to_degrees(),
+        heading_deg: e.heading_rmse_rad.to_degrees(),
+        total_deg: e.total_rmse_rad.to_degrees(),
+        ..Score::default()
+    };
+    if let Some(pos) = pos {
+        let truth = trial.truth_acc_pos_m();
+        s.pos_rmse_m = Some(eval::position_rmse_m(
+            pos,
+            &truth,
+            &trial.motion,
+            e.heading_offset_rad,
+        ));
+        // First 5 s of every motion phase, displacements from its onset.
+        let n = trial.imu.len();
+        let window = (5.0 / trial.dt_s).round() as usize;
+        let mut i = 1;
+        while i < n {
+            if trial.motion[i] && !trial.motion[i - 1] {
+                let end = (i + window).min(n);
+                let onset = i - 1;
+                let scored: Vec<bool> = (onset..end).map(|k| trial.motion[k]).collect();
+                let rmse = eval::position_rmse_m(
+                    &pos[onset..end],
+                    &truth[onset..end],
+                    &scored,
+                    e.heading_offset_rad,
+                );
+                if rmse.is_finite() {
+                    s.pos_5s_m.push(rmse);
+                }
+                i = end;
+            } else {
+                i += 1;
+            }
+        }
+    }
+    s
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    let m = v.len() / 2;
+    if v.len() % 2 == 1 {
+        v[m]
+    } else {
+        0.5 * (v[m - 1] + v[m])
+    }
+}
+
+fn apply_setting(settings: &mut Settings, key: &str, value: f64) -> Result<(), String> {
+    let ins = &mut settings.live.ins;
+    match key {
+        "kf_period_s" => ins.kf_period_s = value,
+        "gyr_noise" => ins.gyr_noise_rad_s_sqrt_hz = value,
+        "gyr_scale" => ins.gyr_scale_noise_sqrt_s = value,
+        "gyr_bias_walk" => ins.gyr_bias_walk_rad_s_sqrt_s = value,
+        "acc_noise" => ins.acc_noise_m_s2_sqrt_hz = value,
+        "acc_bias_walk" => ins.acc_bias_walk_m_s2_sqrt_s = value,
+        "acc_bias_initial" => ins.acc_bias_initial_m_s2 = value,
+        "vprior" => ins.velocity_prior_m_s_sqrt_s = value,
+        "zupt" => ins.zupt_m_s_sqrt_s = value,
+        "rest_floor" => ins.rest_bias_floor_rad_s_sqrt_s = value,
+        "rest.tau" => settings.live.rest.filter_tau_s = value,
+        "rest.gyr_dev" => settings.live.rest.gyr_deviation_rad_s = value,
+        "rest.acc_dev" => settings.live.rest.acc_deviation_m_s2 = value,
+        "rest.gyr_max" => settings.live.rest.gyr_max_rad_s = value,
+        "rest.min_s" => settings.live.rest.min_duration_s = value,
+        _ => return Err(format!("unknown setting {key}")),
+    }
+    Ok(())
+}
+
+fn main() {
+    if let Err(e) = run() {
+        eprintln!("error: {e}");
+        std::process::exit(1);
+    }
+}
+
+fn run() -> Result<(), String> {
+    let mut peers_dir: Option<PathBuf> = None;
+    let mut trial_filter: Option<String> = None;
+    let mut only: Option<Vec<String>> = None;
+    let mut per_trial = false;
+    let mut settings = Settings::default();
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        match a.as_str() {
+            "--peers" => peers_dir = args.next().map(PathBuf::from),
+            "--trials" => trial_filter = args.next(),
+            "--only" => {
+                only = args
+                    .next()
+                    .map(|s| s.split(',').map(String::from).collect())
+            }
+            "--per-trial" => per_trial = true,
+            "--set" => {
+                let kv = args.next().ok_or("--set needs KEY=VALUE")?;
+                let (k, v) = kv.split_once('=').ok_or("--set needs KEY=VALUE")?;
+                let v: f64 = v.parse().map_err(|e| format!("--set {kv}: {e}"))?;
+                apply_setting(&mut settings, k, v)?;
+            }
+            "--bench" => {}
+            other => return Err(format!("unknown argument {other}")),
+        }
+    }
+    let dir = broad::trials_dir();
+    let mut names = broad::trial_names(&dir)?;
+    if let Some(f) = &trial_filter {
+        names.retain(|n| f.split(',').any(|p| n.contains(p)));
+    }
+    if names.is_empty() {
+        return Err(format!("no BROAD trials in {}", dir.display()));
+    }
+    let t_load = Instant::now();
+    let trials: Vec<broad::Trial> = names
+        .iter()
+        .map(|n| broad::load(&dir, n))
+        .collect::<Result<_, _>>()?;
+    eprintln!(
+        "loaded {} trials from {} in {:.1} s",
+        trials.len(),
+        dir.display(),
+        t_load.elapsed().as_secs_f64()
+    );
+
+    let ours: [(&str, Mode, Algorithm, &'static str); 3] = [
+        ("laptrace live", Mode::Live, Algorithm::LapTrace, "Rust"),
+        (
+            "laptrace offline",
+            Mode::Offline,
+            Algorithm::LapTrace,
+            "Rust",
+        ),
+        ("seed (Appendix B)", Mode::Live, Algorithm::Seed, "Rust"),
+    ];
+    let mut rows: Vec<Row> = Vec::new();
+    for (name, mode, algorithm, note) in ours {
+        if let Some(o) = &only {
+            if !o.iter().any(|x| name.contains(x.as_str())) {
+                continue;
+            }
+        }
+        let mut row = Row {
+            name: name.to_string(),
+            per_trial: Vec::new(),
+            samples: 0,
+            seconds: 0.0,
+            with_breaks: Vec::new(),
+            note,
+        };
+        for trial in &trials {
+            let t0 = Instant::now();
+            let out: Vec<Output> =
+                fusion::process_batch(&trial.imu, trial.dt_s, mode, algorithm, &settings);
+            row.seconds += t0.elapsed().as_secs_f64();
+            row.samples += trial.imu.len();
+            let quat: Vec<DQuat> = out.iter().map(|o| o.world_from_sensor).collect();
+            let pos: Vec<DVec3> = out.iter().map(|o| o.position_m).collect();
+            row.per_trial
+                .push((trial.name.clone(), score(trial, &quat, Some(&pos))));
+            row.with_breaks.push(trial.with_breaks());
+        }
+        rows.push(row);
+    }
+
+    if let Some(dir) = &peers_dir {
+        rows.extend(peer_rows(dir, &trials)?);
+    }
+
+    if per_trial {
+        for row in &rows {
+            println!("\n{}", row.name);
+            for (t, s) in &row.per_trial {
+                println!(
+                    "  {t:48} tilt {:6.3}  heading {:6.3}  total {:6.3}  pos {}",
+                    s.tilt_deg,
+                    s.heading_deg,
+                    s.total_deg,
+                    s.pos_rmse_m
+                        .map(|p| format!("{:.3} m", p))
+                        .unwrap_or_else(|| "-".into())
+                );
+            }
+        }
+    }
+    print_table(&rows, trials.len());
+    Ok(())
+}
+
+fn peer_rows(dir: &std::path::Path, trials: &[broad::Trial]) -> Result<Vec<Row>, String> {
+    let timings_path = dir.join("timings.json");
+    let timings: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(&timings_path)
+            .map_err(|e| format!("{}: {e}", timings_path.display()))?,
+    )
+    .map_err(|e| format!("{}: {e}", timings_path.display()))?;
+    let algos = timings["algorithms"]
+        .as_array()
+        .ok_or_else(|| format!("{}: no `algorithms`", timings_path.display()))?;
+    let mut rows = Vec::new();
+    for a in algos {
+        let name = a["name"].as_str().unwrap_or("?").to_string();
+        let key = a["key"].as_str().unwrap_or("?").to_string();
+        let mut row = Row {
+            name,
+            per_trial: Vec::new(),
+            samples: a["samples"].as_u64().unwrap_or(0) as usize,
+            seconds: a["seconds"].as_f64().unwrap_or(f64::NAN),
+            with_breaks: Vec::new(),
+            note: if a["native"].as_bool().unwrap_or(false) {
+                "C/C++ via Python"
+            } else {
+                "Python loop"
+            },
+        };
+        for trial in trials {
+            let path = dir.join(&key).join(format!("{}.f64", trial.name));
+            let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+            if bytes.len() != trial.imu.len() * 32 {
+                return Err(format!(
+                    "{}: {} bytes, expected {} (4 f64 per sample)",
+                    path.display(),
+                    bytes.len(),
+                    trial.imu.len() * 32
+                ));
+            }
+            let f = |i: usize| f64::from_le_bytes(bytes[i * 8..i * 8 + 8].try_into().unwrap());
+            let quat: Vec<DQuat> = (0..trial.imu.len())
+                .map(|k| DQuat::from_xyzw(f(4 * k + 1), f(4 * k + 2), f(4 * k + 3), f(4 * k)))
+                .collect();
+            row.per_trial
+                .push((trial.name.clone(), score(trial, &quat, None)));
+            row.with_breaks.push(trial.with_breaks());
+        }
+        rows.push(row);
+    }
+    Ok(rows)
+}
+
+fn print_table(rows: &[Row], n_trials: usize) {
+    println!();
+    println!(
+        "BROAD, {n_trials} trials, 6D, motion samples, one heading offset removed per trial \
+         (means over trials; position: accelerometer, free mode, after removing the start \
+         and the heading offset)"
+    );
+    println!(
+        "| algorithm | tilt (°) | heading (°) | total (°) | position RMSE, with_breaks median (cm) | \
+         position, first 5 s of motion, median (cm) | samples/s | implementation |"
+    );
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
+    let mut summary = BTreeMap::new();
+    for row in rows {
+        let n = row.per_trial.len().max(1) as f64;
+        let mean =
+            |f: &dyn Fn(&Score) -> f64| row.per_trial.iter().map(|(_, s)| f(s)).sum::<f64>() / n;
+        let tilt = mean(&|s| s.tilt_deg);
+        let heading = mean(&|s| s.heading_deg);
+        let total = mean(&|s| s.total_deg);
+        let mut pos: Vec<f64> = row
+            .per_trial
+            .iter()
+            .zip(&row.with_breaks)
+            .filter(|(_, &b)| b)
+            .filter_map(|((_, s), _)| s.pos_rmse_m)
+            .collect();
+        let pos_txt = if pos.is_empty() {
+            "–".to_string()
+        } else {
+            format!("{:.1}", 100.0 * median(&mut pos))
+        };
+        let mut p5: Vec<f64> = row
+            .per_trial
+            .iter()
+            .flat_map(|(_, s)| s.pos_5s_m.iter().copied())
+            .collect();
+        let p5_txt = if p5.is_empty() {
+            "–".to_string()
+        } else {
+            format!("{:.1}", 100.0 * median(&mut p5))
+        };
+        let rate = row.samples as f64 / row.seconds;
+        let rate_txt = if rate >= 1e6 {
+            format!("{:.1} M", rate / 1e6)
+        } else {
+            format!("{:.0} k", rate / 1e3)
+        };
+        println!(
+            "| {} | {tilt:.3} | {heading:.3} | {total:.3} | {pos_txt} | {p5_txt} | {rate_txt} | {} |",
+            row.name, row.note
+        );
+        summary.insert(row.name.clone(), tilt);
+    }
+}

@@ -1,0 +1,177 @@
+//! Fixed-size dense matrices for the Kalman filters: `[[f64; N]; N]`, row-major, with just
+//! the operations a covariance needs. Sizes are compile-time constants so the loops unroll.
+
+// Index loops read like the matrix algebra they implement.
+#![allow(clippy::needless_range_loop)]
+
+/// An `N×N` matrix, row-major.
+pub type Mat<const N: usize> = [[f64; N]; N];
+
+/// The zero matrix.
+pub const fn zeros<const N: usize>() -> Mat<N> {
+    [[0.0; N]; N]
+}
+
+/// The identity.
+pub fn identity<const N: usize>() -> Mat<N> {
+    let mut m = zeros::<N>();
+    for (i, row) in m.iter_mut().enumerate() {
+        row[i] = 1.0;
+    }
+    m
+}
+
+/// `a · b`.
+pub fn mul<const N: usize>(a: &Mat<N>, b: &Mat<N>) -> Mat<N> {
+    let mut out = zeros::<N>();
+    for i in 0..N {
+        for k in 0..N {
+            let aik = a[i][k];
+            if aik == 0.0 {
+                continue;
+            }
+            for j in 0..N {
+                out[i][j] += aik * b[k][j];
+            }
+        }
+    }
+    out
+}
+
+/// `a · bᵀ`.
+pub fn mul_transpose<const N: usize>(a: &Mat<N>, b: &Mat<N>) -> Mat<N> {
+    let mut out = zeros::<N>();
+    for i in 0..N {
+        for j in 0..N {
+            let mut s = 0.0;
+            for k in 0..N {
+                s += a[i][k] * b[j][k];
+            }
+            out[i][j] = s;
+        }
+    }
+    out
+}
+
+/// `Φ P Φᵀ`, symmetrised.
+pub fn congruence<const N: usize>(phi: &Mat<N>, p: &Mat<N>) -> Mat<N> {
+    let mut out = mul_transpose(&mul(phi, p), phi);
+    symmetrize(&mut out);
+    out
+}
+
+/// Makes `m` exactly symmetric (the mean of `m` and `mᵀ`).
+pub fn symmetrize<const N: usize>(m: &mut Mat<N>) {
+    for i in 0..N {
+        for j in (i + 1)..N {
+            let v = 0.5 * (m[i][j] + m[j][i]);
+            m[i][j] = v;
+            m[j][i] = v;
+        }
+    }
+}
+
+/// Inverse of a symmetric positive-definite matrix by Cholesky decomposition; `None` if it
+/// is not positive definite.
+pub fn spd_inverse<const N: usize>(a: &Mat<N>) -> Option<Mat<N>> {
+    // a = L Lᵀ
+    let mut l = zeros::<N>();
+    for i in 0..N {
+        for j in 0..=i {
+            let mut s = a[i][j];
+            for k in 0..j {
+                s -= l[i][k] * l[j][k];
+            }
+            if i == j {
+                if s <= 0.0 || !s.is_finite() {
+                    return None;
+                }
+                l[i][i] = s.sqrt();
+            } else {
+                l[i][j] = s / l[j][j];
+            }
+        }
+    }
+    // L⁻¹ (lower triangular), then a⁻¹ = L⁻ᵀ L⁻¹.
+    let mut li = zeros::<N>();
+    for i in 0..N {
+        li[i][i] = 1.0 / l[i][i];
+        for j in 0..i {
+            let mut s = 0.0;
+            for k in j..i {
+                s -= l[i][k] * li[k][j];
+            }
+            li[i][j] = s / l[i][i];
+        }
+    }
+    let mut out = zeros::<N>();
+    for i in 0..N {
+        for j in 0..=i {
+            let mut s = 0.0;
+            for k in i..N {
+                s += li[k][i] * li[k][j];
+            }
+            out[i][j] = s;
+            out[j][i] = s;
+        }
+    }
+    Some(out)
+}
+
+/// Scalar Kalman update of a state that measures component `j` directly
+/// (`H = e_jᵀ`, innovation `innovation`, variance `r`): updates `p` and returns the
+/// correction `K · innovation`. Joseph-free but symmetric: `P ← P − K Kᵀ s`.
+pub fn scalar_update<const N: usize>(
+    p: &mut Mat<N>,
+    j: usize,
+    innovation: f64,
+    r: f64,
+) -> [f64; N] {
+    let s = p[j][j] + r;
+    let mut k = [0.0; N];
+    if s <= 0.0 || !s.is_finite() {
+        return k;
+    }
+    for i in 0..N {
+        k[i] = p[i][j] / s;
+    }
+    for i in 0..N {
+        for c in 0..N {
+            p[i][c] -= k[i] * k[c] * s;
+        }
+    }
+    let mut dx = [0.0; N];
+    for i in 0..N {
+        dx[i] = k[i] * innovation;
+    }
+    dx
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn inverse_of_an_spd_matrix() {
+        let a: Mat<3> = [[4.0, 1.0, 0.5], [1.0, 3.0, 0.2], [0.5, 0.2, 2.0]];
+        let ai = spd_inverse(&a).unwrap();
+        let i = mul(&a, &ai);
+        for (r, row) in i.iter().enumerate() {
+            for (c, v) in row.iter().enumerate() {
+                let want = if r == c { 1.0 } else { 0.0 };
+                assert!((v - want).abs() < 1e-12);
+            }
+        }
+        assert!(spd_inverse(&[[1.0, 2.0], [2.0, 1.0]]).is_none());
+    }
+
+    #[test]
+    fn scalar_update_matches_the_textbook_form() {
+        let mut p: Mat<2> = [[2.0, 0.5], [0.5, 1.0]];
+        let dx = scalar_update(&mut p, 0, 1.0, 1.0);
+        // K = P[:,0] / (P00 + r) = [2/3, 1/6].
+        assert!((dx[0] - 2.0 / 3.0).abs() < 1e-15 && (dx[1] - 1.0 / 6.0).abs() < 1e-15);
+        assert!((p[0][0] - (2.0 - 4.0 / 3.0)).abs() < 1e-15);
+        assert!((p[1][1] - (1.0 - 0.25 / 3.0)).abs() < 1e-15);
+    }
+}

@@ -1,0 +1,245 @@
+//! The live (causal) filter: one sample in, one estimate out, with a state that can be saved
+//! and restored anywhere.
+//!
+//! Start-up: the first rest of `initial_rest_s` gives the first gyro bias (its mean), gravity
+//! magnitude and tilt; without one, the filter starts after `initial_rest_timeout_s` from the
+//! last sample with a wide bias uncertainty. Then every sample is integrated by the
+//! error-state filter ([`super::ins`], 9 states: attitude, gyro bias, velocity) and every
+//! `kf_period_s` it takes a Kalman step: a zero-velocity update and a direct bias
+//! measurement at rest, the velocity prior in motion.
+//!
+//! Position is integrated separately from the filter's orientation ("free" strapdown:
+//! gravity removed in the world frame, velocity reset at rest): the filter's own velocity is
+//! pulled towards zero by the prior in motion, which keeps tilt right but would shrink the
+//! path.
+
+use glam::{DQuat, DVec3};
+
+use super::ins::{InitialSigmas, Ins, InsSettings, Nominal};
+use super::quat::level_from_acc;
+use crate::profile::ImuSample;
+use crate::rest::{RestDetector, RestSettings};
+
+/// Settings of the live filter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LiveSettings {
+    /// The error-state filter's noise model.
+    pub ins: InsSettings,
+    /// Rest detector thresholds.
+    pub rest: RestSettings,
+    /// The first rest must last this long before the filter starts, seconds.
+    pub initial_rest_s: f64,
+    /// Start anyway (bias unknown) if no rest has come after this, seconds.
+    pub initial_rest_timeout_s: f64,
+    /// Gyro bias uncertainty when starting without a rest, rad/s. Covers both supported
+    /// sensors' zero-rate offsets (LPR530AL/LY530ALH: up to several °/s).
+    pub gyr_bias_unknown_rad_s: f64,
+    /// Tilt uncertainty of the start-up estimate from the mean accelerometer, rad.
+    pub initial_tilt_rad: f64,
+}
+
+impl Default for LiveSettings {
+    fn default() -> Self {
+        Self {
+            ins: InsSettings::default(),
+            rest: RestSettings::default(),
+            initial_rest_s: 0.5,
+            initial_rest_timeout_s: 3.0,
+            gyr_bias_unknown_rad_s: 3f64.to_radians(),
+            initial_tilt_rad: 1f64.to_radians(),
+        }
+    }
+}
+
+/// Everything the live filter carries from one sample to the next.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LiveState {
+    /// The error-state filter (valid once `started`).
+    pub ins: Ins<9>,
+    /// Rest detector.
+    pub rest: RestDetector,
+    /// Whether the start-up estimates are in.
+    pub started: bool,
+    /// Time since the first sample, seconds.
+    pub elapsed_s: f64,
+    /// Free-strapdown velocity, world frame, m/s (zero at rest).
+    pub free_velocity_m_s: DVec3,
+    /// Free-strapdown position, world frame, metres.
+    pub free_position_m: DVec3,
+    /// Whether every sample of the current Kalman epoch was at rest.
+    epoch_at_rest: bool,
+    /// Sums over the start-up rest.
+    initial_acc_sum: DVec3,
+    initial_gyr_sum: DVec3,
+    initial_count: u32,
+}
+
+impl Default for LiveState {
+    fn default() -> Self {
+        let settings = LiveSettings::default();
+        Self {
+            ins: Ins::new(
+                Nominal::default(),
+                InitialSigmas {
+                    tilt_rad: settings.initial_tilt_rad,
+                    heading_rad: 0.0,
+                    gyr_bias_rad_s: settings.gyr_bias_unknown_rad_s,
+                    velocity_m_s: 0.0,
+                },
+                &settings.ins,
+            ),
+            rest: RestDetector::default(),
+            started: false,
+            elapsed_s: 0.0,
+            free_velocity_m_s: DVec3::ZERO,
+            free_position_m: DVec3::ZERO,
+            epoch_at_rest: true,
+            initial_acc_sum: DVec3::ZERO,
+            initial_gyr_sum: DVec3::ZERO,
+            initial_count: 0,
+        }
+    }
+}
+
+/// One estimate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LiveOutput {
+    /// `v_world = world_from_sensor * v_sensor`.
+    pub world_from_sensor: DQuat,
+    /// Free-strapdown position, world frame, metres.
+    pub position_m: DVec3,
+    /// Free-strapdown velocity, world frame, m/s.
+    pub velocity_m_s: DVec3,
+    /// Specific force with gravity removed, world frame, m/s².
+    pub free_acc_m_s2: DVec3,
+    /// Whether this sample is at rest.
+    pub at_rest: bool,
+    /// Whether the filter has started.
+    pub started: bool,
+}
+
+/// The live filter.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LiveFilter {
+    settings: LiveSettings,
+    state: LiveState,
+}
+
+impl LiveFilter {
+    /// A filter that has seen nothing.
+    pub fn new(settings: LiveSettings) -> Self {
+        Self {
+            settings,
+            state: LiveState::default(),
+        }
+    }
+
+    /// A filter continuing from a saved state.
+    pub fn from_state(settings: LiveSettings, state: LiveState) -> Self {
+        Self { settings, state }
+    }
+
+    /// The state to save.
+    pub fn state(&self) -> &LiveState {
+        &self.state
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &LiveSettings {
+        &self.settings
+    }
+
+    /// Processes one sample taken `dt_s` after the previous one.
+    #[inline]
+    pub fn update(&mut self, imu: &ImuSample, dt_s: f64) -> LiveOutput {
+        let s = &self.settings;
+        let st = &mut self.state;
+        st.elapsed_s += dt_s;
+        let nominal = &st.ins.nominal;
+        let at_rest = st.rest.update(
+            &s.rest,
+            imu.gyr_rad_s - nominal.gyr_bias_rad_s,
+            imu.acc_m_s2,
+            dt_s,
+            st.started,
+        );
+        if !st.started {
+            return Self::start_up(s, st, imu, dt_s, at_rest);
+        }
+        let force_world_m_s2 = st.ins.integrate(imu.gyr_rad_s, imu.acc_m_s2, dt_s, at_rest);
+        st.epoch_at_rest &= at_rest;
+        if st.ins.step_due(&s.ins) {
+            st.ins.step(&s.ins, st.epoch_at_rest);
+            st.epoch_at_rest = true;
+        }
+        let nominal = &st.ins.nominal;
+        let free_acc_m_s2 = force_world_m_s2 - DVec3::new(0.0, 0.0, nominal.gravity_m_s2);
+        if at_rest {
+            st.free_velocity_m_s = DVec3::ZERO;
+        } else {
+            st.free_position_m += (st.free_velocity_m_s + 0.5 * dt_s * free_acc_m_s2) * dt_s;
+            st.free_velocity_m_s += free_acc_m_s2 * dt_s;
+        }
+        LiveOutput {
+            world_from_sensor: nominal.world_from_sensor,
+            position_m: st.free_position_m,
+            velocity_m_s: st.free_velocity_m_s,
+            free_acc_m_s2,
+            at_rest,
+            started: true,
+        }
+    }
+
+    #[cold]
+    fn start_up(
+        s: &LiveSettings,
+        st: &mut LiveState,
+        imu: &ImuSample,
+        dt_s: f64,
+        at_rest: bool,
+    ) -> LiveOutput {
+        if at_rest {
+            st.initial_acc_sum += imu.acc_m_s2;
+            st.initial_gyr_sum += imu.gyr_rad_s;
+            st.initial_count += 1;
+        }
+        let rest_long_enough = f64::from(st.initial_count) * dt_s >= s.initial_rest_s;
+        if rest_long_enough || st.elapsed_s >= s.initial_rest_timeout_s {
+            let (acc, gyr, bias_sigma) = if st.initial_count > 0 {
+                let n = f64::from(st.initial_count);
+                let rest_s = n * dt_s;
+                let sigma = (s.ins.gyr_noise_rad_s_sqrt_hz.powi(2)
+                    + s.ins.rest_bias_floor_rad_s_sqrt_s.powi(2))
+                    / rest_s;
+                (st.initial_acc_sum / n, st.initial_gyr_sum / n, sigma.sqrt())
+            } else {
+                (imu.acc_m_s2, DVec3::ZERO, s.gyr_bias_unknown_rad_s)
+            };
+            let nominal = Nominal {
+                world_from_sensor: level_from_acc(acc),
+                gyr_bias_rad_s: gyr,
+                gravity_m_s2: acc.length(),
+                ..Nominal::default()
+            };
+            st.ins = Ins::new(
+                nominal,
+                InitialSigmas {
+                    tilt_rad: s.initial_tilt_rad,
+                    heading_rad: 0.0,
+                    gyr_bias_rad_s: bias_sigma,
+                    velocity_m_s: 0.0,
+                },
+                &s.ins,
+            );
+            st.started = true;
+        }
+        LiveOutput {
+            world_from_sensor: st.ins.nominal.world_from_sensor,
+            position_m: DVec3::ZERO,
+            velocity_m_s: DVec3::ZERO,
+            free_acc_m_s2: DVec3::ZERO,
+            at_rest,
+            started: st.started,
+        }
+    }
+}
