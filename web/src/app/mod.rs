@@ -108,9 +108,11 @@ async fn run() -> Result<(), StartError> {
         size_px,
         &FixedScene {
             grid: &grid.line_list(),
-            grid_fade_m: [grid.half_extent_m * 0.55, grid.half_extent_m],
+            // Faded towards the corners only: the cm figures along X stay on visible lines.
+            grid_fade_m: [grid.half_extent_m * 0.8, grid.half_extent_m * 1.35],
             axes: &axes_segments(AXIS_LENGTH_M),
         },
+        dom::show_failure,
     )
     .await?;
     status.backend = Some(renderer.backend());

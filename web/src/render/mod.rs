@@ -96,12 +96,14 @@ pub struct Renderer {
 }
 
 impl Renderer {
-    /// Opens a GPU device on `canvas`, sized `size_px` (physical pixels).
+    /// Opens a GPU device on `canvas`, sized `size_px` (physical pixels); `on_device_lost`
+    /// reports the device going away later.
     pub async fn new(
         canvas: HtmlCanvasElement,
         request: BackendRequest,
         size_px: (u32, u32),
         fixed: &FixedScene<'_>,
+        on_device_lost: fn(&str),
     ) -> Result<Self, RenderError> {
         let (instance, wanted, advice) = match request {
             BackendRequest::Auto => (
@@ -160,6 +162,13 @@ impl Renderer {
                 ..Default::default()
             })
             .await?;
+        // A lost device (GPU reset, driver crash) never comes back by itself; say so rather
+        // than show a frozen picture. `Destroyed` is our own teardown, not a failure.
+        device.set_device_lost_callback(move |reason, message| {
+            if matches!(reason, wgpu::DeviceLostReason::Unknown) {
+                on_device_lost(&format!("the graphics device was lost ({message})"));
+            }
+        });
         device.on_uncaptured_error(Arc::new(|error| {
             web_sys::console::error_1(&format!("LapTrace GPU error: {error}").into());
         }));
@@ -285,13 +294,11 @@ impl Renderer {
     /// Draws one frame. Returns false when the surface had no texture to give (the frame is
     /// skipped and the next one tries again).
     pub fn render(&mut self, frame: &FrameInput<'_>) -> bool {
-        let surface_texture = match self.surface.get_current_texture() {
-            wgpu::CurrentSurfaceTexture::Success(texture) => texture,
-            wgpu::CurrentSurfaceTexture::Suboptimal(texture) => {
-                // Usable now; reconfigure so the next frames match the surface again.
-                self.reconfigure();
-                texture
-            }
+        // A suboptimal texture is still drawn; the surface is reconfigured once it has been
+        // presented, since configuring while holding one of its textures is not allowed.
+        let (surface_texture, suboptimal) = match self.surface.get_current_texture() {
+            wgpu::CurrentSurfaceTexture::Success(texture) => (texture, false),
+            wgpu::CurrentSurfaceTexture::Suboptimal(texture) => (texture, true),
             wgpu::CurrentSurfaceTexture::Outdated | wgpu::CurrentSurfaceTexture::Lost => {
                 self.reconfigure();
                 return false;
@@ -372,6 +379,9 @@ impl Renderer {
         }
         self.queue.submit([encoder.finish()]);
         self.queue.present(surface_texture);
+        if suboptimal {
+            self.reconfigure();
+        }
         true
     }
 
