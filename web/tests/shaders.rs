@@ -57,7 +57,23 @@ fn the_line_shader_has_the_entry_points_the_renderer_names() {
         .iter()
         .map(|e| e.name.as_str())
         .collect();
-    for expected in ["vs_thin", "vs_thick", "fs_main"] {
+    for expected in ["vs_thin", "fs_grid", "vs_thick", "fs_main"] {
         assert!(names.contains(&expected), "{expected} missing: {names:?}");
     }
+}
+
+#[test]
+fn the_globals_uniform_is_the_size_the_renderer_writes() {
+    // `render::GLOBALS_SIZE_BYTES` (wasm-only code) writes 24 f32: a wrong size would only
+    // show up as a GPU validation error in the browser.
+    let module = naga::front::wgsl::parse_str(include_str!("../src/render/lines.wgsl")).unwrap();
+    let span = module
+        .types
+        .iter()
+        .find_map(|(_, ty)| match (&ty.name, &ty.inner) {
+            (Some(name), naga::TypeInner::Struct { span, .. }) if name == "Globals" => Some(*span),
+            _ => None,
+        })
+        .expect("struct Globals");
+    assert_eq!(span, 96);
 }
