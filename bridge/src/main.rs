@@ -1,13 +1,27 @@
 //! `laptrace`: see `laptrace --help`.
 
+use std::process::ExitCode;
+
 use clap::Parser as _;
 use laptrace_bridge::cli::{Cli, Command};
 use tracing_subscriber::filter::Targets;
 use tracing_subscriber::prelude::*;
 
-fn main() -> anyhow::Result<()> {
+fn main() -> ExitCode {
     let cli = Cli::parse();
     init_logging();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        // The one place errors are reported: the message says what and what to do, so no
+        // backtrace (which RUST_BACKTRACE would otherwise add to anyhow's Debug output).
+        Err(e) => {
+            eprintln!("Error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Ports => {
             print!("{}", laptrace_bridge::ports::list()?);

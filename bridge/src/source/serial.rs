@@ -49,15 +49,15 @@ pub struct OpenError {
 impl OpenError {
     fn advice(&self) -> &'static str {
         match self.problem {
-            OpenProblem::NotFound => "run `laptrace ports` to see what is connected",
+            OpenProblem::NotFound => "Run `laptrace ports` to see what is connected.",
             OpenProblem::PermissionDenied => {
-                "add yourself to the dialout group (`sudo usermod -aG dialout $USER`, then log out and in again)"
+                "Add yourself to the dialout group (`sudo usermod -aG dialout $USER`, then log out and in again)."
             }
             OpenProblem::Busy => {
-                "is the Arduino IDE's Serial Monitor or another laptrace holding it?"
+                "Is the Arduino IDE's Serial Monitor or another laptrace holding it?"
             }
             OpenProblem::Other => {
-                "is it a serial port? run `laptrace ports` to see what is connected"
+                "Is it a serial port? Run `laptrace ports` to see what is connected."
             }
         }
     }
@@ -67,7 +67,7 @@ impl fmt::Display for OpenError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "cannot open serial port {}: {}; {}",
+            "cannot open serial port {}: {}. {}",
             self.path.display(),
             self.detail,
             self.advice()

@@ -15,9 +15,10 @@ pub const SOURCE_NAME: &str = "simulator";
 /// One broadcast chunk per tick: 10 samples at 1 kHz, like a serial read would give.
 const TICK: Duration = Duration::from_millis(10);
 
-/// After a stall (a suspended laptop, a debugger) at most this much data is sent at once;
-/// the rest of the missed time is skipped, not replayed in a burst.
-const MAX_CATCH_UP: Duration = Duration::from_millis(250);
+/// Late ticks on a busy machine are caught up in full, so the rate stays exact; after a
+/// longer stall (a suspended laptop, a debugger) only this much is sent at once and the rest
+/// of the missed time is skipped, not replayed in a burst.
+const MAX_CATCH_UP: Duration = Duration::from_secs(1);
 
 /// The firmware repeats its Info this often, so a late decoder learns the profile.
 const INFO_PERIOD: Duration = Duration::from_secs(1);

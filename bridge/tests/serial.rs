@@ -1,0 +1,163 @@
+//! The real `laptrace` binary reading a real (virtual) serial port made by socat.
+
+mod common;
+
+use std::path::Path;
+use std::process::Command;
+use std::time::Duration;
+
+use common::{
+    connect_ws, read_until, sample_frames, temp_dir, wait_for_health, Bridge, Received, Socat,
+};
+use tokio::io::AsyncWriteExt;
+use tokio_serial::SerialPortBuilderExt;
+
+const DEVICE: u8 = 1;
+
+/// Writes samples `seqs` into the device end of the cable, in bursts as a board would.
+async fn write_samples(device_end: &Path, seqs: std::ops::Range<u16>) {
+    let mut port = tokio_serial::new(device_end.to_string_lossy(), 500_000)
+        .open_native_async()
+        .unwrap();
+    let frames: Vec<u16> = seqs.collect();
+    for burst in frames.chunks(100) {
+        port.write_all(&sample_frames(DEVICE, burst.iter().copied()))
+            .await
+            .unwrap();
+        tokio::time::sleep(Duration::from_millis(2)).await;
+    }
+    port.flush().await.unwrap();
+}
+
+fn source_state(health: &serde_json::Value) -> String {
+    health["sources"][0]["state"]
+        .as_str()
+        .unwrap_or("")
+        .to_owned()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn relays_every_frame_and_recovers_after_a_replug() {
+    const N: u16 = 3000;
+    let dir = temp_dir("replug");
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    let socat = Socat::start(&a, &b);
+    let bridge = Bridge::serve(&["--port", b.to_str().unwrap(), "--baud", "500000"]);
+    let mut ws = connect_ws(&bridge.url).await;
+    wait_for_health(&bridge.url, Duration::from_secs(5), "the client", |h| {
+        h["clients"] == 1
+    })
+    .await;
+
+    let mut received = Received::default();
+    write_samples(&a, 0..N).await;
+    let all = read_until(&mut ws, &mut received, Duration::from_secs(20), |r| {
+        r.samples >= usize::from(N)
+    })
+    .await;
+    assert!(
+        all,
+        "got {} of {N} samples; bridge log:\n{}",
+        received.samples,
+        bridge.stderr()
+    );
+    assert_eq!(received.seqs(DEVICE), (0..N).collect::<Vec<_>>());
+    let stats = received.stats();
+    assert_eq!(
+        (stats.crc_errors, stats.malformed, stats.gaps),
+        (0, 0, 0),
+        "{stats:?}"
+    );
+
+    // Unplug: the bridge notices and waits for the device.
+    socat.stop();
+    wait_for_health(
+        &bridge.url,
+        Duration::from_secs(5),
+        "the device to go",
+        |h| source_state(h) == "disconnected",
+    )
+    .await;
+
+    // Replug: the bridge reopens the port and the same browser connection gets new frames.
+    let _socat = Socat::start(&a, &b);
+    wait_for_health(
+        &bridge.url,
+        Duration::from_secs(5),
+        "the device to come back",
+        |h| h["sources"][0]["reconnects"] == 1,
+    )
+    .await;
+    write_samples(&a, N..N + 500).await;
+    let back = read_until(&mut ws, &mut received, Duration::from_secs(20), |r| {
+        r.samples >= usize::from(N) + 500
+    })
+    .await;
+    assert!(
+        back,
+        "got {} samples after the replug; bridge log:\n{}",
+        received.samples - usize::from(N),
+        bridge.stderr()
+    );
+    assert_eq!(received.seqs(DEVICE), (0..N + 500).collect::<Vec<_>>());
+    assert_eq!(received.stats().crc_errors, 0);
+    assert!(
+        bridge.stderr().contains("device gone"),
+        "{}",
+        bridge.stderr()
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Runs `laptrace ARGS` to its end (it should fail fast) and returns (success, stdout, stderr).
+fn run_laptrace(args: &[&str]) -> (bool, String, String) {
+    let output = Command::new(env!("CARGO_BIN_EXE_laptrace"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        output.status.success(),
+        String::from_utf8_lossy(&output.stdout).into_owned(),
+        String::from_utf8_lossy(&output.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn a_missing_port_is_named_with_advice() {
+    let port = "/dev/laptrace-no-such-port";
+    let (ok, stdout, stderr) = run_laptrace(&["serve", "--port", port, "--listen", "127.0.0.1:0"]);
+    assert!(!ok, "serve should fail; stdout: {stdout}");
+    assert!(stderr.contains(port), "{stderr}");
+    assert!(
+        stderr.contains("Run `laptrace ports` to see what is connected"),
+        "{stderr}"
+    );
+    assert!(!stdout.contains("serving"), "{stdout}");
+}
+
+#[test]
+fn a_busy_port_is_named_with_advice() {
+    let dir = temp_dir("busy");
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    let _socat = Socat::start(&a, &b);
+    let port = b.to_str().unwrap();
+    let _holder = Bridge::serve(&["--port", port]);
+    let (ok, _, stderr) = run_laptrace(&["serve", "--port", port, "--listen", "127.0.0.1:0"]);
+    assert!(!ok);
+    assert!(stderr.contains(port), "{stderr}");
+    assert!(
+        stderr.contains("Serial Monitor or another laptrace"),
+        "{stderr}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn ports_lists_or_says_none() {
+    let (ok, stdout, stderr) = run_laptrace(&["ports"]);
+    assert!(ok, "{stderr}");
+    assert!(
+        stdout == "No ports found.\n" || stdout.starts_with("Found "),
+        "{stdout}"
+    );
+}
