@@ -604,7 +604,9 @@ impl PipelineFactory<'_> {
     fn thick(&self, kind: ThickKind) -> wgpu::RenderPipeline {
         let start = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x4];
         let end = wgpu::vertex_attr_array![2 => Float32x3, 3 => Float32x4];
-        let pair = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x4, 2 => Float32x3, 3 => Float32x4];
+        let pair = wgpu::vertex_attr_array![
+            0 => Float32x3, 1 => Float32x4, 2 => Float32x3, 3 => Float32x4
+        ];
         match kind {
             ThickKind::Strip => self.build(
                 "thick strip",
