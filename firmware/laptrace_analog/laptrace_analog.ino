@@ -1,0 +1,314 @@
+// LapTrace firmware for the seed report's analog IMU: SparkFun 6DOF Razor (product 9431):
+// ADXL335 accelerometer, LPR530AL pitch/roll gyro and LY530ALH yaw gyro at their 4X
+// outputs, on an Arduino Uno or Duemilanove (ATmega328P, 16 MHz), AREF wired to 3.3 V.
+//
+// It streams raw ADC counts of A0..A5 in LapTrace Sample frames (PROTOCOL.md) and nothing
+// else: the PC does all the maths, so the raw record is never lost.
+//
+//   Timer1 (CTC)  --period start-->  ADC, by interrupt: A0..A5, 4^n reads each, summed
+//                                     |  one finished sample into an 8-slot ring
+//   loop()  <-------------------------+  encode, Serial.write, commands, Info/Status
+//
+// Sampling never waits for the serial line: a period that finds the ADC still busy or the
+// ring full is an overrun. It is counted (Status) and its sequence number is skipped, so the
+// PC sees the gap too. Nothing is hidden.
+//
+// Datasheet references are to the ATmega328P datasheet, Atmel-8271J-AVR-11/2015.
+
+#include <LapTraceFrame.h>
+#include <avr/sleep.h>
+#include <util/atomic.h>
+
+// ---- Build-time settings (override with -D, e.g. `make LAPTRACE_BAUD=1000000`) ----
+
+// 250000, 500000 and 1000000 baud are exact at 16 MHz with U2X (Table 20-7: UBRR 7/3/1,
+// 0.0 % error); 115200 is not. At 1000 Hz a 500000-baud line is half busy.
+#ifndef LAPTRACE_BAUD
+#define LAPTRACE_BAUD 500000
+#endif
+// The voltage on AREF in mV. The seed board feeds it from the Arduino's 3.3 V pin;
+// measure yours and put the value here for the best absolute accuracy.
+#ifndef LAPTRACE_AREF_MV
+#define LAPTRACE_AREF_MV 3300
+#endif
+// Sample rate at power-up; the PC can change it (Command 3).
+#ifndef LAPTRACE_RATE_HZ
+#define LAPTRACE_RATE_HZ 1000
+#endif
+
+namespace {
+
+const uint8_t kFirmwareVersion[3] = {0, 1, 0};
+const uint8_t kDeviceId = 0;
+
+// Raw channel i is ADC input Ai (PROTOCOL.md, seed report Figure 14 / Appendix B):
+// A0 gyro Y out, A1 gyro X out, A2 yaw gyro, A3 acc Z, A4 acc Y, A5 acc X.
+const uint8_t kChannels = 6;
+
+// Rates the PC may ask for. Timer1 at clk/8 counts 0.5 us ticks, and OCR1A must fit in
+// 16 bits: 2 MHz / 50 Hz = 40000 ticks.
+const uint16_t kMinRateHz = 50;
+const uint16_t kMaxRateHz = 10000;
+const uint8_t kTimer1TicksPerUs = 2;
+
+// ADC clock 16 MHz / 16 = 1 MHz (ADPS = 100, Table 24-5): 13 ADC clocks = 13 us per
+// conversion (24.4). The datasheet promises full 10-bit accuracy only up to 200 kHz; at
+// 1 MHz linearity suffers somewhat, which is the price of reading every channel 4 times
+// per millisecond. kReadCostUs adds the ADC interrupt's own time to the 13 us.
+const uint8_t kReadCostUs = 16;
+// Oversampling (Atmel AVR121): sum 4^n reads and shift right by n for 10 + n bits. The
+// largest n whose reads of all six channels fit in this share of the period is used:
+// 1000 Hz -> n = 1 (4 reads, 11 bits); 250 Hz -> n = 2 (16 reads, 12 bits).
+const uint8_t kMaxShift = 2;
+const uint8_t kAdcBudgetPercent = 60;
+
+// REFS1:0 = 00: external AREF, internal reference off (Table 24-3). Never select another
+// reference while 3.3 V is wired to AREF: that would short it to the internal one (24.9.1).
+const uint8_t kAdmuxAref = 0;
+// ADEN | ADIE | ADPS2 (24.9.2): ADC on, interrupt on completion, prescaler 16.
+const uint8_t kAdcsra = _BV(ADEN) | _BV(ADIE) | _BV(ADPS2);
+
+// Finished samples waiting for the serial line (power of two).
+const uint8_t kRingSlots = 8;
+const uint8_t kRingMask = kRingSlots - 1;
+
+const uint16_t kStatusPeriodMs = 1000;
+// A new overrun is reported this soon, but no more often.
+const uint16_t kOverrunReportMs = 100;
+
+struct Slot {
+  uint16_t seq;
+  uint32_t tUs;
+  int16_t raw[kChannels];
+};
+
+// Shared with the interrupts.
+volatile Slot gRing[kRingSlots];
+volatile uint8_t gRingHead = 0;  // next slot the ADC fills (interrupts only)
+volatile uint8_t gRingTail = 0;  // next slot loop() sends (loop only)
+volatile bool gConverting = false;
+volatile uint8_t gChannel = 0;
+volatile uint8_t gReads = 0;
+volatile uint16_t gSum = 0;  // at most 16 x 1023
+volatile uint16_t gNextSeq = 0;
+volatile uint32_t gOverruns = 0;
+// Set by configureRate() while no conversion runs.
+volatile uint8_t gShift = 0;
+volatile uint8_t gReadsPerChannel = 1;
+
+// loop() only.
+uint16_t gRateHz = 0;
+uint16_t gPendingRateHz = 0;  // a rate change waiting for the ring to drain
+bool gStreaming = false;
+bool gInfoPending = false;
+bool gStatusPending = false;
+uint32_t gReportedOverruns = 0;
+uint32_t gLastStatusMs = 0;
+laptrace::CommandParser gParser;
+
+// ---- Sampling (interrupts) ----
+
+// Period start. In CTC mode TCNT1 restarts at 0 on the compare match (15.9.2), so here it
+// holds the ticks since the period began: subtracting it takes this interrupt's latency
+// (other interrupts running first) out of the timestamp.
+ISR(TIMER1_COMPA_vect) {
+  const uint16_t lateTicks = TCNT1;
+  const uint32_t tUs = micros() - lateTicks / kTimer1TicksPerUs;
+  const uint16_t seq = gNextSeq++;
+  const uint8_t next = (gRingHead + 1) & kRingMask;
+  if (gConverting || next == gRingTail) {
+    gOverruns++;  // this period is lost; its seq is skipped so the PC sees the gap
+    return;
+  }
+  volatile Slot &slot = gRing[gRingHead];
+  slot.seq = seq;
+  slot.tUs = tUs;
+  gConverting = true;
+  gChannel = 0;
+  gReads = 0;
+  gSum = 0;
+  ADMUX = kAdmuxAref | 0;
+  ADCSRA = kAdcsra | _BV(ADSC);
+}
+
+// One conversion done: accumulate, then start the next read (same channel or the next).
+// ADC must be read before ADMUX changes.
+ISR(ADC_vect) {
+  gSum += ADC;
+  if (++gReads == gReadsPerChannel) {
+    gRing[gRingHead].raw[gChannel] = static_cast<int16_t>(gSum >> gShift);
+    gSum = 0;
+    gReads = 0;
+    if (++gChannel == kChannels) {
+      gRingHead = (gRingHead + 1) & kRingMask;
+      gConverting = false;
+      return;
+    }
+    ADMUX = kAdmuxAref | gChannel;
+  }
+  ADCSRA = kAdcsra | _BV(ADSC);
+}
+
+// ---- Configuration (loop, with sampling stopped) ----
+
+uint8_t shiftForRate(uint16_t rateHz) {
+  const uint32_t periodUs = 1000000UL / rateHz;
+  for (uint8_t n = kMaxShift; n > 0; n--) {
+    const uint32_t burstUs = uint32_t(kChannels) * (1UL << (2 * n)) * kReadCostUs;
+    if (burstUs * 100 <= periodUs * kAdcBudgetPercent) return n;
+  }
+  return 0;
+}
+
+void startSampling() {
+  TCNT1 = 0;
+  TIFR1 = _BV(OCF1A);  // drop a match that came while stopped
+  TIMSK1 |= _BV(OCIE1A);
+}
+
+void stopSampling() { TIMSK1 &= ~_BV(OCIE1A); }
+
+// Timer1 in CTC mode 4 (WGM12, TOP = OCR1A, Table 15-5) at clk/8 (CS11, Table 15-6):
+// f = 16 MHz / (8 * (1 + OCR1A)), exact for rates that divide 2 MHz (1000, 2000, 4000 Hz).
+void configureRate(uint16_t rateHz) {
+  TCCR1A = 0;
+  TCCR1B = _BV(WGM12) | _BV(CS11);
+  OCR1A = static_cast<uint16_t>(F_CPU / 8 / rateHz - 1);
+  gShift = shiftForRate(rateHz);
+  gReadsPerChannel = 1 << (2 * gShift);
+  gRateHz = rateHz;
+}
+
+// ---- Serial side (loop) ----
+
+void handleCommand(uint8_t code, uint16_t arg) {
+  switch (code) {
+    case laptrace::kCommandStart:
+      if (!gStreaming && gPendingRateHz == 0) startSampling();
+      gStreaming = true;
+      gStatusPending = true;
+      break;
+    case laptrace::kCommandStop:
+      stopSampling();
+      gStreaming = false;
+      gStatusPending = true;
+      break;
+    case laptrace::kCommandSetRate:
+      if (arg >= kMinRateHz && arg <= kMaxRateHz) {
+        // Samples already taken keep their oversampling: send them all before the Info
+        // that announces the new settings (applyPendingRate).
+        stopSampling();
+        gPendingRateHz = arg;
+      } else {
+        gInfoPending = true;  // refused: the Info shows the rate still in effect
+      }
+      break;
+    case laptrace::kCommandRequestInfo:
+      gInfoPending = true;
+      break;
+  }
+}
+
+bool ringEmpty() { return gRingTail == gRingHead; }
+
+void applyPendingRate() {
+  if (gPendingRateHz == 0 || gConverting || !ringEmpty()) return;
+  configureRate(gPendingRateHz);
+  gPendingRateHz = 0;
+  gInfoPending = true;
+  if (gStreaming) startSampling();
+}
+
+uint32_t overruns() {
+  uint32_t n;
+  ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { n = gOverruns; }
+  return n;
+}
+
+bool statusDue() {
+  if (gStatusPending) return true;
+  const uint32_t sinceMs = millis() - gLastStatusMs;
+  if (gStreaming && sinceMs >= kStatusPeriodMs) return true;
+  return overruns() != gReportedOverruns && sinceMs >= kOverrunReportMs;
+}
+
+// Info and Status go before samples, so a new Info always precedes the samples it describes.
+void sendControl() {
+  uint8_t buf[laptrace::kMaxWireLen];
+  if (gInfoPending && Serial.availableForWrite() >= laptrace::kInfoWireLen) {
+    laptrace::Info info;
+    info.deviceId = kDeviceId;
+    memcpy(info.firmwareVersion, kFirmwareVersion, 3);
+    info.profile = laptrace::kProfileSeedAnalog;
+    info.sampleRateHz = gRateHz;
+    info.adcRefMv = LAPTRACE_AREF_MV;
+    info.adcBits = 10 + gShift;
+    info.oversampling = gReadsPerChannel;
+    Serial.write(buf, laptrace::encodeInfo(buf, info));
+    gInfoPending = false;
+  }
+  if (statusDue() && Serial.availableForWrite() >= laptrace::kStatusWireLen) {
+    gReportedOverruns = overruns();
+    Serial.write(buf, laptrace::encodeStatus(buf, kDeviceId, gReportedOverruns, gStreaming));
+    gLastStatusMs = millis();
+    gStatusPending = false;
+  }
+}
+
+void sendSamples() {
+  uint8_t buf[laptrace::kSampleWireLen];
+  while (!gInfoPending && !ringEmpty() &&
+         Serial.availableForWrite() >= laptrace::kSampleWireLen) {
+    // The interrupts only write gRing[gRingHead], never the tail slot while it is full.
+    const volatile Slot &slot = gRing[gRingTail];
+    int16_t raw[kChannels];
+    for (uint8_t i = 0; i < kChannels; i++) raw[i] = slot.raw[i];
+    Serial.write(buf, laptrace::encodeSample(buf, kDeviceId, slot.seq, slot.tUs, raw));
+    gRingTail = (gRingTail + 1) & kRingMask;
+  }
+}
+
+// Idle sleep (9.5) keeps the timers, ADC and USART running and wakes on any of their
+// interrupts. Only a finished sample needs an immediate wake-up, and it cannot be lost:
+// the check runs with interrupts off, and `sei; sleep` executes the SLEEP before any
+// pending interrupt (7.7). Anything else (a command byte, room in the serial buffer, the
+// Status timer) comes with an interrupt of its own (RX, UDRE, Timer0 every 1.024 ms).
+// Interrupts stay off here for a few cycles only, so the ADC chain is not held up.
+void sleepUnlessSampleReady(uint8_t seenHead) {
+  cli();
+  if (gRingHead == seenHead) {
+    sleep_enable();
+    sei();
+    sleep_cpu();
+    sleep_disable();
+  }
+  sei();
+}
+
+}  // namespace
+
+void setup() {
+  Serial.begin(LAPTRACE_BAUD);
+  DIDR0 = 0x3F;  // A0..A5 digital input buffers off: less noise and current (24.9.5)
+  ADMUX = kAdmuxAref;
+  ADCSRA = kAdcsra;
+  set_sleep_mode(SLEEP_MODE_IDLE);
+  configureRate(LAPTRACE_RATE_HZ);
+  gInfoPending = true;
+  gStreaming = true;
+  gStatusPending = true;
+  startSampling();
+}
+
+void loop() {
+  const uint8_t seenHead = gRingHead;
+  while (Serial.available() > 0) {
+    if (gParser.feed(static_cast<uint8_t>(Serial.read()))) {
+      handleCommand(gParser.code(), gParser.arg());
+    }
+  }
+  applyPendingRate();
+  sendControl();
+  sendSamples();
+  if (Serial.available() == 0) sleepUnlessSampleReady(seenHead);
+}
