@@ -208,3 +208,80 @@ impl Feed {
         self.relay.lock().sources[self.index].state = SourceState::Stalled;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use laptrace_core::protocol::{ProfileId, Sample};
+
+    fn frame(msg: Message) -> Vec<u8> {
+        let mut out = Vec::new();
+        encode(&msg, &mut out);
+        out
+    }
+
+    fn sample(seq: u16) -> Vec<u8> {
+        frame(Message::Sample(Sample {
+            device_id: 0,
+            seq,
+            t_us: 0,
+            raw: [1, 2, 3, 4, 5, 6],
+        }))
+    }
+
+    #[test]
+    fn chunks_end_at_frame_boundaries() {
+        let relay = Relay::new();
+        let mut rx = relay.subscribe();
+        let mut feed = relay.add_source("test");
+        let mut bytes = sample(0);
+        bytes.extend(sample(1));
+        let (first, rest) = bytes.split_at(bytes.len() / 2 + 3);
+
+        feed.push(first);
+        assert_eq!(rx.try_recv().unwrap(), Bytes::from(sample(0)));
+        assert!(rx.try_recv().is_err(), "half a frame must be held back");
+        feed.push(rest);
+        assert_eq!(rx.try_recv().unwrap(), Bytes::from(sample(1)));
+        assert_eq!(relay.sources()[0].decoder.frames_ok, 2);
+        assert_eq!(relay.sources()[0].bytes_received, bytes.len() as u64);
+    }
+
+    #[test]
+    fn a_torn_frame_is_not_glued_to_the_next_device_session() {
+        let relay = Relay::new();
+        let mut rx = relay.subscribe();
+        let mut feed = relay.add_source("test");
+        feed.push(&sample(0)[..10]);
+        feed.device_gone();
+        assert_eq!(relay.sources()[0].state, SourceState::Disconnected);
+        feed.device_back();
+        feed.push(&sample(1));
+        assert_eq!(rx.try_recv().unwrap(), Bytes::from(sample(1)));
+        let status = &relay.sources()[0];
+        assert_eq!((status.decoder.frames_ok, status.decoder.malformed), (1, 1));
+        assert_eq!(status.reconnects, 1);
+    }
+
+    #[test]
+    fn remembers_the_latest_info_per_device() {
+        let relay = Relay::new();
+        let mut feed = relay.add_source("test");
+        let info = |device_id, sample_rate_hz| Info {
+            device_id,
+            firmware_version: [0, 1, 0],
+            profile: ProfileId::SeedAnalog,
+            sample_rate_hz,
+            adc_ref_mv: 3300,
+            adc_bits: 10,
+            oversampling: 1,
+        };
+        feed.push(&frame(Message::Info(info(2, 500))));
+        feed.push(&frame(Message::Info(info(1, 1000))));
+        feed.push(&frame(Message::Info(info(2, 1000))));
+        assert_eq!(relay.devices(), vec![info(1, 1000), info(2, 1000)]);
+        let mut expected = frame(Message::Info(info(1, 1000)));
+        expected.extend(frame(Message::Info(info(2, 1000))));
+        assert_eq!(relay.info_frames(), expected);
+    }
+}

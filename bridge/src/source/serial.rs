@@ -187,3 +187,26 @@ async fn reopen(path: &Path, baud_bd: u32) -> SerialStream {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn messages_name_the_port_and_the_remedy() {
+        let message = |problem| {
+            OpenError {
+                path: PathBuf::from("/dev/ttyACM0"),
+                problem,
+                detail: "detail".into(),
+            }
+            .to_string()
+        };
+        // Root cannot be refused, so the integration tests cannot provoke this one.
+        let denied = message(OpenProblem::PermissionDenied);
+        assert!(denied.starts_with("cannot open serial port /dev/ttyACM0: detail. "));
+        assert!(denied.contains("dialout group"), "{denied}");
+        assert!(message(OpenProblem::Busy).contains("Serial Monitor"));
+        assert!(message(OpenProblem::NotFound).contains("laptrace ports"));
+    }
+}
