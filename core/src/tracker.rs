@@ -66,6 +66,10 @@ pub struct TrackerState {
     pub rest: RestDetector,
     /// Whether the start-up rest has been seen and the estimates initialised.
     pub started: bool,
+    /// Whether a rest has been seen since the start, so the velocity is known. A tracker
+    /// that joins a stream mid-motion (a browser connecting late) does not know its
+    /// velocity and integrates no position until the first rest.
+    pub velocity_known: bool,
     /// Time since the first sample, seconds.
     pub elapsed_s: f64,
     /// Sums over the start-up rest: accelerometer, gyro and sample count.
@@ -84,6 +88,7 @@ impl Default for TrackerState {
             position_m: DVec3::ZERO,
             rest: RestDetector::default(),
             started: false,
+            velocity_known: false,
             elapsed_s: 0.0,
             initial_acc_sum: DVec3::ZERO,
             initial_gyr_sum: DVec3::ZERO,
@@ -214,7 +219,8 @@ impl Tracker {
             st.world_from_sensor * imu.acc_m_s2 - DVec3::new(0.0, 0.0, st.gravity_m_s2);
         if at_rest {
             st.velocity_m_s = DVec3::ZERO;
-        } else {
+            st.velocity_known = true;
+        } else if st.velocity_known {
             // Trapezoid-free Euler step: the sample rate (≥ 250 Hz) makes the difference
             // negligible next to the drift this tracker has anyway.
             st.velocity_m_s += free_acc_m_s2 * dt_s;
@@ -322,6 +328,26 @@ mod tests {
         assert!(gyr_mean.length() > 0.005);
         assert!((st.gyr_bias_rad_s - gyr_mean).length() < 0.004);
         assert!((st.gravity_m_s2 - STANDARD_GRAVITY_M_S2).abs() < 0.4);
+    }
+
+    #[test]
+    fn joining_mid_motion_integrates_no_position_before_the_first_rest() {
+        let mut sim = Simulator::new(SimConfig::default());
+        let profile = SensorProfile::from_info(&sim.info());
+        for _ in 0..4000 {
+            sim.next_sample(); // the task is in motion at 4 s
+        }
+        assert!(!sim.truth_at(4.0).at_rest);
+        let mut tracker = Tracker::new(TrackerSettings::default());
+        let mut saw_rest = false;
+        for _ in 0..20_000 {
+            let pose = tracker.update(&profile.to_si(&sim.next_sample().raw), 1e-3);
+            saw_rest |= pose.at_rest;
+            if !saw_rest {
+                assert_eq!(pose.position_m, DVec3::ZERO);
+            }
+        }
+        assert!(saw_rest && tracker.state().velocity_known);
     }
 
     #[test]

@@ -98,16 +98,26 @@ async function runBackend(backend) {
 
     await check(`${backend}: the path is drawn (canvas differs from the empty scene)`, async () => {
       await waitForFrames(page, 30);
-      const live = await page.locator('#view').screenshot({ path: join(SCREENSHOT_DIR, `live-${backend}.png`) });
-      const empty = await context.newPage();
-      await empty.goto(`${base}/?backend=${backend}&connect=0`);
-      await waitForFrames(empty, 10);
-      const s = await status(empty);
-      assert(s.backend === backend, `empty scene backend ${s.backend}`);
-      const emptyPng = await empty.locator('#view').screenshot({ path: join(SCREENSHOT_DIR, `empty-${backend}.png`) });
-      await empty.close();
-      const changed = await differingPixels(page, live, emptyPng);
-      console.log(`  ${backend}: ${changed} pixels differ from the empty scene`);
+      await page.locator('#view').screenshot({ path: join(SCREENSHOT_DIR, `live-${backend}.png`) });
+      // Same fixed camera for both (no auto-framing), so only the path and its marker differ.
+      const shot = async (query, name) => {
+        const p = await context.newPage();
+        await p.goto(`${base}/?backend=${backend}&autoframe=0${query}`);
+        await waitForFrames(p, 10);
+        if (!query) {
+          await waitForStatus(p, (s) => s.connected === 'true', 'connected (fixed camera)');
+          await p.waitForTimeout(2500);
+        }
+        const s = await status(p);
+        assert(s.backend === backend, `${name}: backend ${s.backend}`);
+        const png = await p.locator('#view').screenshot({ path: join(SCREENSHOT_DIR, `${name}-${backend}.png`) });
+        await p.close();
+        return png;
+      };
+      const emptyPng = await shot('&connect=0', 'empty');
+      const livePng = await shot('', 'live-fixed-camera');
+      const changed = await differingPixels(page, livePng, emptyPng);
+      console.log(`  ${backend}: ${changed} pixels differ from the empty scene (fixed camera)`);
       assert(changed > 300, `only ${changed} pixels differ from the empty scene: no path drawn?`);
     });
 

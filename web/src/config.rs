@@ -59,6 +59,12 @@ pub fn connect_from_query(search: &str) -> bool {
     !matches!(query_value(search, "connect"), Some("0" | "false" | "no"))
 }
 
+/// Whether the camera frames the path by itself: `?autoframe=0` keeps the default view, so
+/// that a test can compare a live view with the empty scene pixel for pixel.
+pub fn autoframe_from_query(search: &str) -> bool {
+    !matches!(query_value(search, "autoframe"), Some("0" | "false" | "no"))
+}
+
 impl BackendRequest {
     /// Reads `backend=` from a `location.search` string.
     pub fn from_query(search: &str) -> Result<Self, ConfigError> {
@@ -126,6 +132,12 @@ mod tests {
         assert!(connect_from_query("?connect=1"));
         assert!(!connect_from_query("?backend=webgpu&connect=0"));
         assert!(!connect_from_query("?connect=false"));
+    }
+
+    #[test]
+    fn autoframes_unless_told_not_to() {
+        assert!(autoframe_from_query("?backend=webgpu"));
+        assert!(!autoframe_from_query("?backend=webgpu&autoframe=0"));
     }
 
     #[test]

@@ -22,7 +22,9 @@ use self::dom::{SceneLabels, StatusView, TextView};
 use self::socket::LinkEvent;
 use crate::camera::OrbitCamera;
 use crate::colormap::css_gradient;
-use crate::config::{connect_from_query, websocket_url, BackendRequest, ConfigError};
+use crate::config::{
+    autoframe_from_query, connect_from_query, websocket_url, BackendRequest, ConfigError,
+};
 use crate::geometry::{
     axes_segments, marker_segments, path_strip, scene_labels, GridSpec, LineVertex,
     PATH_COLOUR_RANGE,
@@ -123,7 +125,10 @@ async fn run() -> Result<(), StartError> {
         &dom::element_by_id(&document, "labels")?,
         &scene_labels(&grid, AXIS_LENGTH_M),
     )?;
-    let camera = Rc::new(RefCell::new(OrbitCamera::default()));
+    let camera = Rc::new(RefCell::new(OrbitCamera {
+        auto_frame: autoframe_from_query(&search),
+        ..OrbitCamera::default()
+    }));
     input::attach(&canvas, Rc::clone(&camera))?;
 
     let app = Rc::new(RefCell::new(App {
