@@ -158,7 +158,7 @@ impl Decoder {
             }
             // The firmware sends Info at start-up: its next sample may start a new count.
             Message::Info(i) => self.last_seq[usize::from(i.device_id)] = None,
-            Message::Status(_) | Message::Command(_) => {}
+            Message::Status(_) | Message::Command(_) | Message::Mark(_) => {}
         }
     }
 }

@@ -27,6 +27,8 @@ pub mod msg_type {
     pub const STATUS: u8 = 0x03;
     /// PC → device: a command.
     pub const COMMAND: u8 = 0x10;
+    /// Bridge → recording: an event the bridge saw (never sent by a device).
+    pub const MARK: u8 = 0x20;
 }
 
 /// Bytes of header (version, type) and trailer (CRC) around every payload.
@@ -37,6 +39,7 @@ const SAMPLE_PAYLOAD_LEN: usize = 1 + 2 + 4 + 12;
 const INFO_PAYLOAD_LEN: usize = 1 + 3 + 1 + 2 + 2 + 1 + 1;
 const STATUS_PAYLOAD_LEN: usize = 1 + 4 + 1;
 const COMMAND_PAYLOAD_LEN: usize = 1 + 2;
+const MARK_PAYLOAD_LEN: usize = 1 + 1 + 8;
 
 /// Length on the wire of a sample frame: header, payload, CRC, one COBS code byte, delimiter.
 pub const SAMPLE_WIRE_LEN: usize = HEADER_LEN + SAMPLE_PAYLOAD_LEN + CRC_LEN + 2;
@@ -150,6 +153,55 @@ impl Command {
     }
 }
 
+/// What a [`Mark`] records.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MarkKind {
+    /// The bridge began recording this device.
+    RecordingStarted,
+    /// The device went away (unplugged, port error): samples stop here.
+    DeviceGone,
+    /// The device is back after [`MarkKind::DeviceGone`].
+    DeviceBack,
+    /// The bridge stopped recording this device.
+    RecordingStopped,
+    /// A code this build does not know.
+    Unknown(u8),
+}
+
+impl MarkKind {
+    fn code(self) -> u8 {
+        match self {
+            Self::RecordingStarted => 1,
+            Self::DeviceGone => 2,
+            Self::DeviceBack => 3,
+            Self::RecordingStopped => 4,
+            Self::Unknown(code) => code,
+        }
+    }
+
+    fn from_code(code: u8) -> Self {
+        match code {
+            1 => Self::RecordingStarted,
+            2 => Self::DeviceGone,
+            3 => Self::DeviceBack,
+            4 => Self::RecordingStopped,
+            other => Self::Unknown(other),
+        }
+    }
+}
+
+/// An event the bridge writes into a recorded stream, so that a recording says where it was
+/// interrupted and when, in the same format as the samples around it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Mark {
+    /// The device (or source) the event is about.
+    pub device_id: u8,
+    /// What happened.
+    pub kind: MarkKind,
+    /// The bridge's clock, microseconds since the Unix epoch.
+    pub host_time_us: u64,
+}
+
 /// Any message of the protocol.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Message {
@@ -161,6 +213,8 @@ pub enum Message {
     Status(Status),
     /// See [`Command`].
     Command(Command),
+    /// See [`Mark`].
+    Mark(Mark),
 }
 
 /// Appends one complete wire frame for `msg` (COBS-encoded, CRC-16, trailing 0x00) to `out`.
@@ -209,6 +263,12 @@ fn serialize(msg: &Message, buf: &mut [u8]) -> usize {
             w.u8(code);
             w.u16(arg);
         }
+        Message::Mark(m) => {
+            w.buf[1] = msg_type::MARK;
+            w.u8(m.device_id);
+            w.u8(m.kind.code());
+            w.u64(m.host_time_us);
+        }
     }
     let body_len = w.pos;
     let crc = crc16::checksum(&w.buf[..body_len]);
@@ -233,6 +293,10 @@ impl Writer<'_> {
     fn u32(&mut self, v: u32) {
         self.buf[self.pos..self.pos + 4].copy_from_slice(&v.to_le_bytes());
         self.pos += 4;
+    }
+    fn u64(&mut self, v: u64) {
+        self.buf[self.pos..self.pos + 8].copy_from_slice(&v.to_le_bytes());
+        self.pos += 8;
     }
 }
 
@@ -296,6 +360,11 @@ fn parse(frame: &[u8]) -> Result<Message, FrameError> {
             let arg = r.u16();
             Message::Command(Command::from_code_and_arg(code, arg).ok_or(FrameError::Malformed)?)
         }
+        (msg_type::MARK, MARK_PAYLOAD_LEN) => Message::Mark(Mark {
+            device_id: r.u8(),
+            kind: MarkKind::from_code(r.u8()),
+            host_time_us: r.u64(),
+        }),
         _ => return Err(FrameError::Malformed),
     };
     Ok(msg)
@@ -322,6 +391,11 @@ impl Reader<'_> {
         let b = &self.buf[self.pos..self.pos + 4];
         self.pos += 4;
         u32::from_le_bytes([b[0], b[1], b[2], b[3]])
+    }
+    fn u64(&mut self) -> u64 {
+        let lo = u64::from(self.u32());
+        let hi = u64::from(self.u32());
+        lo | hi << 32
     }
 }
 
@@ -381,6 +455,11 @@ mod tests {
             }),
             Message::Command(Command::SetRate { hz: 2000 }),
             Message::Command(Command::RequestInfo),
+            Message::Mark(Mark {
+                device_id: 0,
+                kind: MarkKind::DeviceGone,
+                host_time_us: 1_765_000_000_123_456,
+            }),
         ];
         for msg in msgs {
             let mut wire = Vec::new();
