@@ -7,16 +7,22 @@ use anyhow::{bail, Result};
 
 use crate::sh;
 
+/// The test scripts under `tests/browser`, run in this order.
+const SCRIPTS: &[&str] = &["live.mjs"];
+
 /// Runs every browser test script under `tests/browser`; screenshots land in
 /// `target/browser-screenshots/`.
 pub fn run_all() -> Result<()> {
     // `cargo test --workspace` has just built the binary with the embedded app.
     let bin = sh::target_dir().join("debug/laptrace");
     if !bin.exists() {
-        bail!("{} is missing: the cargo tests should have built it", bin.display());
+        bail!(
+            "{} is missing: the cargo tests should have built it",
+            bin.display()
+        );
     }
     let screenshots = sh::target_dir().join("browser-screenshots");
-    for script in ["live.mjs"] {
+    for script in SCRIPTS {
         let mut cmd = Command::new("node");
         cmd.current_dir(sh::root().join("tests/browser"))
             .arg(script)

@@ -23,7 +23,19 @@ commands:
   build-web             build the wasm app into web/dist/pkg only
 ";
 
-fn main() -> Result<()> {
+fn main() -> std::process::ExitCode {
+    match dispatch() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(err) => {
+            // `{:#}` prints the cause chain on one line; no backtrace even with
+            // RUST_BACKTRACE set (the failing command's own output says what went wrong).
+            eprintln!("error: {err:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn dispatch() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let Some(command) = args.first() else {
         print!("{USAGE}");
@@ -73,7 +85,14 @@ fn test() -> Result<()> {
 
     sh::step("format", || sh::cargo(&["fmt", "--all", "--check"]))?;
     sh::step("clippy (native)", || {
-        sh::cargo(&["clippy", "--workspace", "--all-targets", "--", "-D", "warnings"])
+        sh::cargo(&[
+            "clippy",
+            "--workspace",
+            "--all-targets",
+            "--",
+            "-D",
+            "warnings",
+        ])
     })?;
     sh::step("clippy (wasm32)", || {
         sh::cargo(&[
@@ -94,7 +113,13 @@ fn test() -> Result<()> {
     sh::step("cargo tests (includes WGSL validation with naga)", || {
         sh::cargo(&["test", "--workspace"])
     })?;
-    sh::step("browser tests (headless Chromium, WebGPU and WebGL2)", browser::run_all)?;
-    println!("\nall checks passed in {:.0} s", started.elapsed().as_secs_f64());
+    sh::step(
+        "browser tests (headless Chromium, WebGPU and WebGL2)",
+        browser::run_all,
+    )?;
+    println!(
+        "\nall checks passed in {:.0} s",
+        started.elapsed().as_secs_f64()
+    );
     Ok(())
 }

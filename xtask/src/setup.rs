@@ -83,7 +83,8 @@ pub fn wasm_bindgen_path() -> PathBuf {
 pub fn ensure_web_toolchain() -> Result<()> {
     let installed_targets = sh::output({
         let mut c = Command::new("rustup");
-        c.current_dir(sh::root()).args(["target", "list", "--installed"]);
+        c.current_dir(sh::root())
+            .args(["target", "list", "--installed"]);
         c
     });
     match installed_targets {
@@ -123,7 +124,10 @@ pub fn ensure_web_toolchain() -> Result<()> {
 /// playwright-core for the browser tests (it drives Debian's Chromium; no browser download).
 pub fn ensure_browser_test_deps() -> Result<()> {
     let dir = sh::root().join("tests/browser");
-    if dir.join("node_modules/playwright-core/package.json").exists() {
+    if dir
+        .join("node_modules/playwright-core/package.json")
+        .exists()
+    {
         return Ok(());
     }
     if sh::output({
@@ -133,7 +137,9 @@ pub fn ensure_browser_test_deps() -> Result<()> {
     })
     .is_none()
     {
-        bail!("npm is missing: install Node.js 18 or newer (Debian: apt-get install -y nodejs npm)");
+        bail!(
+            "npm is missing: install Node.js 18 or newer (Debian: apt-get install -y nodejs npm)"
+        );
     }
     let mut c = Command::new("npm");
     c.current_dir(&dir)

@@ -24,9 +24,16 @@ pub fn build_web() -> Result<()> {
     let wasm = sh::target_dir().join("wasm32-unknown-unknown/wasm-release/laptrace_web.wasm");
     let out_dir = sh::root().join("web/dist/pkg");
     let mut cmd = Command::new(crate::setup::wasm_bindgen_path());
-    cmd.args(["--target", "web", "--no-typescript", "--out-name", "laptrace_web", "--out-dir"])
-        .arg(&out_dir)
-        .arg(&wasm);
+    cmd.args([
+        "--target",
+        "web",
+        "--no-typescript",
+        "--out-name",
+        "laptrace_web",
+        "--out-dir",
+    ])
+    .arg(&out_dir)
+    .arg(&wasm);
     sh::exec(cmd)?;
     let wasm_out = out_dir.join("laptrace_web_bg.wasm");
     if let Ok(meta) = std::fs::metadata(&wasm_out) {
