@@ -5,9 +5,13 @@
 // It streams raw ADC counts of A0..A5 in LapTrace Sample frames (PROTOCOL.md) and nothing
 // else: the PC does all the maths, so the raw record is never lost.
 //
-//   Timer1 (CTC)  --period start-->  ADC, by interrupt: A0..A5, 4^n reads each, summed
-//                                     |  one finished sample into an 8-slot ring
-//   loop()  <-------------------------+  encode, Serial.write, commands, Info/Status
+//   Timer1 (CTC), 4^n ticks per sample period
+//     each tick --> ADC, by interrupt: one read of A0..A5 (a "burst", ~100 us), summed
+//     after 4^n bursts: one finished sample --> 8-slot ring
+//   loop()  <-- encode, Serial.write; commands; Info and Status
+//
+// The 4^n reads of a channel are spread evenly over the period (oversampling at 4^n times
+// the sample rate, Atmel AVR121), so the sum averages the whole period, not 64 us of it.
 //
 // Sampling never waits for the serial line: a period that finds the ADC still busy or the
 // ring full is an overrun. It is counted (Status) and its sequence number is skipped, so the
@@ -52,15 +56,15 @@ const uint16_t kMaxRateHz = 10000;
 const uint8_t kTimer1TicksPerUs = 2;
 
 // ADC clock 16 MHz / 16 = 1 MHz (ADPS = 100, Table 24-5): 13 ADC clocks = 13 us per
-// conversion (24.4). The datasheet promises full 10-bit accuracy only up to 200 kHz; at
-// 1 MHz linearity suffers somewhat, which is the price of reading every channel 4 times
-// per millisecond. kReadCostUs adds the ADC interrupt's own time to the 13 us.
-const uint8_t kReadCostUs = 16;
+// conversion (24.4), about 16 us with the ADC interrupt, so a burst of six reads takes
+// ~100 us. The datasheet promises full 10-bit accuracy only up to 200 kHz; at 1 MHz
+// linearity suffers somewhat, the price of 24 reads per millisecond.
 // Oversampling (Atmel AVR121): sum 4^n reads and shift right by n for 10 + n bits. The
-// largest n whose reads of all six channels fit in this share of the period is used:
-// 1000 Hz -> n = 1 (4 reads, 11 bits); 250 Hz -> n = 2 (16 reads, 12 bits).
+// largest n (up to kMaxShift) that keeps the bursts at or below kMaxBurstsPerS is used,
+// so the ADC is never more than ~40 % busy: 1000 Hz -> n = 1 (4 reads, 11 bits);
+// 250 Hz -> n = 2 (16 reads, 12 bits); above 1000 Hz single reads (10 bits).
 const uint8_t kMaxShift = 2;
-const uint8_t kAdcBudgetPercent = 60;
+const uint16_t kMaxBurstsPerS = 4000;
 
 // REFS1:0 = 00: external AREF, internal reference off (Table 24-3). Never select another
 // reference while 3.3 V is wired to AREF: that would short it to the internal one (24.9.1).
@@ -86,10 +90,12 @@ struct Slot {
 volatile Slot gRing[kRingSlots];
 volatile uint8_t gRingHead = 0;  // next slot the ADC fills (interrupts only)
 volatile uint8_t gRingTail = 0;  // next slot loop() sends (loop only)
-volatile bool gConverting = false;
+volatile bool gConverting = false;  // a burst is running
+volatile bool gPeriodLost = false;  // this period's sample is abandoned (an overrun)
+volatile uint8_t gTick = 0;         // Timer1 ticks into the period
+volatile uint8_t gBursts = 0;       // bursts finished in the period
 volatile uint8_t gChannel = 0;
-volatile uint8_t gReads = 0;
-volatile uint16_t gSum = 0;  // at most 16 x 1023
+volatile uint16_t gSum[kChannels];  // at most 16 x 1023
 volatile uint16_t gNextSeq = 0;
 volatile uint32_t gOverruns = 0;
 // Set by configureRate() while no conversion runs.
@@ -108,75 +114,98 @@ laptrace::CommandParser gParser;
 
 // ---- Sampling (interrupts) ----
 
-// Period start. In CTC mode TCNT1 restarts at 0 on the compare match (15.9.2), so here it
-// holds the ticks since the period began: subtracting it takes this interrupt's latency
-// (other interrupts running first) out of the timestamp.
-ISR(TIMER1_COMPA_vect) {
+// Starts a sample period: stamps it and reserves its ring slot. In CTC mode TCNT1 restarts
+// at 0 on the compare match (15.9.2), so it holds the ticks since the period began:
+// subtracting them takes this interrupt's latency (other interrupts first) out of the
+// timestamp.
+inline void startPeriod() {
   const uint16_t lateTicks = TCNT1;
   const uint32_t tUs = micros() - lateTicks / kTimer1TicksPerUs;
   const uint16_t seq = gNextSeq++;
   const uint8_t next = (gRingHead + 1) & kRingMask;
-  if (gConverting || next == gRingTail) {
+  gPeriodLost = gConverting || next == gRingTail;
+  if (gPeriodLost) {
     gOverruns++;  // this period is lost; its seq is skipped so the PC sees the gap
     return;
   }
   volatile Slot &slot = gRing[gRingHead];
   slot.seq = seq;
   slot.tUs = tUs;
+  gBursts = 0;
+  for (uint8_t ch = 0; ch < kChannels; ch++) gSum[ch] = 0;
+}
+
+ISR(TIMER1_COMPA_vect) {
+  if (gTick == 0) startPeriod();
+  if (++gTick == gReadsPerChannel) gTick = 0;
+  if (gPeriodLost) return;
+  if (gConverting) {  // the last burst is not done: this period cannot be completed
+    gPeriodLost = true;
+    gOverruns++;
+    return;
+  }
   gConverting = true;
   gChannel = 0;
-  gReads = 0;
-  gSum = 0;
   ADMUX = kAdmuxAref | 0;
   ADCSRA = kAdcsra | _BV(ADSC);
 }
 
-// One conversion done: accumulate, then start the next read (same channel or the next).
+// One conversion done: add it to its channel and start the next channel's; after A5 the
+// burst is over, and after the period's last burst the sample is complete.
 // ADC must be read before ADMUX changes.
 ISR(ADC_vect) {
-  gSum += ADC;
-  if (++gReads == gReadsPerChannel) {
-    gRing[gRingHead].raw[gChannel] = static_cast<int16_t>(gSum >> gShift);
-    gSum = 0;
-    gReads = 0;
-    if (++gChannel == kChannels) {
-      gRingHead = (gRingHead + 1) & kRingMask;
-      gConverting = false;
-      return;
-    }
+  gSum[gChannel] += ADC;
+  if (++gChannel < kChannels) {
     ADMUX = kAdmuxAref | gChannel;
+    ADCSRA = kAdcsra | _BV(ADSC);
+    return;
   }
-  ADCSRA = kAdcsra | _BV(ADSC);
+  gConverting = false;
+  if (gPeriodLost || ++gBursts < gReadsPerChannel) return;
+  volatile Slot &slot = gRing[gRingHead];
+  for (uint8_t ch = 0; ch < kChannels; ch++) {
+    slot.raw[ch] = static_cast<int16_t>(gSum[ch] >> gShift);
+  }
+  gRingHead = (gRingHead + 1) & kRingMask;
 }
 
 // ---- Configuration (loop, with sampling stopped) ----
 
 uint8_t shiftForRate(uint16_t rateHz) {
-  const uint32_t periodUs = 1000000UL / rateHz;
-  for (uint8_t n = kMaxShift; n > 0; n--) {
-    const uint32_t burstUs = uint32_t(kChannels) * (1UL << (2 * n)) * kReadCostUs;
-    if (burstUs * 100 <= periodUs * kAdcBudgetPercent) return n;
-  }
-  return 0;
+  uint8_t n = kMaxShift;
+  while (n > 0 && uint32_t(rateHz) << (2 * n) > kMaxBurstsPerS) n--;
+  return n;
 }
 
 void startSampling() {
+  gTick = 0;
   TCNT1 = 0;
   TIFR1 = _BV(OCF1A);  // drop a match that came while stopped
   TIMSK1 |= _BV(OCIE1A);
 }
 
-void stopSampling() { TIMSK1 &= ~_BV(OCIE1A); }
+// A period cut short by a stop was not lost to an overrun: it is abandoned and its
+// sequence number is used again, so the PC sees no gap across stop and start.
+void stopSampling() {
+  ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
+    TIMSK1 &= ~_BV(OCIE1A);
+    if (gTick != 0 && !gPeriodLost) {
+      gPeriodLost = true;
+      gNextSeq--;
+    }
+  }
+}
 
-// Timer1 in CTC mode 4 (WGM12, TOP = OCR1A, Table 15-5) at clk/8 (CS11, Table 15-6):
-// f = 16 MHz / (8 * (1 + OCR1A)), exact for rates that divide 2 MHz (1000, 2000, 4000 Hz).
+// Timer1 in CTC mode 4 (WGM12, TOP = OCR1A, Table 15-5) at clk/8 (CS11, Table 15-6),
+// 4^n ticks per period: f = 16 MHz / (8 * (1 + OCR1A)), exact when the tick rate divides
+// 2 MHz (1000 Hz x 4, 250 Hz x 16, 2000 Hz).
 void configureRate(uint16_t rateHz) {
-  TCCR1A = 0;
-  TCCR1B = _BV(WGM12) | _BV(CS11);
-  OCR1A = static_cast<uint16_t>(F_CPU / 8 / rateHz - 1);
   gShift = shiftForRate(rateHz);
   gReadsPerChannel = 1 << (2 * gShift);
   gRateHz = rateHz;
+  TCCR1A = 0;
+  TCCR1B = _BV(WGM12) | _BV(CS11);
+  OCR1A = static_cast<uint16_t>(F_CPU / 8 / (uint32_t(rateHz) * gReadsPerChannel) - 1);
 }
 
 // ---- Serial side (loop) ----
