@@ -10,6 +10,7 @@
 //! | [`rest`] | rest detection (for bias estimation and zero-velocity updates) |
 //! | [`tracker`] | orientation fusion and free-mode position, one sample at a time |
 //! | [`stream`] | a decoder plus one tracker per device: what a live view needs |
+//! | [`summary`] | headline numbers of a recording (samples, losses, gaps, duration, path length) |
 //! | [`sim`] | a simulated instrument through a pivot and its sensor errors: ground truth |
 
 pub mod eval;
@@ -19,6 +20,7 @@ pub mod protocol;
 pub mod rest;
 pub mod sim;
 pub mod stream;
+pub mod summary;
 pub mod tracker;
 
 /// Standard gravity, m/s² (CGPM 1901). The tracker estimates the local magnitude at rest;
