@@ -44,7 +44,7 @@ pub enum ConfigError {
 
 /// The value of `key` in a `location.search` string such as `"?backend=webgl2&x=1"`
 /// (`""` for a bare `?key`). Values here are plain words, so no percent-decoding.
-fn query_value<'a>(search: &'a str, key: &str) -> Option<&'a str> {
+pub(crate) fn query_value<'a>(search: &'a str, key: &str) -> Option<&'a str> {
     let query = search.strip_prefix('?').unwrap_or(search);
     query
         .split('&')

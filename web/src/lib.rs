@@ -5,7 +5,8 @@
 //! reconstructed 3-D path with wgpu (WebGPU where the browser has it, WebGL2 otherwise).
 //!
 //! Everything that can be decided without a browser (camera maths, scene geometry, the path
-//! buffer, rate meters, status text, URL handling) lives in target-independent modules so that
+//! buffer, rate meters, status text, URL routing, the replay's clock and tracks, the session
+//! list's filters and formatting) lives in target-independent modules so that
 //! a plain `cargo test -p laptrace-web` checks it. Only `app` (DOM, WebSocket) and `render`
 //! (wgpu) are compiled for `wasm32` alone.
 
@@ -15,7 +16,11 @@ pub mod colormap;
 pub mod config;
 pub mod geometry;
 pub mod path;
+pub mod playback;
 pub mod rate;
+pub mod replay;
+pub mod route;
+pub mod sessions;
 pub mod status;
 
 #[cfg(target_arch = "wasm32")]

@@ -2,6 +2,13 @@
 //! and scripts, so neither has to parse the other.
 
 use crate::config::GraphicsBackend;
+use crate::sessions::format_seconds;
+
+/// What a status element shows: the sentence and the `data-*` attributes.
+pub trait StatusContent {
+    fn text(&self) -> String;
+    fn attribute_list(&self) -> Vec<(&'static str, String)>;
+}
 
 /// State of the WebSocket link to the bridge.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -73,9 +80,127 @@ impl StatusLine {
     }
 }
 
+impl StatusContent for StatusLine {
+    fn text(&self) -> String {
+        StatusLine::text(self)
+    }
+
+    fn attribute_list(&self) -> Vec<(&'static str, String)> {
+        self.attributes().into()
+    }
+}
+
 impl Default for StatusLine {
     fn default() -> Self {
         Self::new()
+    }
+}
+
+/// Where a replay is.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum ReplayState {
+    /// Fetching the session and its recording.
+    Loading,
+    /// Running the tracker over the recording; percent done.
+    Tracking(u8),
+    Ready,
+    /// The API said 404: a revoked share link, a deleted session, a mistyped link.
+    NotFound,
+    /// Anything else; the sentence says what went wrong.
+    Failed(String),
+}
+
+impl ReplayState {
+    /// Stable name for `data-state`.
+    pub fn key(&self) -> &'static str {
+        match self {
+            Self::Loading => "loading",
+            Self::Tracking(_) => "tracking",
+            Self::Ready => "ready",
+            Self::NotFound => "not-found",
+            Self::Failed(_) => "failed",
+        }
+    }
+}
+
+/// What a 404 replay link says, on the status line and in the page.
+pub const NOT_FOUND_TEXT: &str = "this link was revoked or never existed";
+
+/// The status line of a replay.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReplayStatus {
+    pub state: ReplayState,
+    /// Empty until the session's details arrive.
+    pub trainee: String,
+    /// The task as shown (a label, not a key).
+    pub task: String,
+    pub t_s: f64,
+    pub duration_s: f64,
+    pub playing: bool,
+    pub speed: f64,
+    pub backend: Option<GraphicsBackend>,
+}
+
+impl ReplayStatus {
+    pub fn new() -> Self {
+        Self {
+            state: ReplayState::Loading,
+            trainee: String::new(),
+            task: String::new(),
+            t_s: 0.0,
+            duration_s: 0.0,
+            playing: false,
+            speed: 1.0,
+            backend: None,
+        }
+    }
+
+    fn who(&self) -> String {
+        if self.trainee.is_empty() && self.task.is_empty() {
+            "replay".to_owned()
+        } else {
+            format!("replay · {} · {}", self.trainee, self.task)
+        }
+    }
+}
+
+impl Default for ReplayStatus {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl StatusContent for ReplayStatus {
+    /// E.g. `replay · Ana · peg transfer · t = 12.3 s / 95.0 s`.
+    fn text(&self) -> String {
+        match &self.state {
+            ReplayState::Loading => format!("{} · loading the recording…", self.who()),
+            ReplayState::Tracking(percent) => format!("{} · tracking {percent} %", self.who()),
+            ReplayState::Ready => format!(
+                "{} · t = {} / {}",
+                self.who(),
+                format_seconds(self.t_s),
+                format_seconds(self.duration_s)
+            ),
+            ReplayState::NotFound => NOT_FOUND_TEXT.to_owned(),
+            ReplayState::Failed(reason) => format!("{} · could not load: {reason}", self.who()),
+        }
+    }
+
+    fn attribute_list(&self) -> Vec<(&'static str, String)> {
+        vec![
+            ("data-mode", "replay".to_owned()),
+            ("data-state", self.state.key().to_owned()),
+            ("data-connected", "false".to_owned()),
+            ("data-t", format!("{:.3}", self.t_s)),
+            ("data-duration", format!("{:.3}", self.duration_s)),
+            ("data-playing", self.playing.to_string()),
+            ("data-speed", self.speed.to_string()),
+            (
+                "data-backend",
+                self.backend.map_or("", GraphicsBackend::key).to_owned(),
+            ),
+        ]
     }
 }
 
@@ -157,6 +282,43 @@ mod tests {
             "connecting · 0 samples/s · 0 frames dropped · starting graphics"
         );
         assert_eq!(status.attributes()[3].1, "");
+    }
+
+    #[test]
+    fn replay_line_reads_like_the_spec() {
+        let mut status = ReplayStatus {
+            trainee: "Ana".into(),
+            task: "peg transfer".into(),
+            t_s: 12.34,
+            duration_s: 95.0,
+            backend: Some(GraphicsBackend::WebGl2),
+            ..ReplayStatus::new()
+        };
+        assert_eq!(
+            status.text(),
+            "replay · Ana · peg transfer · loading the recording…"
+        );
+        status.state = ReplayState::Tracking(42);
+        assert_eq!(status.text(), "replay · Ana · peg transfer · tracking 42 %");
+        status.state = ReplayState::Ready;
+        assert_eq!(
+            status.text(),
+            "replay · Ana · peg transfer · t = 12.3 s / 95.0 s"
+        );
+        let attributes = status.attribute_list();
+        assert!(attributes.contains(&("data-state", "ready".into())));
+        assert!(attributes.contains(&("data-t", "12.340".into())));
+        assert!(attributes.contains(&("data-backend", "webgl2".into())));
+        status.state = ReplayState::NotFound;
+        assert_eq!(status.text(), "this link was revoked or never existed");
+        status.state = ReplayState::Failed("the bridge answered 500".into());
+        assert!(status
+            .text()
+            .ends_with("could not load: the bridge answered 500"));
+        assert_eq!(
+            ReplayStatus::new().text(),
+            "replay · loading the recording…"
+        );
     }
 
     #[test]
