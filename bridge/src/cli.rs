@@ -1,11 +1,16 @@
-//! The command line: `laptrace serve` and `laptrace ports`.
+//! The command line: `laptrace serve`, `laptrace export` and `laptrace ports`.
+//!
+//! Flags are only what the user typed (no defaults here): [`crate::config`] merges them with
+//! `laptrace.toml`, flags winning, and supplies the defaults.
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
 
-/// LapTrace bridge: relays the instrument's frames to browsers and serves the app.
+use crate::export::Format;
+
+/// LapTrace bridge: relays the instrument's frames to browsers, records sessions, serves the app.
 #[derive(Debug, Parser)]
 #[command(name = "laptrace", version, about)]
 pub struct Cli {
@@ -17,29 +22,67 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
-    /// Serve the web app and relay live data to every connected browser.
+    /// Serve the web app, relay live data to every connected browser, record sessions.
     Serve(ServeArgs),
+    /// Write a recorded session as CSV (SI units), JSON (session and summary) or raw frames.
+    Export(ExportArgs),
     /// List serial ports (name, USB VID:PID, manufacturer, product, serial number).
     Ports,
 }
 
-/// Options of `laptrace serve`.
-#[derive(Debug, Clone, Args)]
+/// Options of `laptrace serve`; each can also be set in `laptrace.toml` (same names).
+#[derive(Debug, Clone, Default, Args)]
 pub struct ServeArgs {
     /// Stream the simulated instrument at 1 kHz in real time.
     #[arg(long)]
     pub simulate: bool,
 
-    /// Serial port of an instrument (e.g. /dev/ttyACM0); repeat for several.
-    #[arg(long = "port", value_name = "PATH")]
+    /// Serial port of an instrument (e.g. /dev/ttyACM0), or `auto` for every Arduino-like USB
+    /// serial port (re-scanned every 2 s); repeat for several.
+    #[arg(long = "port", value_name = "PATH|auto")]
     pub ports: Vec<PathBuf>,
 
-    /// Baud rate of the serial ports; 250000, 500000 and 1000000 are exact on a 16 MHz AVR.
-    #[arg(long = "baud", value_name = "N", default_value_t = 500_000)]
-    pub baud_bd: u32,
+    /// Baud rate of the serial ports [default: 500000]; 250000, 500000 and 1000000 are exact
+    /// on a 16 MHz AVR.
+    #[arg(long = "baud", value_name = "N")]
+    pub baud_bd: Option<u32>,
 
-    /// Address to listen on; port 0 picks a free one. Other machines can connect only if
-    /// this is not a loopback address.
-    #[arg(long, value_name = "ADDR", default_value = "127.0.0.1:8080")]
-    pub listen: SocketAddr,
+    /// Address to listen on [default: 127.0.0.1:8080]; port 0 picks a free one. Other
+    /// machines can connect only if this is not a loopback address, and then every write
+    /// needs the lab token.
+    #[arg(long, value_name = "ADDR")]
+    pub listen: Option<SocketAddr>,
+
+    /// Record sessions into this folder (the session library, the raw recordings, the lab
+    /// token). Without it nothing is recorded.
+    #[arg(long, value_name = "DIR")]
+    pub data_dir: Option<PathBuf>,
+
+    /// Configuration file [default: ./laptrace.toml if present, else DIR/laptrace.toml].
+    #[arg(long, value_name = "PATH")]
+    pub config: Option<PathBuf>,
+}
+
+/// Options of `laptrace export`.
+#[derive(Debug, Clone, Args)]
+pub struct ExportArgs {
+    /// The session's id (or the first characters of it, if they are unique).
+    #[arg(value_name = "SESSION")]
+    pub session: String,
+
+    /// What to write.
+    #[arg(long, value_enum)]
+    pub format: Format,
+
+    /// The folder `laptrace serve --data-dir` records into [default: from laptrace.toml].
+    #[arg(long, value_name = "DIR")]
+    pub data_dir: Option<PathBuf>,
+
+    /// Write here instead of to standard output (an existing file is replaced).
+    #[arg(long, value_name = "FILE")]
+    pub out: Option<PathBuf>,
+
+    /// Configuration file [default: ./laptrace.toml if present].
+    #[arg(long, value_name = "PATH")]
+    pub config: Option<PathBuf>,
 }

@@ -1,18 +1,26 @@
-//! The HTTP side: the router, the embedded app, `/api/health`, and the one error type.
+//! The HTTP side: the router, the embedded app, `/api/health`, the guards every request
+//! passes (body size, cross-site writes, the lab token), and the one error type.
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 
-use axum::extract::{Path, State};
-use axum::http::{header, Method, StatusCode, Uri};
+use axum::extract::{DefaultBodyLimit, Path, Request, State};
+use axum::http::{header, HeaderMap, Method, StatusCode, Uri};
+use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
-use axum::routing::get;
+use axum::routing::{delete, get, post};
 use axum::{Json, Router};
 use serde_json::{json, Value};
 
+use crate::api;
 use crate::assets;
+use crate::ids::Token;
 use crate::relay::Relay;
+use crate::sessions::Sessions;
 use crate::ws;
+
+/// Request bodies larger than this are refused with 413 (the API's bodies are small JSON).
+pub const MAX_BODY_BYTES: usize = 64 * 1024;
 
 /// What every handler shares; cheap to clone.
 #[derive(Clone, Debug)]
@@ -20,6 +28,10 @@ pub struct AppState {
     /// The broadcast every source publishes to.
     pub relay: Relay,
     clients: Arc<AtomicUsize>,
+    /// Recording and the session library; `None` without `--data-dir` (the API answers 503).
+    pub(crate) sessions: Option<Arc<Sessions>>,
+    /// When set, every write (POST, DELETE, ...) needs `Authorization: Bearer <token>`.
+    pub(crate) lab_token: Option<Token>,
 }
 
 impl AppState {
@@ -28,7 +40,23 @@ impl AppState {
         Self {
             relay,
             clients: Arc::default(),
+            sessions: None,
+            lab_token: None,
         }
+    }
+
+    /// With recording and the session API.
+    #[must_use]
+    pub fn with_sessions(mut self, sessions: Arc<Sessions>) -> Self {
+        self.sessions = Some(sessions);
+        self
+    }
+
+    /// Writes need this token (the bridge listens beyond loopback).
+    #[must_use]
+    pub fn with_lab_token(mut self, token: Token) -> Self {
+        self.lab_token = Some(token);
+        self
     }
 
     /// WebSocket clients connected now.
@@ -55,32 +83,135 @@ impl Drop for ClientGuard {
 
 /// The bridge's routes; `main` serves it, tests call it directly.
 pub fn app(state: AppState) -> Router {
+    let api = Router::new()
+        .route("/api/sessions", post(api::create).get(api::list))
+        .route("/api/sessions/current", get(api::current))
+        .route(
+            "/api/sessions/{id}",
+            get(api::get_one).delete(api::delete_one),
+        )
+        .route("/api/sessions/{id}/stop", post(api::stop))
+        .route("/api/sessions/{id}/raw", get(api::raw))
+        .route("/api/sessions/{id}/export.csv", get(api::export_csv))
+        .route("/api/sessions/{id}/export.json", get(api::export_json))
+        .route(
+            "/api/sessions/{id}/shares",
+            post(api::create_share).get(api::list_shares),
+        )
+        .route("/api/shares/{token}", delete(api::revoke))
+        .route("/api/shared/{token}", get(api::shared))
+        .route("/api/shared/{token}/raw", get(api::shared_raw))
+        .route(
+            "/api/shared/{token}/export.csv",
+            get(api::shared_export_csv),
+        );
     Router::new()
         .route("/", get(index))
         .route("/pkg/{*path}", get(pkg_file))
         .route("/ws", get(ws::upgrade))
         .route("/api/health", get(health))
+        .merge(api)
         .fallback(fallback)
+        .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
+        .layer(middleware::from_fn_with_state(state.clone(), guard))
         .with_state(state)
 }
 
-/// The one error type of the handlers.
+/// Every request: refuses oversized bodies up front (chunked ones are cut off by
+/// [`DefaultBodyLimit`] as they are read), cross-site writes, and writes without the lab
+/// token when one is required.
+async fn guard(State(state): State<AppState>, request: Request, next: Next) -> Response {
+    match check(&state, request.method(), request.headers()) {
+        Ok(()) => next.run(request).await,
+        Err(e) => e.into_response(),
+    }
+}
+
+fn check(state: &AppState, method: &Method, headers: &HeaderMap) -> Result<(), AppError> {
+    let declared_len = headers
+        .get(header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.parse::<u64>().ok());
+    if declared_len.is_some_and(|n| n > MAX_BODY_BYTES as u64) {
+        return Err(AppError::TooLarge);
+    }
+    if matches!(*method, Method::GET | Method::HEAD) {
+        return Ok(());
+    }
+    // A page of another site may send simple POSTs here (it cannot read the answers); a
+    // browser names the page's origin, so refuse any write whose origin is not this host.
+    if let (Some(origin), Some(host)) = (headers.get(header::ORIGIN), headers.get(header::HOST)) {
+        let origin = origin.to_str().unwrap_or("");
+        let origin_host = origin.split_once("://").map_or("", |(_, rest)| rest);
+        if origin_host != host.to_str().unwrap_or("-") {
+            return Err(AppError::Forbidden(format!(
+                "a write from another site ({origin}) is refused; use the page this bridge serves"
+            )));
+        }
+    }
+    if let Some(token) = &state.lab_token {
+        let given = headers
+            .get(header::AUTHORIZATION)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.strip_prefix("Bearer "))
+            .unwrap_or("");
+        if !token.matches(given.trim()) {
+            return Err(AppError::Unauthorized);
+        }
+    }
+    Ok(())
+}
+
+/// The one error type of the handlers; answers `{"error": "..."}` with a sentence that says
+/// what to do.
 #[derive(Debug)]
 pub enum AppError {
     /// Nothing at this path.
     NotFound(String),
+    /// The request makes no sense; the sentence says why.
+    BadRequest(String),
+    /// A write without the lab token.
+    Unauthorized,
+    /// A write from another site.
+    Forbidden(String),
+    /// The state forbids it now (a session is recording).
+    Conflict(String),
+    /// A body over [`MAX_BODY_BYTES`].
+    TooLarge,
+    /// Started without `--data-dir`.
+    NoDataDir,
+    /// Our fault, or the disk's; logged where it is answered.
+    Internal(String),
 }
 
 impl IntoResponse for AppError {
     fn into_response(self) -> Response {
-        match self {
-            Self::NotFound(path) => (
-                StatusCode::NOT_FOUND,
-                [(header::CONTENT_TYPE, "text/plain; charset=utf-8")],
-                format!("not found: {path}\n"),
-            )
-                .into_response(),
-        }
+        let (status, message) = match self {
+            Self::NotFound(what) => (StatusCode::NOT_FOUND, format!("not found: {what}")),
+            Self::BadRequest(why) => (StatusCode::BAD_REQUEST, why),
+            Self::Unauthorized => (
+                StatusCode::UNAUTHORIZED,
+                "this bridge listens beyond loopback, so writes need the lab token: open the URL with ?token= that laptrace printed at its first start (the token is also in DATA_DIR/lab-token) and send it as Authorization: Bearer <token>".to_owned(),
+            ),
+            Self::Forbidden(why) => (StatusCode::FORBIDDEN, why),
+            Self::Conflict(why) => (StatusCode::CONFLICT, why),
+            Self::TooLarge => (
+                StatusCode::PAYLOAD_TOO_LARGE,
+                format!(
+                    "the request body is larger than {} KiB; send less",
+                    MAX_BODY_BYTES / 1024
+                ),
+            ),
+            Self::NoDataDir => (
+                StatusCode::SERVICE_UNAVAILABLE,
+                "recording is off: start the bridge with --data-dir to record".to_owned(),
+            ),
+            Self::Internal(why) => {
+                tracing::error!("{why}");
+                (StatusCode::INTERNAL_SERVER_ERROR, why)
+            }
+        };
+        (status, Json(json!({ "error": message }))).into_response()
     }
 }
 
@@ -149,12 +280,21 @@ async fn health(State(state): State<AppState>) -> Json<Value> {
             })
         })
         .collect();
+    let recording = match &state.sessions {
+        None => Value::Null,
+        Some(sessions) => json!({
+            "data_dir": sessions.data_dir().display().to_string(),
+            "recorder": sessions.recorder_counts(),
+        }),
+    };
     Json(json!({
         "version": env!("CARGO_PKG_VERSION"),
         "app_built": assets::app_built(),
         "sources": sources,
         "clients": state.clients(),
         "devices": devices,
+        "recording": recording,
+        "writes_need_token": state.lab_token.is_some(),
     }))
 }
 

@@ -1,16 +1,27 @@
-//! The LapTrace bridge (`laptrace`): serves the web app and relays the instrument's raw
-//! wire frames from serial ports (or the simulator) to every connected browser.
+//! The LapTrace bridge (`laptrace`): serves the web app, relays the instrument's raw wire
+//! frames from serial ports (or the simulator) to every connected browser, and records
+//! sessions into a data dir (raw streams plus a SQLite library) with a share-link API.
 //!
 //! The binary is a thin `main` over this library, so tests drive the real router and sources.
 
+mod api;
 pub mod assets;
 pub mod cli;
+pub mod config;
+pub mod export;
+pub mod export_cli;
 pub mod http;
+pub mod ids;
+pub mod lab_token;
+pub mod library;
 pub mod ports;
+pub mod recorder;
 pub mod relay;
 pub mod serve;
+pub mod sessions;
 pub mod source;
 mod ws;
 
 pub use http::{app, AppError, AppState};
 pub use relay::Relay;
+pub use sessions::Sessions;

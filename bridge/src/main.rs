@@ -27,8 +27,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             print!("{}", laptrace_bridge::ports::list()?);
             Ok(())
         }
+        Command::Export(args) => laptrace_bridge::export_cli::run(&args),
         Command::Serve(args) => {
-            tokio::runtime::Runtime::new()?.block_on(laptrace_bridge::serve::serve(args))
+            let config = laptrace_bridge::config::serve_config(args)?;
+            tokio::runtime::Runtime::new()?.block_on(laptrace_bridge::serve::serve(config))
         }
     }
 }

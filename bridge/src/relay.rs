@@ -4,15 +4,22 @@
 //! chunk when a receiver falls behind, and that receiver then skips ahead (the browser sees
 //! the sequence gap and counts it). The relay also decodes each source's stream, only to keep
 //! the last [`Info`] of every device (sent first to a new client) and per-source counters.
+//!
+//! The recorder is not a broadcast client: it must lose nothing, so the publish path hands
+//! it every chunk (and every device gone/back event) on its own unbounded queue
+//! ([`RecorderTap`]), in the same critical section that updates the known devices, so that a
+//! recording's first Info snapshot and its chunks agree.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::sync::{Arc, Mutex, MutexGuard};
 
 use bytes::Bytes;
 use laptrace_core::protocol::{
-    encode, Decoder, DecoderStats, Event, Info, Message, DELIMITER, MAX_WIRE_FRAME_LEN,
+    encode, Decoder, DecoderStats, Event, Info, MarkKind, Message, DELIMITER, MAX_WIRE_FRAME_LEN,
 };
 use tokio::sync::broadcast;
+
+use crate::recorder::{now_us, RecorderTap};
 
 /// Chunks the channel holds for a lagging client: a serial reader at 1 kHz makes at most
 /// about 1000 chunks a second, so this is several seconds of data.
@@ -68,6 +75,7 @@ struct Shared {
     /// Last Info per device id, whichever source sent it.
     devices: BTreeMap<u8, Info>,
     sources: Vec<SourceStatus>,
+    recorder: Option<RecorderTap>,
 }
 
 /// Handle to the relay; cheap to clone.
@@ -109,7 +117,26 @@ impl Relay {
             index,
             decoder: Decoder::new(),
             held_back: Vec::new(),
+            device_ids: BTreeSet::new(),
         }
+    }
+
+    /// Hands every chunk published from now on (while the tap is open) to `tap` as well.
+    pub(crate) fn attach_recorder(&self, tap: RecorderTap) {
+        self.lock().recorder = Some(tap);
+    }
+
+    /// Runs `f` on the recorder's tap and the known devices under the relay's lock: nothing
+    /// is published in between, so a recording can start with a consistent Info snapshot.
+    pub(crate) fn with_recorder<R>(
+        &self,
+        f: impl FnOnce(Option<&mut RecorderTap>, &BTreeMap<u8, Info>) -> R,
+    ) -> R {
+        let mut shared = self.lock();
+        let Shared {
+            devices, recorder, ..
+        } = &mut *shared;
+        f(recorder.as_mut(), devices)
     }
 
     /// A receiver of every chunk published from now on.
@@ -149,18 +176,42 @@ pub struct Feed {
     index: usize,
     decoder: Decoder,
     held_back: Vec<u8>,
+    /// Device ids seen on this source: what a gone/back mark is about.
+    device_ids: BTreeSet<u8>,
 }
+
+/// The device id of a mark about a source that has not yet said which devices it carries,
+/// or about the whole recording (PROTOCOL.md's Mark; docs/SESSIONS-API.md).
+pub const ALL_DEVICES: u8 = 0xFF;
 
 impl Feed {
     /// Publishes bytes exactly as the source produced them (the raw stream is the record of
     /// truth); only the chunk boundaries move, to the last frame delimiter.
     pub fn push(&mut self, bytes: &[u8]) {
         let mut infos = Vec::new();
-        self.decoder.push(bytes, |event| {
-            if let Event::Message(Message::Info(info)) = event {
+        let device_ids = &mut self.device_ids;
+        self.decoder.push(bytes, |event| match event {
+            Event::Message(Message::Info(info)) => {
+                device_ids.insert(info.device_id);
                 infos.push(info);
             }
+            Event::Message(Message::Sample(sample)) => {
+                device_ids.insert(sample.device_id);
+            }
+            _ => {}
         });
+
+        self.held_back.extend_from_slice(bytes);
+        let cut = match self.held_back.iter().rposition(|&b| b == DELIMITER) {
+            Some(last_delimiter) => Some(last_delimiter + 1),
+            None if self.held_back.len() > MAX_HELD_BACK_BYTES => Some(self.held_back.len()),
+            None => None,
+        };
+        let chunk = cut.map(|cut| {
+            let tail = self.held_back.split_off(cut);
+            Bytes::from(std::mem::replace(&mut self.held_back, tail))
+        });
+
         {
             let mut shared = self.relay.lock();
             for info in infos {
@@ -170,18 +221,14 @@ impl Feed {
             status.bytes_received += bytes.len() as u64;
             status.decoder = self.decoder.stats();
             status.state = SourceState::Streaming;
+            if let (Some(chunk), Some(tap)) = (&chunk, &mut shared.recorder) {
+                tap.chunk(chunk.clone());
+            }
         }
-
-        self.held_back.extend_from_slice(bytes);
-        let cut = match self.held_back.iter().rposition(|&b| b == DELIMITER) {
-            Some(last_delimiter) => last_delimiter + 1,
-            None if self.held_back.len() > MAX_HELD_BACK_BYTES => self.held_back.len(),
-            None => return,
-        };
-        let tail = self.held_back.split_off(cut);
-        let chunk = Bytes::from(std::mem::replace(&mut self.held_back, tail));
-        // An error only means that no client is connected right now.
-        let _ = self.relay.tx.send(chunk);
+        if let Some(chunk) = chunk {
+            // An error only means that no client is connected right now.
+            let _ = self.relay.tx.send(chunk);
+        }
     }
 
     /// The device went away: its torn last frame is dropped, not glued to what comes next.
@@ -189,18 +236,34 @@ impl Feed {
         self.held_back.clear();
         // A delimiter ends the torn frame in the decoder too, where it counts as malformed.
         self.decoder.push(&[DELIMITER], |_| {});
+        let at_us = now_us();
         let mut shared = self.relay.lock();
         let status = &mut shared.sources[self.index];
         status.decoder = self.decoder.stats();
         status.state = SourceState::Disconnected;
+        if let Some(tap) = &mut shared.recorder {
+            tap.marks(self.mark_devices(), MarkKind::DeviceGone, at_us);
+        }
+    }
+
+    fn mark_devices(&self) -> Vec<u8> {
+        if self.device_ids.is_empty() {
+            vec![ALL_DEVICES]
+        } else {
+            self.device_ids.iter().copied().collect()
+        }
     }
 
     /// The device is back after [`Feed::device_gone`].
     pub fn device_back(&mut self) {
+        let at_us = now_us();
         let mut shared = self.relay.lock();
         let status = &mut shared.sources[self.index];
         status.reconnects += 1;
         status.state = SourceState::Open;
+        if let Some(tap) = &mut shared.recorder {
+            tap.marks(self.mark_devices(), MarkKind::DeviceBack, at_us);
+        }
     }
 
     /// No data for a while, though the device is still open.

@@ -1,51 +1,98 @@
-//! `laptrace serve`: start the sources, listen, print the URL, serve until Ctrl-C/SIGTERM.
+//! `laptrace serve`: open the session library (recovering what a crash left open), start
+//! the sources, listen, print the URL, serve until Ctrl-C/SIGTERM, then stop the recording.
 
 use std::io::Write as _;
 use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::Context as _;
 use tokio::net::TcpListener;
 
-use crate::cli::ServeArgs;
+use crate::config::{PortSpec, ServeConfig};
 use crate::http::{app, AppState};
+use crate::lab_token;
 use crate::relay::Relay;
+use crate::sessions::Sessions;
 use crate::source;
 
 /// After Ctrl-C, open HTTP connections get this long to finish before the process exits.
 const SHUTDOWN_GRACE: Duration = Duration::from_secs(3);
 
-/// Runs the bridge until a shutdown signal. Every port is opened before listening, so a
-/// wrong path fails at once with advice instead of after the browser is open.
-pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
+/// Runs the bridge until a shutdown signal. Every named port is opened before listening, so
+/// a wrong path fails at once with advice instead of after the browser is open.
+pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
+    if let Some(file) = &config.config_file {
+        tracing::info!("settings from {}", file.display());
+    }
     let relay = Relay::new();
-    if args.simulate {
+    let sessions = match &config.data_dir {
+        None => None,
+        Some(dir) => Some(Arc::new(open_sessions(dir, &relay)?)),
+    };
+
+    if config.simulate {
         source::sim::spawn(&relay);
     }
-    for path in &args.ports {
-        let port = source::serial::open(path, args.baud_bd)?;
-        tracing::info!("{}: open at {} baud", path.display(), args.baud_bd);
-        source::serial::spawn(&relay, path.clone(), args.baud_bd, port);
+    let mut named = Vec::new();
+    for spec in &config.ports {
+        if let PortSpec::Path(path) = spec {
+            let port = source::serial::open(path, config.baud_bd)?;
+            tracing::info!("{}: open at {} baud", path.display(), config.baud_bd);
+            source::serial::spawn(&relay, path.clone(), config.baud_bd, port);
+            named.push(path.clone());
+        }
     }
-    if !args.simulate && args.ports.is_empty() {
-        tracing::warn!("no source: serving the app only (pass --simulate or --port PATH)");
+    if config.ports.contains(&PortSpec::Auto) {
+        source::auto::spawn(&relay, config.baud_bd, &named);
+    }
+    if !config.simulate && config.ports.is_empty() {
+        tracing::warn!("no source: serving the app only (pass --simulate or --port PATH|auto)");
     }
 
-    let listener = TcpListener::bind(args.listen)
+    let listener = TcpListener::bind(config.listen)
         .await
-        .map_err(|e| bind_error(args.listen, e))?;
+        .map_err(|e| bind_error(config.listen, e))?;
     let addr = listener
         .local_addr()
         .context("reading the listening address")?;
+    let mut state = AppState::new(relay);
+    let mut token_line = None;
     if !addr.ip().is_loopback() {
         tracing::warn!("listening on {addr}: other machines on the network can connect");
+        if let (Some(sessions), Some(dir)) = (&sessions, &config.data_dir) {
+            let (token, created) = lab_token::load_or_create(dir)?;
+            let token_file = dir.join(lab_token::LAB_TOKEN_FILE);
+            token_line = Some(if created {
+                let host = if addr.ip().is_unspecified() {
+                    lab_token::host_name()
+                } else {
+                    addr.ip().to_string()
+                };
+                format!(
+                    "Lab token (printed only this once; also in {}): http://{host}:{}/?token={}",
+                    token_file.display(),
+                    addr.port(),
+                    token.as_str()
+                )
+            } else {
+                format!("Writes need the lab token in {}", token_file.display())
+            });
+            state = state.with_lab_token(token).with_sessions(sessions.clone());
+        }
+    } else if let Some(sessions) = &sessions {
+        state = state.with_sessions(sessions.clone());
     }
     // Tests and scripts read this line to find the port when `--listen` asked for port 0.
     println!("LapTrace is serving on http://{addr}/");
+    if let Some(line) = token_line {
+        println!("{line}");
+    }
     std::io::stdout().flush().context("writing to stdout")?;
 
     let (signalled_tx, signalled_rx) = tokio::sync::oneshot::channel::<()>();
-    let server = axum::serve(listener, app(AppState::new(relay))).with_graceful_shutdown(async {
+    let server = axum::serve(listener, app(state)).with_graceful_shutdown(async {
         shutdown_signal().await;
         tracing::info!("shutting down");
         let _ = signalled_tx.send(());
@@ -61,7 +108,29 @@ pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
             }
         } => tracing::warn!("closing connections still open after {} s", SHUTDOWN_GRACE.as_secs()),
     }
+    if let Some(sessions) = sessions {
+        if let Some(stopped) = sessions.stop_current().await? {
+            tracing::info!("stopped session {} at shutdown", stopped.id);
+        }
+    }
     Ok(())
+}
+
+/// Opens the library in `dir` and prints what start-up recovery found.
+fn open_sessions(dir: &PathBuf, relay: &Relay) -> anyhow::Result<Sessions> {
+    let (sessions, recovered) = Sessions::open(dir, relay)?;
+    tracing::info!("recording into {}", dir.display());
+    if !recovered.is_empty() {
+        println!(
+            "Recovered {} session{} left open by a crash or power cut:",
+            recovered.len(),
+            if recovered.len() == 1 { "" } else { "s" }
+        );
+        for r in &recovered {
+            println!("{}", r.describe());
+        }
+    }
+    Ok(sessions)
 }
 
 fn bind_error(addr: SocketAddr, e: std::io::Error) -> anyhow::Error {

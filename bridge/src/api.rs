@@ -1,0 +1,426 @@
+//! The session API of docs/SESSIONS-API.md: handlers only; the work is in
+//! [`crate::sessions`], the formats in [`crate::export`].
+//!
+//! Ids and tokens from the path are checked for their exact shape before anything else
+//! ([`SessionId::parse`], [`Token::parse`]): anything else is a 404, and no path or query is
+//! ever built from unchecked input.
+
+use std::io::{self, Write};
+use std::sync::Arc;
+
+use axum::body::{Body, Bytes};
+use axum::extract::rejection::{JsonRejection, QueryRejection};
+use axum::extract::{Path, Query, State};
+use axum::http::{header, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use serde::Deserialize;
+use serde_json::{json, Value};
+
+use crate::export::{self, Format};
+use crate::http::{AppError, AppState};
+use crate::ids::{SessionId, Token};
+use crate::library::{ListFilter, NewSession, Session, Share, SortKey};
+use crate::recorder::now_us;
+use crate::sessions::{SessionError, Sessions};
+
+impl From<SessionError> for AppError {
+    fn from(e: SessionError) -> Self {
+        match e {
+            SessionError::NotFound => Self::NotFound("no such session or share link".into()),
+            SessionError::RawMissing(_) => Self::NotFound(e.to_string()),
+            SessionError::AlreadyOpen(_) | SessionError::StillOpen(_) => {
+                Self::Conflict(e.to_string())
+            }
+            SessionError::Library(_)
+            | SessionError::Io { .. }
+            | SessionError::Rng(_)
+            | SessionError::Internal(_) => Self::Internal(e.to_string()),
+        }
+    }
+}
+
+fn sessions(state: &AppState) -> Result<&Arc<Sessions>, AppError> {
+    state.sessions.as_ref().ok_or(AppError::NoDataDir)
+}
+
+fn session_id(id: &str) -> Result<SessionId, AppError> {
+    SessionId::parse(id).ok_or_else(|| AppError::NotFound("no such session".into()))
+}
+
+fn token(token: &str) -> Result<Token, AppError> {
+    Token::parse(token).ok_or_else(|| AppError::NotFound("no such share link".into()))
+}
+
+fn session_json(session: &Session) -> Json<Value> {
+    Json(session.to_json(now_us(), true))
+}
+
+fn share_json(share: &Share) -> Value {
+    json!({
+        "token": share.token,
+        "url": format!("/s/{}", share.token),
+        "session_id": share.session_id.as_str(),
+        "created_at_us": share.created_at_us,
+    })
+}
+
+/// `POST /api/sessions`
+pub(crate) async fn create(
+    State(state): State<AppState>,
+    body: Result<Json<NewSession>, JsonRejection>,
+) -> Result<(StatusCode, Json<Value>), AppError> {
+    let sessions = sessions(&state)?;
+    let Json(new) = body.map_err(|rejection| {
+        if rejection.status() == StatusCode::PAYLOAD_TOO_LARGE {
+            AppError::TooLarge
+        } else {
+            AppError::BadRequest(format!(
+                "{}; send JSON like {{\"trainee\": \"...\", \"task\": \"peg transfer\", \"devices\": [{{\"device_id\": 0}}]}} with Content-Type: application/json",
+                rejection.body_text()
+            ))
+        }
+    })?;
+    new.validate().map_err(AppError::BadRequest)?;
+    let session = sessions.start(new).await?;
+    Ok((StatusCode::CREATED, session_json(&session)))
+}
+
+/// `POST /api/sessions/{id}/stop`
+pub(crate) async fn stop(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Value>, AppError> {
+    let sessions = sessions(&state)?;
+    Ok(session_json(&sessions.stop(&session_id(&id)?).await?))
+}
+
+/// The query of `GET /api/sessions`.
+#[derive(Debug, Default, Deserialize)]
+pub(crate) struct ListQuery {
+    trainee: Option<String>,
+    task: Option<String>,
+    from: Option<String>,
+    to: Option<String>,
+    sort: Option<String>,
+    order: Option<String>,
+}
+
+fn non_empty(s: Option<String>) -> Option<String> {
+    s.filter(|s| !s.trim().is_empty())
+}
+
+impl ListQuery {
+    fn filter(self) -> Result<ListFilter, AppError> {
+        let sort = match non_empty(self.sort).as_deref() {
+            None | Some("started_at") => SortKey::StartedAt,
+            Some("duration") => SortKey::Duration,
+            Some("trainee") => SortKey::Trainee,
+            Some(other) => {
+                return Err(AppError::BadRequest(format!(
+                    "sort={other:?} is not one of started_at, duration, trainee"
+                )))
+            }
+        };
+        let ascending = match non_empty(self.order).as_deref() {
+            None | Some("desc") => false,
+            Some("asc") => true,
+            Some(other) => {
+                return Err(AppError::BadRequest(format!(
+                    "order={other:?} is not asc or desc"
+                )))
+            }
+        };
+        let time = |name: &str, value: Option<String>, end: bool| {
+            non_empty(value)
+                .map(|v| {
+                    parse_time_us(v.trim(), end).ok_or_else(|| {
+                        AppError::BadRequest(format!(
+                            "{name}={v:?} is neither a date (YYYY-MM-DD, UTC) nor microseconds since 1970"
+                        ))
+                    })
+                })
+                .transpose()
+        };
+        Ok(ListFilter {
+            trainee: non_empty(self.trainee),
+            task: non_empty(self.task),
+            from_us: time("from", self.from, false)?,
+            until_us: time("to", self.to, true)?,
+            sort,
+            ascending,
+        })
+    }
+}
+
+/// Microseconds since the Unix epoch for `YYYY-MM-DD` (UTC midnight; with `end`, the next
+/// midnight, so that `to` includes its day) or for a plain number of microseconds (with
+/// `end`, one more, so that `to` is inclusive).
+fn parse_time_us(s: &str, end: bool) -> Option<i64> {
+    if !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit()) {
+        return s.parse::<i64>().ok()?.checked_add(i64::from(end));
+    }
+    let mut parts = s.splitn(3, '-');
+    let (y, m, d) = (parts.next()?, parts.next()?, parts.next()?);
+    if y.len() != 4 || m.len() != 2 || d.len() != 2 {
+        return None;
+    }
+    let (y, m, d): (i64, i64, i64) = (y.parse().ok()?, m.parse().ok()?, d.parse().ok()?);
+    let days_in_month = match m {
+        1 | 3 | 5 | 7 | 8 | 10 | 12 => 31,
+        4 | 6 | 9 | 11 => 30,
+        2 if (y % 4 == 0 && y % 100 != 0) || y % 400 == 0 => 29,
+        2 => 28,
+        _ => return None,
+    };
+    if !(1..=days_in_month).contains(&d) {
+        return None;
+    }
+    let days = days_from_civil(y, m, d) + i64::from(end);
+    Some(days * 86_400 * 1_000_000)
+}
+
+/// Days since 1970-01-01 of a proleptic Gregorian date (H. Hinnant, "chrono-Compatible
+/// Low-Level Date Algorithms").
+fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
+    let y = if m <= 2 { y - 1 } else { y };
+    let era = y.div_euclid(400);
+    let yoe = y - era * 400;
+    let mp = (m + 9) % 12;
+    let doy = (153 * mp + 2) / 5 + d - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    era * 146_097 + doe - 719_468
+}
+
+/// `GET /api/sessions`
+pub(crate) async fn list(
+    State(state): State<AppState>,
+    query: Result<Query<ListQuery>, QueryRejection>,
+) -> Result<Json<Value>, AppError> {
+    let sessions = sessions(&state)?;
+    let Query(query) = query.map_err(|e| AppError::BadRequest(e.body_text()))?;
+    let now = now_us();
+    let list = sessions.list(query.filter()?).await?;
+    Ok(Json(Value::Array(
+        list.iter().map(|s| s.to_json(now, true)).collect(),
+    )))
+}
+
+/// `GET /api/sessions/current`
+pub(crate) async fn current(State(state): State<AppState>) -> Result<Json<Value>, AppError> {
+    let sessions = sessions(&state)?;
+    Ok(Json(
+        sessions
+            .current()
+            .await?
+            .map_or(Value::Null, |s| s.to_json(now_us(), true)),
+    ))
+}
+
+/// `GET /api/sessions/{id}`
+pub(crate) async fn get_one(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Value>, AppError> {
+    let sessions = sessions(&state)?;
+    Ok(session_json(&sessions.get(&session_id(&id)?).await?))
+}
+
+/// `DELETE /api/sessions/{id}`
+pub(crate) async fn delete_one(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<StatusCode, AppError> {
+    let sessions = sessions(&state)?;
+    sessions.delete(&session_id(&id)?).await?;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+fn download(bytes: impl Into<Body>, session: &Session, format: Format) -> Response {
+    let (extension, content_type) = format.extension_and_type();
+    (
+        [
+            (header::CONTENT_TYPE, content_type.to_owned()),
+            (
+                header::CONTENT_DISPOSITION,
+                format!(
+                    "attachment; filename=\"laptrace-{}.{extension}\"",
+                    session.id
+                ),
+            ),
+            (header::CACHE_CONTROL, "no-cache".to_owned()),
+        ],
+        bytes.into(),
+    )
+        .into_response()
+}
+
+/// `GET /api/sessions/{id}/raw`
+pub(crate) async fn raw(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response, AppError> {
+    let sessions = sessions(&state)?;
+    let session = sessions.get(&session_id(&id)?).await?;
+    let bytes = sessions.raw(&session).await?;
+    Ok(download(bytes, &session, Format::Raw))
+}
+
+/// A `Write` that sends what is written as body chunks (from a blocking task).
+struct BodyWriter {
+    tx: tokio::sync::mpsc::Sender<io::Result<Bytes>>,
+    buf: Vec<u8>,
+}
+
+const BODY_CHUNK_BYTES: usize = 64 * 1024;
+
+impl Write for BodyWriter {
+    fn write(&mut self, bytes: &[u8]) -> io::Result<usize> {
+        self.buf.extend_from_slice(bytes);
+        if self.buf.len() >= BODY_CHUNK_BYTES {
+            self.flush()?;
+        }
+        Ok(bytes.len())
+    }
+
+    fn flush(&mut self) -> io::Result<()> {
+        if self.buf.is_empty() {
+            return Ok(());
+        }
+        let chunk = Bytes::from(std::mem::take(&mut self.buf));
+        self.tx
+            .blocking_send(Ok(chunk))
+            .map_err(|_| io::Error::new(io::ErrorKind::BrokenPipe, "the client went away"))
+    }
+}
+
+/// The CSV of `raw`, streamed as it is computed (a 10-minute session is tens of MB).
+fn csv_body(raw: Vec<u8>) -> Body {
+    let (tx, rx) = tokio::sync::mpsc::channel(4);
+    tokio::task::spawn_blocking(move || {
+        let mut out = BodyWriter {
+            tx,
+            buf: Vec::with_capacity(BODY_CHUNK_BYTES),
+        };
+        // A client that went away ends the export; nothing to report.
+        let _ = export::write_csv(&raw, &mut out);
+    });
+    Body::from_stream(futures_util::stream::unfold(rx, |mut rx| async move {
+        rx.recv().await.map(|item| (item, rx))
+    }))
+}
+
+/// `GET /api/sessions/{id}/export.csv`
+pub(crate) async fn export_csv(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response, AppError> {
+    let sessions = sessions(&state)?;
+    let session = sessions.get(&session_id(&id)?).await?;
+    let raw = sessions.raw(&session).await?;
+    Ok(download(csv_body(raw), &session, Format::Csv))
+}
+
+/// `GET /api/sessions/{id}/export.json`
+pub(crate) async fn export_json(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response, AppError> {
+    let sessions = sessions(&state)?;
+    let session = sessions.get(&session_id(&id)?).await?;
+    let raw = sessions.raw(&session).await?;
+    let now = now_us();
+    let for_json = session.clone();
+    let value = tokio::task::spawn_blocking(move || export::json(&for_json, &raw, now))
+        .await
+        .map_err(|e| AppError::Internal(format!("exporting session {}: {e}", session.id)))?;
+    let text = serde_json::to_vec_pretty(&value)
+        .map_err(|e| AppError::Internal(format!("exporting session {}: {e}", session.id)))?;
+    Ok(download(text, &session, Format::Json))
+}
+
+/// `POST /api/sessions/{id}/shares`
+pub(crate) async fn create_share(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<(StatusCode, Json<Value>), AppError> {
+    let sessions = sessions(&state)?;
+    let share = sessions.share(&session_id(&id)?).await?;
+    Ok((StatusCode::CREATED, Json(share_json(&share))))
+}
+
+/// `GET /api/sessions/{id}/shares`
+pub(crate) async fn list_shares(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Value>, AppError> {
+    let sessions = sessions(&state)?;
+    let shares = sessions.shares(&session_id(&id)?).await?;
+    Ok(Json(Value::Array(shares.iter().map(share_json).collect())))
+}
+
+/// `DELETE /api/shares/{token}`
+pub(crate) async fn revoke(
+    State(state): State<AppState>,
+    Path(t): Path<String>,
+) -> Result<StatusCode, AppError> {
+    let sessions = sessions(&state)?;
+    sessions.revoke(&token(&t)?).await?;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+async fn shared_session(state: &AppState, t: &str) -> Result<(Arc<Sessions>, Session), AppError> {
+    let sessions = sessions(state)?.clone();
+    let session = sessions.shared(&token(t)?).await?;
+    Ok((sessions, session))
+}
+
+/// `GET /api/shared/{token}`: the session without its notes.
+pub(crate) async fn shared(
+    State(state): State<AppState>,
+    Path(t): Path<String>,
+) -> Result<Json<Value>, AppError> {
+    let (_, session) = shared_session(&state, &t).await?;
+    Ok(Json(session.to_json(now_us(), false)))
+}
+
+/// `GET /api/shared/{token}/raw`
+pub(crate) async fn shared_raw(
+    State(state): State<AppState>,
+    Path(t): Path<String>,
+) -> Result<Response, AppError> {
+    let (sessions, session) = shared_session(&state, &t).await?;
+    let bytes = sessions.raw(&session).await?;
+    Ok(download(bytes, &session, Format::Raw))
+}
+
+/// `GET /api/shared/{token}/export.csv`
+pub(crate) async fn shared_export_csv(
+    State(state): State<AppState>,
+    Path(t): Path<String>,
+) -> Result<Response, AppError> {
+    let (sessions, session) = shared_session(&state, &t).await?;
+    let raw = sessions.raw(&session).await?;
+    Ok(download(csv_body(raw), &session, Format::Csv))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dates_and_microseconds() {
+        assert_eq!(parse_time_us("1970-01-01", false), Some(0));
+        assert_eq!(parse_time_us("1970-01-01", true), Some(86_400_000_000));
+        assert_eq!(
+            parse_time_us("2024-02-29", false),
+            Some(1_709_164_800_000_000)
+        );
+        assert_eq!(parse_time_us("2023-02-29", false), None);
+        assert_eq!(parse_time_us("2024-13-01", false), None);
+        assert_eq!(parse_time_us("123", false), Some(123));
+        assert_eq!(parse_time_us("123", true), Some(124));
+        assert_eq!(parse_time_us("yesterday", false), None);
+        assert_eq!(parse_time_us("-5", false), None);
+    }
+}

@@ -1,0 +1,83 @@
+//! `laptrace export SESSION --format csv|json|raw [--data-dir DIR] [--out FILE]`.
+
+use std::io::Write as _;
+use std::path::Path;
+
+use anyhow::{bail, Context as _};
+
+use crate::cli::ExportArgs;
+use crate::config;
+use crate::export::{self, Format};
+use crate::ids::SessionId;
+use crate::library::{Library, LIBRARY_FILE};
+use crate::recorder::now_us;
+
+/// Runs the export; the library is opened read-only, so `laptrace serve` may be recording.
+pub fn run(args: &ExportArgs) -> anyhow::Result<()> {
+    let data_dir = config::export_data_dir(args)?;
+    if !data_dir.join(LIBRARY_FILE).is_file() {
+        bail!(
+            "no session library at {}; is {} the folder `laptrace serve --data-dir` records into?",
+            data_dir.join(LIBRARY_FILE).display(),
+            data_dir.display()
+        );
+    }
+    let library = Library::open_read_only(&data_dir)?;
+    let id = resolve(&library, &args.session, &data_dir)?;
+    let session = library
+        .get(&id)?
+        .with_context(|| format!("session {id} is gone from the library"))?;
+    let raw_path = library.raw_path(&id);
+    let raw = std::fs::read(&raw_path)
+        .with_context(|| format!("cannot read the recording {}", raw_path.display()))?;
+    let bytes = match args.format {
+        Format::Raw => raw,
+        Format::Csv => export::csv(&raw),
+        Format::Json => {
+            let mut text = serde_json::to_vec_pretty(&export::json(&session, &raw, now_us()))?;
+            text.push(b'\n');
+            text
+        }
+    };
+    match &args.out {
+        Some(out) => {
+            std::fs::write(out, &bytes)
+                .with_context(|| format!("cannot write {}", out.display()))?;
+            eprintln!("wrote {} bytes to {}", bytes.len(), out.display());
+        }
+        None => {
+            let mut stdout = std::io::stdout().lock();
+            stdout
+                .write_all(&bytes)
+                .and_then(|()| stdout.flush())
+                .context("writing to standard output")?;
+        }
+    }
+    Ok(())
+}
+
+/// A full id, or a unique prefix of one.
+fn resolve(library: &Library, given: &str, data_dir: &Path) -> anyhow::Result<SessionId> {
+    if let Some(id) = SessionId::parse(given) {
+        if library.get(&id)?.is_some() {
+            return Ok(id);
+        }
+    }
+    let matches = if given.len() >= 4 {
+        library.ids_with_prefix(given)?
+    } else {
+        Vec::new()
+    };
+    match matches.as_slice() {
+        [one] => Ok(one.clone()),
+        [] => bail!(
+            "no session {given:?} in {}; give its id as the session list shows it (GET /api/sessions), or at least its first 4 characters",
+            data_dir.join(LIBRARY_FILE).display()
+        ),
+        many => bail!(
+            "{given:?} is the start of {} sessions ({}); give more characters",
+            many.len(),
+            many.iter().map(SessionId::as_str).collect::<Vec<_>>().join(", ")
+        ),
+    }
+}
