@@ -118,18 +118,120 @@ pub async fn read_until(
     true
 }
 
-/// A minimal HTTP/1.1 GET (the tests need no HTTP client crate): status and body.
-pub async fn http_get(base_url: &str, path: &str) -> (u16, String) {
+/// An HTTP answer.
+#[derive(Debug)]
+pub struct HttpResponse {
+    pub status: u16,
+    /// Header names in lower case.
+    pub headers: Vec<(String, String)>,
+    pub body: Vec<u8>,
+}
+
+impl HttpResponse {
+    pub fn text(&self) -> String {
+        String::from_utf8_lossy(&self.body).into_owned()
+    }
+
+    pub fn json(&self) -> serde_json::Value {
+        serde_json::from_slice(&self.body)
+            .unwrap_or_else(|e| panic!("not JSON ({e}): {}", self.text()))
+    }
+
+    pub fn header(&self, name: &str) -> Option<&str> {
+        self.headers
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, v)| v.as_str())
+    }
+}
+
+/// A minimal HTTP/1.1 client (the tests need no HTTP client crate): sends `path` exactly as
+/// given (no normalisation, so `..` reaches the server), reads to the end, undoes chunking.
+pub async fn http(
+    base_url: &str,
+    method: &str,
+    path: &str,
+    headers: &[(&str, &str)],
+    body: &[u8],
+) -> HttpResponse {
     let addr = base_url.trim_start_matches("http://").trim_end_matches('/');
     let mut stream = TcpStream::connect(addr).await.unwrap();
-    let request = format!("GET {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n");
+    let mut request = format!("{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n");
+    for (name, value) in headers {
+        request.push_str(&format!("{name}: {value}\r\n"));
+    }
+    if !body.is_empty() || method == "POST" {
+        request.push_str(&format!("Content-Length: {}\r\n", body.len()));
+    }
+    request.push_str("\r\n");
     stream.write_all(request.as_bytes()).await.unwrap();
+    // The server may answer (413) before taking the whole body: that is not an error here.
+    let _ = stream.write_all(body).await;
     let mut response = Vec::new();
-    stream.read_to_end(&mut response).await.unwrap();
-    let response = String::from_utf8_lossy(&response).into_owned();
-    let (head, body) = response.split_once("\r\n\r\n").unwrap();
-    let status = head.split(' ').nth(1).unwrap().parse().unwrap();
-    (status, body.to_owned())
+    let _ = stream.read_to_end(&mut response).await;
+    let split = response
+        .windows(4)
+        .position(|w| w == b"\r\n\r\n")
+        .unwrap_or_else(|| panic!("no HTTP head in {:?}", String::from_utf8_lossy(&response)));
+    let head = String::from_utf8_lossy(&response[..split]).into_owned();
+    let mut body = response[split + 4..].to_vec();
+    let mut lines = head.split("\r\n");
+    let status = lines
+        .next()
+        .unwrap()
+        .split(' ')
+        .nth(1)
+        .unwrap()
+        .parse()
+        .unwrap();
+    let headers: Vec<(String, String)> = lines
+        .filter_map(|l| l.split_once(':'))
+        .map(|(n, v)| (n.trim().to_ascii_lowercase(), v.trim().to_owned()))
+        .collect();
+    if headers
+        .iter()
+        .any(|(n, v)| n == "transfer-encoding" && v.contains("chunked"))
+    {
+        body = dechunk(&body);
+    }
+    HttpResponse {
+        status,
+        headers,
+        body,
+    }
+}
+
+fn dechunk(mut bytes: &[u8]) -> Vec<u8> {
+    let mut out = Vec::new();
+    loop {
+        let line_end = bytes.windows(2).position(|w| w == b"\r\n").unwrap();
+        let size_text = String::from_utf8_lossy(&bytes[..line_end]);
+        let size = usize::from_str_radix(size_text.split(';').next().unwrap().trim(), 16).unwrap();
+        bytes = &bytes[line_end + 2..];
+        if size == 0 {
+            return out;
+        }
+        out.extend_from_slice(&bytes[..size]);
+        bytes = &bytes[size + 2..];
+    }
+}
+
+/// `GET path`: status and body as text.
+pub async fn http_get(base_url: &str, path: &str) -> (u16, String) {
+    let response = http(base_url, "GET", path, &[], &[]).await;
+    (response.status, response.text())
+}
+
+/// `POST path` with a JSON body (and the extra headers).
+pub async fn post_json(
+    base_url: &str,
+    path: &str,
+    headers: &[(&str, &str)],
+    body: &serde_json::Value,
+) -> HttpResponse {
+    let mut all = vec![("Content-Type", "application/json")];
+    all.extend_from_slice(headers);
+    http(base_url, "POST", path, &all, body.to_string().as_bytes()).await
 }
 
 /// `GET /api/health`, parsed.
@@ -160,39 +262,49 @@ pub async fn wait_for_health(
     }
 }
 
-/// The real `laptrace` binary, killed when dropped; its stderr is kept for assertions.
+/// The real `laptrace` binary, killed when dropped; its stdout and stderr are kept.
 #[derive(Debug)]
 pub struct Bridge {
     child: Child,
     pub url: String,
+    stdout: Arc<Mutex<String>>,
     stderr: Arc<Mutex<String>>,
 }
 
 impl Bridge {
     /// Runs `laptrace serve ARGS --listen 127.0.0.1:0` and waits for the URL it prints.
     pub fn serve(args: &[&str]) -> Self {
+        Self::serve_on("127.0.0.1:0", args)
+    }
+
+    /// Runs `laptrace serve ARGS --listen LISTEN`; the URL it returns always points at
+    /// 127.0.0.1 (an unspecified address such as 0.0.0.0 is reached through loopback).
+    pub fn serve_on(listen: &str, args: &[&str]) -> Self {
         let mut child = Command::new(env!("CARGO_BIN_EXE_laptrace"))
             .arg("serve")
             .args(args)
-            .args(["--listen", "127.0.0.1:0"])
+            .args(["--listen", listen])
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
             .unwrap();
         let stderr = collect(child.stderr.take().unwrap());
+        let stdout_text = Arc::new(Mutex::new(String::new()));
         let (url_tx, url_rx) = mpsc::channel();
         let stdout = child.stdout.take().unwrap();
+        let sink = stdout_text.clone();
         std::thread::spawn(move || {
             for line in BufReader::new(stdout).lines() {
                 let Ok(line) = line else { break };
+                sink.lock().unwrap().push_str(&format!("{line}\n"));
                 if let Some(url) = line.strip_prefix("LapTrace is serving on ") {
                     let _ = url_tx.send(url.to_owned());
                 }
             }
         });
         let url = match url_rx.recv_timeout(Duration::from_secs(20)) {
-            Ok(url) => url,
+            Ok(url) => url.replace("0.0.0.0", "127.0.0.1"),
             Err(_) => {
                 let _ = child.kill();
                 let status = child.wait().unwrap();
@@ -203,12 +315,43 @@ impl Bridge {
                 );
             }
         };
-        Self { child, url, stderr }
+        Self {
+            child,
+            url,
+            stdout: stdout_text,
+            stderr,
+        }
+    }
+
+    /// Everything the bridge printed on stdout so far.
+    pub fn stdout(&self) -> String {
+        // The URL line is read before this returns; lines printed just before it too.
+        std::thread::sleep(Duration::from_millis(20));
+        self.stdout.lock().unwrap().clone()
     }
 
     /// Everything the bridge logged so far.
     pub fn stderr(&self) -> String {
         self.stderr.lock().unwrap().clone()
+    }
+
+    /// The process id.
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// `kill -9`: no chance to flush or close anything. Returns when the process is gone.
+    pub fn kill9(mut self) {
+        let _ = self.child.kill(); // SIGKILL on Unix
+        let _ = self.child.wait();
+    }
+
+    /// SIGTERM, as systemd stops it; waits for the exit and returns whether it succeeded.
+    pub fn terminate(mut self) -> bool {
+        let _ = Command::new("kill")
+            .arg(self.child.id().to_string())
+            .status();
+        self.child.wait().unwrap().success()
     }
 }
 

@@ -1,0 +1,851 @@
+//! Sessions end to end: a real SQLite file in a temp dir, a real server on loopback, real
+//! HTTP and WebSocket clients, and the real binary for `kill -9` and the lab token.
+
+mod common;
+
+use std::path::Path;
+use std::process::Command;
+use std::sync::Arc;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use common::{
+    connect_ws, http, http_get, post_json, read_until, temp_dir, Bridge, HttpResponse, Received,
+};
+use laptrace_bridge::{app, AppState, Relay, Sessions};
+use laptrace_core::protocol::{encode, Event, MarkKind, Message};
+use laptrace_core::sim::{SimConfig, Simulator};
+use serde_json::{json, Value};
+use tokio::net::TcpListener;
+
+const CSV_HEADER: &str = "device,time_s,acc_x_m_s2,acc_y_m_s2,acc_z_m_s2,gyr_x_rad_s,gyr_y_rad_s,gyr_z_rad_s,quat_w,quat_x,quat_y,quat_z,pos_x_mm,pos_y_mm,pos_z_mm";
+
+async fn serve(state: AppState) -> String {
+    let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    tokio::spawn(async move { axum::serve(listener, app(state)).await });
+    format!("http://{addr}/")
+}
+
+fn now_us() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap()
+        .as_micros() as u64
+}
+
+/// Decodes a recording: every event, and the marks' kinds in order.
+fn decode(raw: &[u8]) -> (Received, Vec<MarkKind>) {
+    let mut received = Received::default();
+    received.push(raw);
+    let marks = received
+        .events
+        .iter()
+        .filter_map(|e| match e {
+            Event::Message(Message::Mark(m)) => Some(m.kind),
+            _ => None,
+        })
+        .collect();
+    (received, marks)
+}
+
+fn assert_contiguous(seqs: &[u16]) {
+    for pair in seqs.windows(2) {
+        assert_eq!(pair[1], pair[0].wrapping_add(1), "sequence jumps");
+    }
+}
+
+/// Checks a CSV export the way a user's tools read it: python3's csv module, and pandas
+/// when it is installed. Returns the number of data rows.
+fn check_csv_with_python(csv: &[u8], dir: &Path) -> usize {
+    assert!(csv.starts_with(b"device,time_s,"), "no BOM, header first");
+    assert!(!csv.contains(&b'\r'), "\\n line ends only");
+    let path = dir.join("export.csv");
+    std::fs::write(&path, csv).unwrap();
+    let script = r#"
+import csv, sys
+expected = sys.argv[2].split(",")
+with open(sys.argv[1], newline="") as f:
+    rows = list(csv.reader(f))
+assert rows[0] == expected, rows[0]
+for row in rows[1:]:
+    assert len(row) == len(expected), row
+    [float(x) for x in row]
+n = len(rows) - 1
+try:
+    import pandas
+    frame = pandas.read_csv(sys.argv[1])
+    assert list(frame.columns) == expected
+    assert len(frame) == n
+    assert all(str(t) in ("int64", "float64") for t in frame.dtypes), frame.dtypes
+    print("pandas", n)
+except ImportError:
+    print("csv", n)
+"#;
+    let output = Command::new("python3")
+        .arg("-c")
+        .arg(script)
+        .arg(&path)
+        .arg(CSV_HEADER)
+        .output()
+        .expect("the CSV test needs python3 (apt-get install python3)");
+    assert!(
+        output.status.success(),
+        "python could not read the CSV: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let answer = String::from_utf8_lossy(&output.stdout);
+    eprintln!("CSV read by python3 ({})", answer.trim());
+    answer.split_whitespace().nth(1).unwrap().parse().unwrap()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn record_list_export_share_revoke_delete() {
+    const SAMPLES: usize = 3000;
+    let dir = temp_dir("api");
+    let relay = Relay::new();
+    let (sessions, recovered) = Sessions::open(&dir, &relay).unwrap();
+    assert!(recovered.is_empty());
+    let url = serve(AppState::new(relay.clone()).with_sessions(Arc::new(sessions))).await;
+
+    let mut sim = Simulator::new(SimConfig::default());
+    let mut feed = relay.add_source("test");
+    let mut info = Vec::new();
+    encode(&Message::Info(sim.info()), &mut info);
+    feed.push(&info); // before the session: the recording starts with it anyway
+
+    let body = json!({
+        "trainee": "Ann O'Neil", "task": "peg transfer", "notes": "left-handed", "expert": false,
+        "devices": [{"device_id": 0, "instrument": "grasper", "hand": "right", "mode": "free",
+                     "geometry": {"shaft_m": 0.36}}]
+    });
+    let created = post_json(&url, "/api/sessions", &[], &body).await;
+    assert_eq!(created.status, 201, "{}", created.text());
+    let session = created.json();
+    let id = session["id"].as_str().unwrap().to_owned();
+    assert_eq!(id.len(), 32);
+    assert_eq!(session["ended_at_us"], Value::Null);
+    assert_eq!(session["devices"][0]["geometry"]["shaft_m"], 0.36);
+    let again = post_json(&url, "/api/sessions", &[], &json!({})).await;
+    assert_eq!(again.status, 409, "{}", again.text());
+    assert!(again.json()["error"].as_str().unwrap().contains("stop it"));
+    let (status, current) = http_get(&url, "/api/sessions/current").await;
+    assert_eq!(status, 200);
+    assert_eq!(serde_json::from_str::<Value>(&current).unwrap()["id"], id);
+
+    let mut frames = Vec::new();
+    for i in 0..SAMPLES {
+        encode(&Message::Sample(sim.next_sample()), &mut frames);
+        if i % 10 == 9 {
+            feed.push(&frames);
+            frames.clear();
+        }
+    }
+    let delete_open = http(&url, "DELETE", &format!("/api/sessions/{id}"), &[], &[]).await;
+    assert_eq!(delete_open.status, 409, "{}", delete_open.text());
+
+    let stopped = http(&url, "POST", &format!("/api/sessions/{id}/stop"), &[], &[]).await;
+    assert_eq!(stopped.status, 200, "{}", stopped.text());
+    let stopped = stopped.json();
+    assert_eq!(stopped["summary"]["samples"], SAMPLES);
+    assert_eq!(stopped["summary"]["frames_dropped"], 0);
+    assert_eq!(stopped["summary"]["devices"], 1);
+    assert!(stopped["ended_at_us"].as_i64().unwrap() >= stopped["started_at_us"].as_i64().unwrap());
+    assert_eq!(stopped["recovered"], false);
+    let (_, current) = http_get(&url, "/api/sessions/current").await;
+    assert_eq!(current, "null");
+
+    // The raw stream: marks around Info and every sample, nothing lost or torn.
+    let raw = http(&url, "GET", &format!("/api/sessions/{id}/raw"), &[], &[]).await;
+    assert_eq!(raw.status, 200);
+    assert_eq!(raw.header("content-type"), Some("application/octet-stream"));
+    assert_eq!(
+        raw.body.len() as u64,
+        stopped["raw_bytes"].as_u64().unwrap()
+    );
+    let (received, marks) = decode(&raw.body);
+    assert_eq!(
+        marks,
+        [MarkKind::RecordingStarted, MarkKind::RecordingStopped]
+    );
+    assert!(matches!(
+        received.events[1],
+        Event::Message(Message::Info(_))
+    ));
+    let seqs = received.seqs(0);
+    assert_eq!(seqs.len(), SAMPLES);
+    assert_contiguous(&seqs);
+    let stats = received.stats();
+    assert_eq!((stats.crc_errors, stats.malformed, stats.gaps), (0, 0, 0));
+
+    // Exports.
+    let csv = http(
+        &url,
+        "GET",
+        &format!("/api/sessions/{id}/export.csv"),
+        &[],
+        &[],
+    )
+    .await;
+    assert_eq!(csv.status, 200);
+    assert_eq!(csv.header("content-type"), Some("text/csv; charset=utf-8"));
+    assert!(csv
+        .header("content-disposition")
+        .unwrap()
+        .contains(&format!("laptrace-{id}.csv")));
+    assert_eq!(check_csv_with_python(&csv.body, &dir), SAMPLES);
+    let exported = http(
+        &url,
+        "GET",
+        &format!("/api/sessions/{id}/export.json"),
+        &[],
+        &[],
+    )
+    .await;
+    assert_eq!(exported.status, 200);
+    let exported = exported.json();
+    assert_eq!(exported["summary"], stopped["summary"]);
+    assert_eq!(exported["session"]["notes"], "left-handed");
+    assert_eq!(exported["device_info"][0]["sample_rate_hz"], 1000);
+
+    // The list: filters and sorting.
+    let list = |query: &'static str| {
+        let url = url.clone();
+        async move {
+            let r = http(&url, "GET", &format!("/api/sessions{query}"), &[], &[]).await;
+            (r.status, r.json())
+        }
+    };
+    assert_eq!(list("").await.1.as_array().unwrap().len(), 1);
+    assert_eq!(list("?trainee=o%27neil").await.1[0]["id"], id);
+    assert_eq!(
+        list("?task=Peg%20Transfer")
+            .await
+            .1
+            .as_array()
+            .unwrap()
+            .len(),
+        1
+    );
+    assert_eq!(list("?task=suturing").await.1.as_array().unwrap().len(), 0);
+    assert_eq!(
+        list("?from=2999-01-01").await.1.as_array().unwrap().len(),
+        0
+    );
+    assert_eq!(list("?to=1999-12-31").await.1.as_array().unwrap().len(), 0);
+    assert_eq!(
+        list("?from=2000-01-01&sort=duration&order=asc")
+            .await
+            .1
+            .as_array()
+            .unwrap()
+            .len(),
+        1
+    );
+    let (status, error) = list("?sort=bogus").await;
+    assert_eq!(status, 400);
+    assert!(
+        error["error"].as_str().unwrap().contains("started_at"),
+        "{error}"
+    );
+    assert_eq!(list("?from=tomorrow").await.0, 400);
+
+    // Share, open without notes, revoke: 404 from then on.
+    let share = http(
+        &url,
+        "POST",
+        &format!("/api/sessions/{id}/shares"),
+        &[],
+        &[],
+    )
+    .await;
+    assert_eq!(share.status, 201, "{}", share.text());
+    let share = share.json();
+    let token = share["token"].as_str().unwrap().to_owned();
+    assert_eq!(token.len(), 43);
+    assert_eq!(share["url"], format!("/s/{token}"));
+    let shared = http(&url, "GET", &format!("/api/shared/{token}"), &[], &[]).await;
+    assert_eq!(shared.status, 200);
+    let shared = shared.json();
+    assert_eq!(shared["trainee"], "Ann O'Neil");
+    assert_eq!(
+        shared.get("notes"),
+        None,
+        "a share link leaves the notes out"
+    );
+    let shared_raw = http(&url, "GET", &format!("/api/shared/{token}/raw"), &[], &[]).await;
+    assert_eq!(shared_raw.body, raw.body);
+    let (status, page) = http_get(&url, &format!("/s/{token}")).await;
+    assert_eq!(status, 200);
+    assert!(page.contains("<html"));
+    let listed = http(&url, "GET", &format!("/api/sessions/{id}/shares"), &[], &[]).await;
+    assert_eq!(listed.json()[0]["token"], token);
+    let revoked = http(&url, "DELETE", &format!("/api/shares/{token}"), &[], &[]).await;
+    assert_eq!(revoked.status, 204);
+    for path in [
+        format!("/api/shared/{token}"),
+        format!("/api/shared/{token}/raw"),
+    ] {
+        assert_eq!(
+            http(&url, "GET", &path, &[], &[]).await.status,
+            404,
+            "{path}"
+        );
+    }
+    let twice = http(&url, "DELETE", &format!("/api/shares/{token}"), &[], &[]).await;
+    assert_eq!(twice.status, 404);
+
+    // Delete: the row, the file and the shares go.
+    let share = http(
+        &url,
+        "POST",
+        &format!("/api/sessions/{id}/shares"),
+        &[],
+        &[],
+    )
+    .await;
+    let token = share.json()["token"].as_str().unwrap().to_owned();
+    let deleted = http(&url, "DELETE", &format!("/api/sessions/{id}"), &[], &[]).await;
+    assert_eq!(deleted.status, 204, "{}", deleted.text());
+    assert_eq!(
+        http(&url, "GET", &format!("/api/sessions/{id}"), &[], &[])
+            .await
+            .status,
+        404
+    );
+    assert_eq!(
+        http(&url, "GET", &format!("/api/shared/{token}"), &[], &[])
+            .await
+            .status,
+        404
+    );
+    assert!(!dir.join("sessions").join(format!("{id}.ltraw")).exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn traversal_oversized_malformed_and_cross_site_requests_are_refused() {
+    let dir = temp_dir("refuse");
+    std::fs::write(dir.join("secret"), "secret").unwrap();
+    let relay = Relay::new();
+    let (sessions, _) = Sessions::open(&dir.join("data"), &relay).unwrap();
+    let url = serve(AppState::new(relay).with_sessions(Arc::new(sessions))).await;
+
+    for path in [
+        "/api/sessions/..%2F..%2Fetc/raw",
+        "/api/sessions/..%2F..%2Fsecret",
+        "/api/sessions/../../secret",
+        "/api/sessions/%2E%2E/raw",
+        "/api/sessions/0123456789abcdef0123456789abcdeF/raw",
+        "/api/shared/..%2F..%2F..%2Fetc%2Fpasswd/raw",
+        "/pkg/../Cargo.toml",
+        "/pkg/..%2F..%2FCargo.toml",
+        "/pkg/%2e%2e/%2e%2e/bridge/Cargo.toml",
+    ] {
+        let r = http(&url, "GET", path, &[], &[]).await;
+        assert_eq!(r.status, 404, "{path}: {}", r.text());
+        assert!(
+            !r.text().contains("[package]") && !r.text().contains("secret\n"),
+            "{path}"
+        );
+    }
+    for (method, path) in [
+        ("POST", "/api/sessions/..%2F..%2Fetc/stop"),
+        ("DELETE", "/api/sessions/..%2F..%2Fdata"),
+        ("DELETE", "/api/shares/..%2F..%2Fdata%2Flaptrace.sqlite"),
+    ] {
+        assert_eq!(
+            http(&url, method, path, &[], &[]).await.status,
+            404,
+            "{path}"
+        );
+    }
+    assert!(dir.join("data").join("laptrace.sqlite").exists());
+
+    // Over 64 KiB: refused whether or not the handler reads a body.
+    let big = json!({ "notes": "x".repeat(70 * 1024) });
+    let r = post_json(&url, "/api/sessions", &[], &big).await;
+    assert_eq!(r.status, 413, "{}", r.text());
+    assert!(r.json()["error"].as_str().unwrap().contains("64 KiB"));
+    let r = http(
+        &url,
+        "POST",
+        "/api/sessions/0123456789abcdef0123456789abcdef/stop",
+        &[],
+        &vec![b' '; 65 * 1024],
+    )
+    .await;
+    assert_eq!(r.status, 413);
+    let (status, _) = http_get(&url, "/api/sessions/current").await;
+    assert_eq!(status, 200, "nothing was started");
+
+    // Malformed or mistyped bodies: 400 with advice, nothing started.
+    let r = http(
+        &url,
+        "POST",
+        "/api/sessions",
+        &[("Content-Type", "application/json")],
+        b"{not json",
+    )
+    .await;
+    assert_eq!(r.status, 400);
+    assert!(r.json()["error"].as_str().unwrap().contains("send JSON"));
+    let r = post_json(&url, "/api/sessions", &[], &json!({"expert": "yes"})).await;
+    assert_eq!(r.status, 400, "{}", r.text());
+    let r = post_json(
+        &url,
+        "/api/sessions",
+        &[],
+        &json!({"trainee": "x".repeat(201)}),
+    )
+    .await;
+    assert_eq!(r.status, 400, "{}", r.text());
+    let r = post_json(
+        &url,
+        "/api/sessions",
+        &[],
+        &json!({"devices": [{"device_id": 0}, {"device_id": 0}]}),
+    )
+    .await;
+    assert_eq!(r.status, 400, "{}", r.text());
+    let r = http(&url, "POST", "/api/sessions", &[], b"{}").await;
+    assert_eq!(
+        r.status,
+        400,
+        "a body without Content-Type: application/json: {}",
+        r.text()
+    );
+
+    // A page of another site cannot start a recording here; this page's own origin can.
+    let r = post_json(
+        &url,
+        "/api/sessions",
+        &[("Origin", "http://evil.example")],
+        &json!({}),
+    )
+    .await;
+    assert_eq!(r.status, 403, "{}", r.text());
+    let origin = url.trim_end_matches('/').to_owned();
+    let r = post_json(&url, "/api/sessions", &[("Origin", &origin)], &json!({})).await;
+    assert_eq!(r.status, 201, "{}", r.text());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[tokio::test]
+async fn without_a_data_dir_the_api_says_how_to_record() {
+    let url = serve(AppState::new(Relay::new())).await;
+    for (method, path) in [
+        ("GET", "/api/sessions"),
+        ("POST", "/api/sessions"),
+        ("GET", "/api/sessions/current"),
+    ] {
+        let r = http(
+            &url,
+            method,
+            path,
+            &[("Content-Type", "application/json")],
+            b"{}",
+        )
+        .await;
+        assert_eq!(r.status, 503, "{path}");
+        assert!(r.json()["error"].as_str().unwrap().contains("--data-dir"));
+    }
+}
+
+/// Device time of the last sample, mapped to host time through the RecordingStarted mark
+/// and the first sample after it (the simulator streams in real time).
+fn last_sample_host_time_us(received: &Received) -> u64 {
+    let mut start_us = None;
+    let mut first_t_us = None;
+    let mut last_t_us = None;
+    for event in &received.events {
+        match event {
+            Event::Message(Message::Mark(m)) if m.kind == MarkKind::RecordingStarted => {
+                start_us = Some(m.host_time_us);
+            }
+            Event::Message(Message::Sample(s)) => {
+                first_t_us.get_or_insert(s.t_us);
+                last_t_us = Some(s.t_us);
+            }
+            _ => {}
+        }
+    }
+    let span_us = last_t_us.unwrap().wrapping_sub(first_t_us.unwrap());
+    start_us.unwrap() + u64::from(span_us)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn kill_9_mid_session_then_restart_recovers_it() {
+    let dir = temp_dir("kill9");
+    let data = dir.join("data");
+    let data_arg = data.to_str().unwrap();
+    let bridge = Bridge::serve(&["--simulate", "--data-dir", data_arg]);
+    let created = post_json(
+        &bridge.url,
+        "/api/sessions",
+        &[],
+        &json!({"trainee": "crash test", "task": "peg transfer"}),
+    )
+    .await;
+    assert_eq!(created.status, 201, "{}", created.text());
+    let id = created.json()["id"].as_str().unwrap().to_owned();
+
+    // Live view meanwhile: the recording must not disturb it.
+    let mut ws = connect_ws(&bridge.url).await;
+    let mut live = Received::default();
+    read_until(&mut ws, &mut live, Duration::from_millis(1300), |_| false).await;
+    assert!(
+        live.samples > 1000,
+        "live view got {} samples",
+        live.samples
+    );
+    let killed_at_us = now_us();
+    bridge.kill9();
+
+    let bridge = Bridge::serve(&["--simulate", "--data-dir", data_arg]);
+    let stdout = bridge.stdout();
+    assert!(stdout.contains("Recovered 1 session left open"), "{stdout}");
+    assert!(
+        stdout.contains(&id) && stdout.contains("closed at its last intact frame"),
+        "{stdout}"
+    );
+    let list = http(&bridge.url, "GET", "/api/sessions", &[], &[])
+        .await
+        .json();
+    let session = &list[0];
+    assert_eq!(session["id"], id);
+    assert_eq!(session["recovered"], true);
+    assert_eq!(session["trainee"], "crash test");
+    let ended = session["ended_at_us"].as_u64().expect("recovery closed it");
+    assert!(
+        ended <= killed_at_us + 50_000,
+        "ended {ended} after the kill {killed_at_us}"
+    );
+    let (_, current) = http_get(&bridge.url, "/api/sessions/current").await;
+    assert_eq!(current, "null");
+
+    // Intact up to the end: no CRC error, no torn frame, no gap, every sample in order.
+    let raw = http(
+        &bridge.url,
+        "GET",
+        &format!("/api/sessions/{id}/raw"),
+        &[],
+        &[],
+    )
+    .await;
+    let (received, marks) = decode(&raw.body);
+    let stats = received.stats();
+    assert_eq!(
+        (stats.crc_errors, stats.malformed, stats.gaps),
+        (0, 0, 0),
+        "{stats:?}"
+    );
+    assert_eq!(
+        marks,
+        [MarkKind::RecordingStarted, MarkKind::RecordingStopped]
+    );
+    let seqs = received.seqs(0);
+    assert_contiguous(&seqs);
+    assert_eq!(
+        session["summary"]["samples"].as_u64().unwrap(),
+        seqs.len() as u64
+    );
+    assert!(seqs.len() > 1000, "{} samples recorded", seqs.len());
+    let loss_ms = (killed_at_us as f64 - last_sample_host_time_us(&received) as f64) / 1000.0;
+    eprintln!(
+        "kill -9 data loss: {loss_ms:.1} ms (last recorded sample vs. the kill; {} samples kept, fdatasync every 200 ms)",
+        seqs.len()
+    );
+    assert!(loss_ms < 250.0, "lost {loss_ms} ms");
+
+    // The recovered session replays and exports like any other; and from the command line.
+    let csv = http(
+        &bridge.url,
+        "GET",
+        &format!("/api/sessions/{id}/export.csv"),
+        &[],
+        &[],
+    )
+    .await;
+    assert_eq!(check_csv_with_python(&csv.body, &dir), seqs.len());
+    let out = dir.join("cli.csv");
+    let cli = Command::new(env!("CARGO_BIN_EXE_laptrace"))
+        .args([
+            "export",
+            &id[..8],
+            "--format",
+            "csv",
+            "--data-dir",
+            data_arg,
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        cli.status.success(),
+        "{}",
+        String::from_utf8_lossy(&cli.stderr)
+    );
+    assert_eq!(std::fs::read(&out).unwrap(), csv.body);
+    let json_out = Command::new(env!("CARGO_BIN_EXE_laptrace"))
+        .args(["export", &id, "--format", "json", "--data-dir", data_arg])
+        .output()
+        .unwrap();
+    let exported: Value = serde_json::from_slice(&json_out.stdout).unwrap();
+    assert_eq!(exported["session"]["recovered"], true);
+    let raw_out = Command::new(env!("CARGO_BIN_EXE_laptrace"))
+        .args(["export", &id, "--format", "raw", "--data-dir", data_arg])
+        .output()
+        .unwrap();
+    assert_eq!(raw_out.stdout, raw.body);
+    let missing = Command::new(env!("CARGO_BIN_EXE_laptrace"))
+        .args([
+            "export",
+            "ffffffff",
+            "--format",
+            "raw",
+            "--data-dir",
+            data_arg,
+        ])
+        .output()
+        .unwrap();
+    assert!(!missing.status.success());
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("no session \"ffffffff\""));
+
+    // A clean stop (SIGTERM) closes an open session as stopped, not as recovered.
+    let created = post_json(&bridge.url, "/api/sessions", &[], &json!({})).await;
+    let second = created.json()["id"].as_str().unwrap().to_owned();
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    assert!(bridge.terminate(), "exit status of a SIGTERM");
+    let bridge = Bridge::serve(&["--data-dir", data_arg]);
+    assert!(
+        !bridge.stdout().contains("Recovered"),
+        "{}",
+        bridge.stdout()
+    );
+    let s = http(
+        &bridge.url,
+        "GET",
+        &format!("/api/sessions/{second}"),
+        &[],
+        &[],
+    )
+    .await
+    .json();
+    assert_eq!(s["recovered"], false);
+    assert!(s["summary"]["samples"].as_u64().unwrap() > 100);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn bearer(token: &str) -> String {
+    format!("Bearer {token}")
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn writes_need_the_lab_token_beyond_loopback() {
+    let dir = temp_dir("token");
+    let data = dir.join("data");
+    let data_arg = data.to_str().unwrap();
+    // 0.0.0.0 is beyond loopback; the test still only talks to 127.0.0.1.
+    let bridge = Bridge::serve_on("0.0.0.0:0", &["--data-dir", data_arg]);
+    let stdout = bridge.stdout();
+    let line = stdout
+        .lines()
+        .find(|l| l.starts_with("Lab token"))
+        .unwrap_or_else(|| panic!("no token line in {stdout}"));
+    let token = line.rsplit_once("?token=").unwrap().1.trim().to_owned();
+    assert_eq!(token.len(), 43);
+    let stored = std::fs::read_to_string(data.join("lab-token")).unwrap();
+    assert_eq!(stored.trim(), token);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt as _;
+        let mode = std::fs::metadata(data.join("lab-token"))
+            .unwrap()
+            .permissions()
+            .mode();
+        assert_eq!(mode & 0o777, 0o600);
+    }
+    let health = http(&bridge.url, "GET", "/api/health", &[], &[])
+        .await
+        .json();
+    assert_eq!(health["writes_need_token"], true);
+
+    let url = bridge.url.clone();
+    let refused = |r: HttpResponse| {
+        assert_eq!(r.status, 401, "{}", r.text());
+        assert!(r.json()["error"].as_str().unwrap().contains("lab token"));
+    };
+    refused(post_json(&url, "/api/sessions", &[], &json!({})).await);
+    refused(
+        post_json(
+            &url,
+            "/api/sessions",
+            &[("Authorization", "Bearer wrong")],
+            &json!({}),
+        )
+        .await,
+    );
+    let wrong_same_length = bearer(&"A".repeat(43));
+    refused(
+        post_json(
+            &url,
+            "/api/sessions",
+            &[("Authorization", &wrong_same_length)],
+            &json!({}),
+        )
+        .await,
+    );
+    let auth = bearer(&token);
+    let created = post_json(
+        &url,
+        "/api/sessions",
+        &[("Authorization", &auth)],
+        &json!({"trainee": "t"}),
+    )
+    .await;
+    assert_eq!(created.status, 201, "{}", created.text());
+    let id = created.json()["id"].as_str().unwrap().to_owned();
+    refused(http(&url, "POST", &format!("/api/sessions/{id}/stop"), &[], &[]).await);
+    let stopped = http(
+        &url,
+        "POST",
+        &format!("/api/sessions/{id}/stop"),
+        &[("Authorization", &auth)],
+        &[],
+    )
+    .await;
+    assert_eq!(stopped.status, 200);
+    refused(
+        http(
+            &url,
+            "POST",
+            &format!("/api/sessions/{id}/shares"),
+            &[],
+            &[],
+        )
+        .await,
+    );
+    let share = http(
+        &url,
+        "POST",
+        &format!("/api/sessions/{id}/shares"),
+        &[("Authorization", &auth)],
+        &[],
+    )
+    .await;
+    assert_eq!(share.status, 201);
+    let share_token = share.json()["token"].as_str().unwrap().to_owned();
+    refused(http(&url, "DELETE", &format!("/api/sessions/{id}"), &[], &[]).await);
+    refused(
+        http(
+            &url,
+            "DELETE",
+            &format!("/api/shares/{share_token}"),
+            &[],
+            &[],
+        )
+        .await,
+    );
+
+    // Reading needs no token: the live view and a share link are their own capability.
+    assert_eq!(
+        http(&url, "GET", &format!("/api/shared/{share_token}"), &[], &[])
+            .await
+            .status,
+        200
+    );
+    assert_eq!(
+        http(
+            &url,
+            "GET",
+            &format!("/api/shared/{share_token}/raw"),
+            &[],
+            &[]
+        )
+        .await
+        .status,
+        200
+    );
+    assert_eq!(
+        http(&url, "GET", &format!("/s/{share_token}"), &[], &[])
+            .await
+            .status,
+        200
+    );
+    let mut ws = connect_ws(&url).await;
+    drop(ws.close(None).await);
+    let revoked = http(
+        &url,
+        "DELETE",
+        &format!("/api/shares/{share_token}"),
+        &[("Authorization", &auth)],
+        &[],
+    )
+    .await;
+    assert_eq!(revoked.status, 204);
+    assert_eq!(
+        http(&url, "GET", &format!("/api/shared/{share_token}"), &[], &[])
+            .await
+            .status,
+        404
+    );
+    drop(bridge);
+
+    // The token is printed once: a restart keeps it and only says where it is.
+    let bridge = Bridge::serve_on("0.0.0.0:0", &["--data-dir", data_arg]);
+    let stdout = bridge.stdout();
+    assert!(!stdout.contains(&token), "{stdout}");
+    assert!(stdout.contains("Writes need the lab token in"), "{stdout}");
+    let deleted = http(
+        &bridge.url,
+        "DELETE",
+        &format!("/api/sessions/{id}"),
+        &[("Authorization", &auth)],
+        &[],
+    )
+    .await;
+    assert_eq!(deleted.status, 204);
+    drop(bridge);
+
+    // On loopback no token is needed (and none is made for a fresh data dir).
+    let fresh = dir.join("fresh");
+    let bridge = Bridge::serve(&["--data-dir", fresh.to_str().unwrap()]);
+    let created = post_json(&bridge.url, "/api/sessions", &[], &json!({})).await;
+    assert_eq!(created.status, 201);
+    assert!(!fresh.join("lab-token").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn laptrace_toml_sets_what_flags_leave_out() {
+    let dir = temp_dir("config");
+    let data = dir.join("data");
+    std::fs::write(
+        dir.join("laptrace.toml"),
+        "simulate = true\ndata-dir = \"data\"\nlisten = \"127.0.0.1:1\"\n",
+    )
+    .unwrap();
+    let config = dir.join("laptrace.toml");
+    // The file's listen address is overridden by the flag (port 0); the rest comes from it.
+    let bridge = Bridge::serve(&["--config", config.to_str().unwrap()]);
+    let health = http(&bridge.url, "GET", "/api/health", &[], &[])
+        .await
+        .json();
+    assert_eq!(health["sources"][0]["name"], "simulator");
+    assert_eq!(health["recording"]["data_dir"], data.display().to_string());
+    assert!(data.join("laptrace.sqlite").exists());
+    drop(bridge);
+    std::fs::write(&config, "simulte = true\n").unwrap();
+    let output = Command::new(env!("CARGO_BIN_EXE_laptrace"))
+        .args(["serve", "--config", config.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("laptrace.toml") && stderr.contains("simulte"),
+        "{stderr}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
