@@ -95,6 +95,37 @@ fn median(v: &mut [f64]) -> f64 {
 }
 
 fn apply_setting(settings: &mut Settings, key: &str, value: f64) -> Result<(), String> {
+    if key == "smooth" {
+        settings.offline.smooth = value != 0.0;
+        return Ok(());
+    }
+    if key == "backdate" {
+        settings.offline.backdate_rests = value != 0.0;
+        return Ok(());
+    }
+    if let Some(k) = key.strip_prefix("pos.") {
+        let p = &mut settings.offline.position;
+        match k {
+            "acc_noise" => p.acc_noise_m_s2_sqrt_hz = value,
+            "tilt_walk" => p.tilt_walk_rad_sqrt_s = value,
+            "tilt_initial" => p.tilt_initial_rad = value,
+            "bias_initial" => p.acc_bias_initial_m_s2 = value,
+            "scale_initial" => p.acc_scale_initial = value,
+            "zupt" => p.zupt_m_s_sqrt_s = value,
+            "kf_period_s" => p.kf_period_s = value,
+            _ => return Err(format!("unknown setting {key}")),
+        }
+        return Ok(());
+    }
+    if let Some(k) = key.strip_prefix("off.") {
+        let mut s = Settings {
+            live: settings.offline.forward,
+            ..*settings
+        };
+        apply_setting(&mut s, k, value)?;
+        settings.offline.forward = s.live;
+        return Ok(());
+    }
     let ins = &mut settings.live.ins;
     match key {
         "kf_period_s" => ins.kf_period_s = value,
@@ -105,6 +136,7 @@ fn apply_setting(settings: &mut Settings, key: &str, value: f64) -> Result<(), S
         "acc_bias_walk" => ins.acc_bias_walk_m_s2_sqrt_s = value,
         "acc_bias_initial" => ins.acc_bias_initial_m_s2 = value,
         "vprior" => ins.velocity_prior_m_s_sqrt_s = value,
+        "pprior" => ins.position_prior_m_sqrt_s = value,
         "zupt" => ins.zupt_m_s_sqrt_s = value,
         "rest_floor" => ins.rest_bias_floor_rad_s_sqrt_s = value,
         "rest.tau" => settings.live.rest.filter_tau_s = value,
@@ -129,6 +161,7 @@ fn run() -> Result<(), String> {
     let mut trial_filter: Option<String> = None;
     let mut only: Option<Vec<String>> = None;
     let mut per_trial = false;
+    let mut dump: Option<PathBuf> = None;
     let mut settings = Settings::default();
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
@@ -141,6 +174,7 @@ fn run() -> Result<(), String> {
                     .map(|s| s.split(',').map(String::from).collect())
             }
             "--per-trial" => per_trial = true,
+            "--dump" => dump = args.next().map(PathBuf::from),
             "--set" => {
                 let kv = args.next().ok_or("--set needs KEY=VALUE")?;
                 let (k, v) = kv.split_once('=').ok_or("--set needs KEY=VALUE")?;
@@ -150,6 +184,35 @@ fn run() -> Result<(), String> {
             "--bench" => {}
             other => return Err(format!("unknown argument {other}")),
         }
+    }
+    if let Ok(t) = std::env::var("LT_DEBUG_TRIAL") {
+        let dir = broad::trials_dir();
+        let trial = broad::load(&dir, &t)?;
+        let mut f = fusion::live::LiveFilter::<9>::new(settings.live);
+        let mut text = String::from("t,tilt_deg,bx,by,bz,vx,vy,vz,sth,sb,rest\n");
+        for (i, imu) in trial.imu.iter().enumerate() {
+            let o = f.update(imu, trial.dt_s);
+            let st = f.state();
+            let e = eval::error_in_world(o.world_from_sensor, trial.truth_quat[i]);
+            let n = &st.ins.nominal;
+            let c = &st.ins.cov;
+            text += &format!(
+                "{:.4},{:.4},{:.6},{:.6},{:.6},{:.4},{:.4},{:.4},{:.5},{:.6},{}\n",
+                i as f64 * trial.dt_s,
+                eval::tilt_rad(e).to_degrees(),
+                n.gyr_bias_rad_s.x.to_degrees(),
+                n.gyr_bias_rad_s.y.to_degrees(),
+                n.gyr_bias_rad_s.z.to_degrees(),
+                n.velocity_m_s.x,
+                n.velocity_m_s.y,
+                n.velocity_m_s.z,
+                c[0][0].sqrt().to_degrees(),
+                c[3][3].sqrt().to_degrees(),
+                u8::from(o.at_rest)
+            );
+        }
+        std::fs::write("/tmp/lt/debug.csv", text).map_err(|e| e.to_string())?;
+        return Ok(());
     }
     let dir = broad::trials_dir();
     let mut names = broad::trial_names(&dir)?;
@@ -204,6 +267,31 @@ fn run() -> Result<(), String> {
             row.samples += trial.imu.len();
             let quat: Vec<DQuat> = out.iter().map(|o| o.world_from_sensor).collect();
             let pos: Vec<DVec3> = out.iter().map(|o| o.position_m).collect();
+            if let Some(d) = &dump {
+                // Per sample: quaternion w, x, y, z, position x, y, z, rest 0/1; little-endian f64.
+                let key = name.split_whitespace().collect::<Vec<_>>().join("_");
+                let dir = d.join(key);
+                std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+                let mut bytes = Vec::with_capacity(out.len() * 64);
+                for o in &out {
+                    let q = o.world_from_sensor;
+                    let r = f64::from(u8::from(o.at_rest));
+                    for v in [
+                        q.w,
+                        q.x,
+                        q.y,
+                        q.z,
+                        o.position_m.x,
+                        o.position_m.y,
+                        o.position_m.z,
+                        r,
+                    ] {
+                        bytes.extend_from_slice(&v.to_le_bytes());
+                    }
+                }
+                let path = dir.join(format!("{}.f64", trial.name));
+                std::fs::write(&path, bytes).map_err(|e| format!("{}: {e}", path.display()))?;
+            }
             row.per_trial
                 .push((trial.name.clone(), score(trial, &quat, Some(&pos))));
             row.with_breaks.push(trial.with_breaks());

@@ -21,10 +21,11 @@ pub fn error_in_world(world_from_sensor_est: DQuat, world_from_sensor_true: DQua
 /// Inclination (tilt) part of a world-frame error quaternion, radians:
 /// 2·acos(√(w² + z²)) (BROAD `calculateInclinationError`). Independent of heading.
 pub fn tilt_rad(q_err: DQuat) -> f64 {
-    2.0 * (q_err.w * q_err.w + q_err.z * q_err.z)
+    // 2·acos(√(w² + z²)) computed as the equal 2·atan2(√(x² + y²), √(w² + z²)) (unit q),
+    // which keeps its precision near zero.
+    2.0 * (q_err.x * q_err.x + q_err.y * q_err.y)
         .sqrt()
-        .min(1.0)
-        .acos()
+        .atan2((q_err.w * q_err.w + q_err.z * q_err.z).sqrt())
 }
 
 /// Signed heading part of a world-frame error quaternion, radians in (−π, π]:
@@ -34,9 +35,9 @@ pub fn heading_rad(q_err: DQuat) -> f64 {
 }
 
 /// Total error angle of a world-frame error quaternion, radians: 2·acos(|w|)
-/// (BROAD `calculateTotalError`).
+/// (BROAD `calculateTotalError`), computed as the equal 2·atan2(|(x, y, z)|, |w|).
 pub fn total_rad(q_err: DQuat) -> f64 {
-    2.0 * q_err.w.abs().min(1.0).acos()
+    2.0 * q_err.xyz().length().atan2(q_err.w.abs())
 }
 
 /// Wraps an angle to (−π, π].

@@ -1,55 +1,50 @@
-//! The live tracker, one sample at a time: orientation from the gyro with the tilt pulled
-//! towards the accelerometer's gravity direction, gyro bias and gravity re-estimated at every
-//! rest, gravity removed in the world frame, and position by strapdown integration with
-//! zero-velocity updates at rest.
+//! The live tracker of one IMU, one sample at a time: what the browser's live view and the
+//! bridge's stream summaries run (through [`crate::stream`]).
 //!
-//! This is the first, causal tracker: a complementary filter (Mahony, Hamel & Pflimlin,
-//! "Nonlinear complementary filters on the special orthogonal group", IEEE TAC 53(5), 2008,
-//! with the proportional term only) whose gain drops when the accelerometer reads more than
-//! gravity. Heading is unobservable without a magnetometer and drifts with the gyro bias.
+//! Two algorithms behind one interface, chosen in [`TrackerSettings::algorithm`]:
+//! - [`Algorithm::LapTrace`]: the error-state Kalman filter of [`crate::fusion::live`]
+//!   (orientation with gyro-bias estimation at rest and in motion, gravity magnitude from the
+//!   rests, zero-velocity updates) with free-mode strapdown position;
+//! - [`Algorithm::Seed`]: the seed report's method ([`crate::fusion::seed`]), as a baseline
+//!   the UI can switch to.
+//!
+//! Heading is unobservable without a magnetometer and drifts with the residual gyro bias.
 
 use glam::{DQuat, DVec3};
 
+use crate::fusion::live::{LiveFilter, LiveSettings, LiveState};
+use crate::fusion::seed::{SeedSettings, SeedState, SeedTracker};
+pub use crate::fusion::Algorithm;
 use crate::profile::ImuSample;
-use crate::rest::{low_pass_gain, RestDetector, RestSettings};
 use crate::STANDARD_GRAVITY_M_S2;
 
-/// Tuning of the tracker; every field has a unit, and the defaults suit both sensor profiles.
+/// Settings of the tracker; every field has a unit, and the defaults suit both sensor
+/// profiles.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrackerSettings {
-    /// Rate at which the tilt is pulled towards the accelerometer at rest, 1/s.
-    pub tilt_gain_rest_per_s: f64,
-    /// The same during motion, where the accelerometer also sees linear acceleration, 1/s.
-    pub tilt_gain_motion_per_s: f64,
-    /// No tilt correction while `| |acc| − g |` exceeds this, m/s² (taps, fast moves).
-    pub acc_rejection_m_s2: f64,
-    /// Time constant of the gyro-bias and gravity estimates during rests, seconds.
-    pub rest_estimate_tau_s: f64,
-    /// Rest detector thresholds.
-    pub rest: RestSettings,
-    /// Start-up: the first rest must last this long before the tracker starts, seconds
-    /// (its mean gives the first bias, gravity and tilt).
-    pub initial_rest_s: f64,
-    /// Start anyway (bias 0, tilt from one sample) if no rest has come after this, seconds.
-    pub initial_rest_timeout_s: f64,
+    /// Which tracker runs.
+    pub algorithm: Algorithm,
+    /// LapTrace's live filter.
+    pub live: LiveSettings,
+    /// The seed's method.
+    pub seed: SeedSettings,
 }
 
 impl Default for TrackerSettings {
     fn default() -> Self {
         Self {
-            tilt_gain_rest_per_s: 2.0,
-            tilt_gain_motion_per_s: 0.3,
-            acc_rejection_m_s2: 1.0,
-            rest_estimate_tau_s: 1.0,
-            rest: RestSettings::default(),
-            initial_rest_s: 0.5,
-            initial_rest_timeout_s: 3.0,
+            algorithm: Algorithm::LapTrace,
+            live: LiveSettings::default(),
+            seed: SeedSettings::default(),
         }
     }
 }
 
 /// Everything the tracker carries from one sample to the next; save it and restore it to
 /// continue a stream exactly where it stopped.
+///
+/// The public fields are a read-only view of the latest estimate (for display and tests);
+/// restoring a state continues from the filters' own states.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrackerState {
     /// `v_world = world_from_sensor * v_sensor`; world Z up, heading arbitrary.
@@ -62,8 +57,6 @@ pub struct TrackerState {
     pub velocity_m_s: DVec3,
     /// Sensor position, world frame, metres (origin where the tracker started).
     pub position_m: DVec3,
-    /// Rest detector.
-    pub rest: RestDetector,
     /// Whether the start-up rest has been seen and the estimates initialised.
     pub started: bool,
     /// Whether a rest has been seen since the start, so the velocity is known. A tracker
@@ -72,10 +65,10 @@ pub struct TrackerState {
     pub velocity_known: bool,
     /// Time since the first sample, seconds.
     pub elapsed_s: f64,
-    /// Sums over the start-up rest: accelerometer, gyro and sample count.
-    initial_acc_sum: DVec3,
-    initial_gyr_sum: DVec3,
-    initial_count: u32,
+    /// LapTrace's filter.
+    live: LiveState,
+    /// The seed tracker.
+    seed: SeedState,
 }
 
 impl Default for TrackerState {
@@ -86,13 +79,11 @@ impl Default for TrackerState {
             gravity_m_s2: STANDARD_GRAVITY_M_S2,
             velocity_m_s: DVec3::ZERO,
             position_m: DVec3::ZERO,
-            rest: RestDetector::default(),
             started: false,
             velocity_known: false,
             elapsed_s: 0.0,
-            initial_acc_sum: DVec3::ZERO,
-            initial_gyr_sum: DVec3::ZERO,
-            initial_count: 0,
+            live: LiveState::default(),
+            seed: SeedState::default(),
         }
     }
 }
@@ -121,11 +112,6 @@ pub struct Tracker {
     state: TrackerState,
 }
 
-/// Orientation whose tilt makes `acc_m_s2` (sensor frame) point up, heading zero.
-fn tilt_from_acc(acc_m_s2: DVec3) -> DQuat {
-    DQuat::from_rotation_arc(acc_m_s2.normalize(), DVec3::Z)
-}
-
 impl Tracker {
     /// A tracker that has seen nothing.
     pub fn new(settings: TrackerSettings) -> Self {
@@ -145,94 +131,62 @@ impl Tracker {
         &self.state
     }
 
+    /// The settings.
+    pub fn settings(&self) -> &TrackerSettings {
+        &self.settings
+    }
+
     /// Processes one sample, taken `dt_s` after the previous one.
+    #[inline]
     pub fn update(&mut self, imu: &ImuSample, dt_s: f64) -> Pose {
-        let s = &self.settings;
         let st = &mut self.state;
         st.elapsed_s += dt_s;
-        let gyr_rad_s = imu.gyr_rad_s - st.gyr_bias_rad_s;
-        let at_rest = st
-            .rest
-            .update(&s.rest, gyr_rad_s, imu.acc_m_s2, dt_s, st.started);
-
-        if !st.started {
-            if at_rest {
-                st.initial_acc_sum += imu.acc_m_s2;
-                st.initial_gyr_sum += imu.gyr_rad_s;
-                st.initial_count += 1;
-            }
-            let rest_long_enough = f64::from(st.initial_count) * dt_s >= s.initial_rest_s;
-            if rest_long_enough || st.elapsed_s >= s.initial_rest_timeout_s {
-                let (acc, gyr) = if st.initial_count > 0 {
-                    let n = f64::from(st.initial_count);
-                    (st.initial_acc_sum / n, st.initial_gyr_sum / n)
-                } else {
-                    (imu.acc_m_s2, DVec3::ZERO)
-                };
-                st.gyr_bias_rad_s = gyr;
-                st.gravity_m_s2 = acc.length();
-                st.world_from_sensor = tilt_from_acc(acc);
-                st.started = true;
-            }
-            return Pose {
-                world_from_sensor: st.world_from_sensor,
-                position_m: st.position_m,
-                velocity_m_s: DVec3::ZERO,
-                free_acc_m_s2: DVec3::ZERO,
-                at_rest,
-                started: st.started,
-            };
-        }
-
-        // Gyro: the exact exponential map of the rotation over one period.
-        st.world_from_sensor =
-            (st.world_from_sensor * DQuat::from_scaled_axis(gyr_rad_s * dt_s)).normalize();
-
-        // Accelerometer: rotate the measured "up" towards world Z, by a fraction per second.
-        let acc_world_m_s2 = st.world_from_sensor * imu.acc_m_s2;
-        let acc_norm_m_s2 = acc_world_m_s2.length();
-        if acc_norm_m_s2 > 0.0 && (acc_norm_m_s2 - st.gravity_m_s2).abs() < s.acc_rejection_m_s2 {
-            let gain_per_s = if at_rest {
-                s.tilt_gain_rest_per_s
-            } else {
-                s.tilt_gain_motion_per_s
-            };
-            let up = acc_world_m_s2 / acc_norm_m_s2;
-            let axis = up.cross(DVec3::Z);
-            let angle_rad = axis.length().atan2(up.dot(DVec3::Z));
-            if angle_rad > 0.0 {
-                let step = DQuat::from_axis_angle(
-                    axis.normalize(),
-                    angle_rad * low_pass_gain(dt_s, 1.0 / gain_per_s),
+        match self.settings.algorithm {
+            Algorithm::LapTrace => {
+                let o = LiveFilter::update_state(
+                    &self.settings.live,
+                    &mut st.live,
+                    imu,
+                    dt_s,
+                    None,
+                    |_| {},
                 );
-                st.world_from_sensor = (step * st.world_from_sensor).normalize();
+                let n = &st.live.ins.nominal;
+                st.world_from_sensor = o.world_from_sensor;
+                st.gyr_bias_rad_s = n.gyr_bias_rad_s;
+                st.gravity_m_s2 = n.gravity_m_s2;
+                st.velocity_m_s = o.velocity_m_s;
+                st.position_m = o.position_m;
+                st.started = o.started;
+                st.velocity_known = st.live.velocity_known;
+                Pose {
+                    world_from_sensor: o.world_from_sensor,
+                    position_m: o.position_m,
+                    velocity_m_s: o.velocity_m_s,
+                    free_acc_m_s2: o.free_acc_m_s2,
+                    at_rest: o.at_rest,
+                    started: o.started,
+                }
             }
-        }
-
-        // Rest: refine bias and gravity, and hold the sensor still.
-        if at_rest {
-            let k = low_pass_gain(dt_s, s.rest_estimate_tau_s);
-            st.gyr_bias_rad_s += k * (imu.gyr_rad_s - st.gyr_bias_rad_s);
-            st.gravity_m_s2 += k * (imu.acc_m_s2.length() - st.gravity_m_s2);
-        }
-        let free_acc_m_s2 =
-            st.world_from_sensor * imu.acc_m_s2 - DVec3::new(0.0, 0.0, st.gravity_m_s2);
-        if at_rest {
-            st.velocity_m_s = DVec3::ZERO;
-            st.velocity_known = true;
-        } else if st.velocity_known {
-            // Trapezoid-free Euler step: the sample rate (≥ 250 Hz) makes the difference
-            // negligible next to the drift this tracker has anyway.
-            st.velocity_m_s += free_acc_m_s2 * dt_s;
-            st.position_m += st.velocity_m_s * dt_s;
-        }
-        Pose {
-            world_from_sensor: st.world_from_sensor,
-            position_m: st.position_m,
-            velocity_m_s: st.velocity_m_s,
-            free_acc_m_s2,
-            at_rest,
-            started: true,
+            Algorithm::Seed => {
+                let mut t = SeedTracker::from_state(self.settings.seed, st.seed);
+                let o = t.update(imu, dt_s);
+                st.seed = *t.state();
+                let velocity_m_s = (o.position_m - st.position_m) / dt_s.max(1e-9);
+                st.world_from_sensor = o.world_from_sensor;
+                st.velocity_m_s = velocity_m_s;
+                st.position_m = o.position_m;
+                st.started = t.calibrated();
+                st.velocity_known = st.started;
+                Pose {
+                    world_from_sensor: o.world_from_sensor,
+                    position_m: o.position_m,
+                    velocity_m_s,
+                    free_acc_m_s2: DVec3::ZERO,
+                    at_rest: o.at_rest,
+                    started: st.started,
+                }
+            }
         }
     }
 }

@@ -30,7 +30,11 @@
 //! The Kalman step runs every `kf_period_s` (default 20 ms) on quantities summed over the
 //! samples since the last step, so its cost is spread over many samples: the usual split of
 //! strapdown navigation into a fast integration loop and a slow filter loop (Savage,
-//! "Strapdown inertial navigation integration algorithm design", JGCD 21(1), 1998).
+//! "Strapdown inertial navigation integration algorithm design, part 1: attitude
+//! algorithms", JGCD 21(1), 1998).
+
+// Index loops read like the matrix algebra they implement.
+#![allow(clippy::needless_range_loop)]
 
 use glam::{DMat3, DQuat, DVec3};
 
@@ -76,6 +80,9 @@ pub struct InsSettings {
     /// Noise density of the velocity pseudo-measurement v ≈ 0 during motion, m/s·√s
     /// (tuned): the RMS speed of the hand times the square root of its correlation time.
     pub velocity_prior_m_s_sqrt_s: f64,
+    /// Noise density of the pseudo-measurement p ≈ start during motion, m·√s (only with
+    /// the position states; 0 disables it): a hand-held instrument stays in its workspace.
+    pub position_prior_m_sqrt_s: f64,
     /// Noise density of the zero-velocity update at rest, m/s·√s: tremor and the rest
     /// detector's latency.
     pub zupt_m_s_sqrt_s: f64,
@@ -91,12 +98,13 @@ impl Default for InsSettings {
         Self {
             kf_period_s: 0.02,
             gyr_noise_rad_s_sqrt_hz: 1e-4,
-            gyr_scale_noise_sqrt_s: 0.003,
+            gyr_scale_noise_sqrt_s: 0.001,
             gyr_bias_walk_rad_s_sqrt_s: 0.01f64.to_radians(),
             acc_noise_m_s2_sqrt_hz: 0.01,
             acc_bias_walk_m_s2_sqrt_s: 1e-4,
             acc_bias_initial_m_s2: 0.1,
             velocity_prior_m_s_sqrt_s: 0.3,
+            position_prior_m_sqrt_s: 0.0,
             zupt_m_s_sqrt_s: 0.002,
             rest_bias_floor_rad_s_sqrt_s: 0.002f64.to_radians(),
             gravity_tau_s: 2.0,
@@ -193,6 +201,10 @@ pub struct Ins<const N: usize> {
     pub cov: Mat<N>,
     /// Sums since the last Kalman step.
     pub sums: EpochSums,
+    /// The last rest epoch's mean gyro (rad/s), mean accelerometer (m/s²) and length (s),
+    /// held back until the next epoch confirms the rest: the rest detector can only see a
+    /// motion once it has begun, so the last epoch of a rest may hold its first samples.
+    pub pending_rest: Option<(DVec3, DVec3, f64)>,
 }
 
 /// Initial uncertainties.
@@ -226,6 +238,7 @@ impl<const N: usize> Ins<N> {
             nominal,
             cov,
             sums: EpochSums::default(),
+            pending_rest: None,
         }
     }
 
@@ -243,7 +256,14 @@ impl<const N: usize> Ins<N> {
         let rate_rad_s = gyr_rad_s - n.gyr_bias_rad_s;
         n.world_from_sensor = renormalize(n.world_from_sensor * exp_rotation(rate_rad_s * dt_s));
         let world_from_sensor = rotation_matrix(n.world_from_sensor);
-        let force_world_m_s2 = world_from_sensor * (acc_m_s2 - n.acc_bias_m_s2);
+        // The sample stands for the whole period, so its specific force is rotated with the
+        // attitude at mid-period: R(q_old)·(I + [Δθ/2]×) = R(q_new)·(I − [Δθ/2]×) to first
+        // order, the rotation-compensation term ½ α × υ of the strapdown velocity update
+        // (Savage, "Strapdown inertial navigation integration algorithm design, part 2:
+        // velocity and position algorithms", JGCD 21(2), 1998).
+        let force_m_s2 = acc_m_s2 - n.acc_bias_m_s2;
+        let half_turn_rad = rate_rad_s * (0.5 * dt_s);
+        let force_world_m_s2 = world_from_sensor * (force_m_s2 - half_turn_rad.cross(force_m_s2));
         let acc_world_m_s2 = force_world_m_s2 - DVec3::new(0.0, 0.0, n.gravity_m_s2);
         n.position_m += (n.velocity_m_s + 0.5 * dt_s * acc_world_m_s2) * dt_s;
         n.velocity_m_s += acc_world_m_s2 * dt_s;
@@ -337,23 +357,34 @@ impl<const N: usize> Ins<N> {
             for i in 0..3 {
                 update(&mut p, &mut dx, V + i, -v[i], r_v);
             }
-            // The mean gyro over a rest epoch measures the bias directly.
-            let gyr_mean = self.sums.gyr_dt_rad / t;
-            let r_b = (settings.gyr_noise_rad_s_sqrt_hz.powi(2)
-                + settings.rest_bias_floor_rad_s_sqrt_s.powi(2))
-                / t;
-            let e = gyr_mean - self.nominal.gyr_bias_rad_s;
-            for i in 0..3 {
-                update(&mut p, &mut dx, BG + i, e[i], r_b);
+            // The mean gyro over a rest epoch measures the bias directly; the accelerometer's
+            // magnitude measures gravity. Both from the previous epoch, now confirmed.
+            let this_epoch = (self.sums.gyr_dt_rad / t, self.sums.acc_dt_m_s / t, t);
+            if let Some((gyr_mean, acc_mean, t_rest)) = self.pending_rest.replace(this_epoch) {
+                let r_b = (settings.gyr_noise_rad_s_sqrt_hz.powi(2)
+                    + settings.rest_bias_floor_rad_s_sqrt_s.powi(2))
+                    / t_rest;
+                let e = gyr_mean - self.nominal.gyr_bias_rad_s;
+                for i in 0..3 {
+                    update(&mut p, &mut dx, BG + i, e[i], r_b);
+                }
+                let acc_mean = acc_mean - self.nominal.acc_bias_m_s2;
+                let k = super::gain_from_tau(t_rest, settings.gravity_tau_s);
+                let g = &mut self.nominal.gravity_m_s2;
+                *g += k * (acc_mean.length() - *g);
             }
-            let acc_mean = self.sums.acc_dt_m_s / t - self.nominal.acc_bias_m_s2;
-            let k = super::gain_from_tau(t, settings.gravity_tau_s);
-            let g = &mut self.nominal.gravity_m_s2;
-            *g += k * (acc_mean.length() - *g);
         } else {
+            self.pending_rest = None;
             let r_v = settings.velocity_prior_m_s_sqrt_s.powi(2) / t;
             for i in 0..3 {
                 update(&mut p, &mut dx, V + i, -v[i], r_v);
+            }
+            if N >= 12 && settings.position_prior_m_sqrt_s > 0.0 {
+                let r_p = settings.position_prior_m_sqrt_s.powi(2) / t;
+                let pos = self.nominal.position_m;
+                for i in 0..3 {
+                    update(&mut p, &mut dx, P + i, -pos[i], r_p);
+                }
             }
         }
         linalg::symmetrize(&mut p);

@@ -15,7 +15,7 @@
 
 use glam::{DQuat, DVec3};
 
-use super::ins::{InitialSigmas, Ins, InsSettings, Nominal};
+use super::ins::{InitialSigmas, Ins, InsSettings, Nominal, StepRecord};
 use super::quat::level_from_acc;
 use crate::profile::ImuSample;
 use crate::rest::{RestDetector, RestSettings};
@@ -36,6 +36,8 @@ pub struct LiveSettings {
     pub gyr_bias_unknown_rad_s: f64,
     /// Tilt uncertainty of the start-up estimate from the mean accelerometer, rad.
     pub initial_tilt_rad: f64,
+    /// Velocity uncertainty when starting without a rest (mid-motion), m/s.
+    pub velocity_unknown_m_s: f64,
 }
 
 impl Default for LiveSettings {
@@ -47,21 +49,25 @@ impl Default for LiveSettings {
             initial_rest_timeout_s: 3.0,
             gyr_bias_unknown_rad_s: 3f64.to_radians(),
             initial_tilt_rad: 1f64.to_radians(),
+            velocity_unknown_m_s: 0.5,
         }
     }
 }
 
 /// Everything the live filter carries from one sample to the next.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LiveState {
+pub struct LiveState<const N: usize = 9> {
     /// The error-state filter (valid once `started`).
-    pub ins: Ins<9>,
+    pub ins: Ins<N>,
     /// Rest detector.
     pub rest: RestDetector,
     /// Whether the start-up estimates are in.
     pub started: bool,
     /// Time since the first sample, seconds.
     pub elapsed_s: f64,
+    /// Whether a rest has been seen, so the velocity is known. A filter that joins a stream
+    /// mid-motion (a browser connecting late) integrates no position until the first rest.
+    pub velocity_known: bool,
     /// Free-strapdown velocity, world frame, m/s (zero at rest).
     pub free_velocity_m_s: DVec3,
     /// Free-strapdown position, world frame, metres.
@@ -74,7 +80,7 @@ pub struct LiveState {
     initial_count: u32,
 }
 
-impl Default for LiveState {
+impl<const N: usize> Default for LiveState<N> {
     fn default() -> Self {
         let settings = LiveSettings::default();
         Self {
@@ -91,6 +97,7 @@ impl Default for LiveState {
             rest: RestDetector::default(),
             started: false,
             elapsed_s: 0.0,
+            velocity_known: false,
             free_velocity_m_s: DVec3::ZERO,
             free_position_m: DVec3::ZERO,
             epoch_at_rest: true,
@@ -118,14 +125,15 @@ pub struct LiveOutput {
     pub started: bool,
 }
 
-/// The live filter.
+/// The live filter, with `N` error states (9 live; the offline smoother's forward pass runs
+/// it with 15).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct LiveFilter {
+pub struct LiveFilter<const N: usize = 9> {
     settings: LiveSettings,
-    state: LiveState,
+    state: LiveState<N>,
 }
 
-impl LiveFilter {
+impl<const N: usize> LiveFilter<N> {
     /// A filter that has seen nothing.
     pub fn new(settings: LiveSettings) -> Self {
         Self {
@@ -135,12 +143,12 @@ impl LiveFilter {
     }
 
     /// A filter continuing from a saved state.
-    pub fn from_state(settings: LiveSettings, state: LiveState) -> Self {
+    pub fn from_state(settings: LiveSettings, state: LiveState<N>) -> Self {
         Self { settings, state }
     }
 
     /// The state to save.
-    pub fn state(&self) -> &LiveState {
+    pub fn state(&self) -> &LiveState<N> {
         &self.state
     }
 
@@ -152,31 +160,58 @@ impl LiveFilter {
     /// Processes one sample taken `dt_s` after the previous one.
     #[inline]
     pub fn update(&mut self, imu: &ImuSample, dt_s: f64) -> LiveOutput {
-        let s = &self.settings;
-        let st = &mut self.state;
+        self.update_with(imu, dt_s, None, |_| {})
+    }
+
+    /// [`Self::update`] with the rest decision given (`rest`, e.g. by an acausal detector)
+    /// instead of taken by the filter's own detector, and every Kalman step passed to
+    /// `on_step` (a smoother records them).
+    #[inline]
+    pub fn update_with(
+        &mut self,
+        imu: &ImuSample,
+        dt_s: f64,
+        rest: Option<bool>,
+        on_step: impl FnOnce(StepRecord<N>),
+    ) -> LiveOutput {
+        Self::update_state(&self.settings, &mut self.state, imu, dt_s, rest, on_step)
+    }
+
+    /// The update on a state held elsewhere (the tracker keeps it in its own state).
+    #[inline]
+    pub fn update_state(
+        s: &LiveSettings,
+        st: &mut LiveState<N>,
+        imu: &ImuSample,
+        dt_s: f64,
+        rest: Option<bool>,
+        on_step: impl FnOnce(StepRecord<N>),
+    ) -> LiveOutput {
         st.elapsed_s += dt_s;
         let nominal = &st.ins.nominal;
-        let at_rest = st.rest.update(
+        let detected = st.rest.update(
             &s.rest,
             imu.gyr_rad_s - nominal.gyr_bias_rad_s,
             imu.acc_m_s2,
             dt_s,
             st.started,
         );
+        let at_rest = rest.unwrap_or(detected);
         if !st.started {
             return Self::start_up(s, st, imu, dt_s, at_rest);
         }
         let force_world_m_s2 = st.ins.integrate(imu.gyr_rad_s, imu.acc_m_s2, dt_s, at_rest);
         st.epoch_at_rest &= at_rest;
         if st.ins.step_due(&s.ins) {
-            st.ins.step(&s.ins, st.epoch_at_rest);
+            on_step(st.ins.step(&s.ins, st.epoch_at_rest));
             st.epoch_at_rest = true;
         }
         let nominal = &st.ins.nominal;
         let free_acc_m_s2 = force_world_m_s2 - DVec3::new(0.0, 0.0, nominal.gravity_m_s2);
         if at_rest {
             st.free_velocity_m_s = DVec3::ZERO;
-        } else {
+            st.velocity_known = true;
+        } else if st.velocity_known {
             st.free_position_m += (st.free_velocity_m_s + 0.5 * dt_s * free_acc_m_s2) * dt_s;
             st.free_velocity_m_s += free_acc_m_s2 * dt_s;
         }
@@ -193,7 +228,7 @@ impl LiveFilter {
     #[cold]
     fn start_up(
         s: &LiveSettings,
-        st: &mut LiveState,
+        st: &mut LiveState<N>,
         imu: &ImuSample,
         dt_s: f64,
         at_rest: bool,
@@ -205,7 +240,8 @@ impl LiveFilter {
         }
         let rest_long_enough = f64::from(st.initial_count) * dt_s >= s.initial_rest_s;
         if rest_long_enough || st.elapsed_s >= s.initial_rest_timeout_s {
-            let (acc, gyr, bias_sigma) = if st.initial_count > 0 {
+            let from_rest = st.initial_count > 0;
+            let (acc, gyr, bias_sigma) = if from_rest {
                 let n = f64::from(st.initial_count);
                 let rest_s = n * dt_s;
                 let sigma = (s.ins.gyr_noise_rad_s_sqrt_hz.powi(2)
@@ -227,10 +263,15 @@ impl LiveFilter {
                     tilt_rad: s.initial_tilt_rad,
                     heading_rad: 0.0,
                     gyr_bias_rad_s: bias_sigma,
-                    velocity_m_s: 0.0,
+                    velocity_m_s: if from_rest {
+                        0.0
+                    } else {
+                        s.velocity_unknown_m_s
+                    },
                 },
                 &s.ins,
             );
+            st.velocity_known = from_rest;
             st.started = true;
         }
         LiveOutput {

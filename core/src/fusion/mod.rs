@@ -3,7 +3,10 @@
 pub mod ins;
 pub mod linalg;
 pub mod live;
+pub mod offline;
+pub mod position;
 pub mod quat;
+pub mod seed;
 
 use glam::{DQuat, DVec3};
 
@@ -37,8 +40,12 @@ pub enum Algorithm {
 /// Settings of every algorithm.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Settings {
-    /// The live filter (also the forward pass of the offline smoother).
+    /// The live filter.
     pub live: live::LiveSettings,
+    /// The offline smoother.
+    pub offline: offline::OfflineSettings,
+    /// The seed's method.
+    pub seed: seed::SeedSettings,
 }
 
 /// One output sample.
@@ -48,6 +55,8 @@ pub struct Output {
     pub world_from_sensor: DQuat,
     /// Sensor position, world frame, metres, from where tracking started.
     pub position_m: DVec3,
+    /// Whether the sample was judged to be at rest.
+    pub at_rest: bool,
 }
 
 /// Processes a whole recording.
@@ -59,8 +68,9 @@ pub fn process_batch(
     settings: &Settings,
 ) -> Vec<Output> {
     match (algorithm, mode) {
-        (Algorithm::LapTrace, _) => {
-            let mut f = live::LiveFilter::new(settings.live);
+        (Algorithm::LapTrace, Mode::Offline) => offline::smooth(samples, dt_s, &settings.offline),
+        (Algorithm::LapTrace, Mode::Live) => {
+            let mut f = live::LiveFilter::<9>::new(settings.live);
             samples
                 .iter()
                 .map(|s| {
@@ -68,16 +78,14 @@ pub fn process_batch(
                     Output {
                         world_from_sensor: o.world_from_sensor,
                         position_m: o.position_m,
+                        at_rest: o.at_rest,
                     }
                 })
                 .collect()
         }
-        (Algorithm::Seed, _) => samples
-            .iter()
-            .map(|_| Output {
-                world_from_sensor: DQuat::IDENTITY,
-                position_m: DVec3::ZERO,
-            })
-            .collect(),
+        (Algorithm::Seed, _) => {
+            let mut t = seed::SeedTracker::new(settings.seed);
+            samples.iter().map(|s| t.update(s, dt_s)).collect()
+        }
     }
 }
