@@ -3,7 +3,7 @@
 //! and printed once, as a URL, when it is made.
 
 use std::io::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use anyhow::Context as _;
 
@@ -36,7 +36,7 @@ pub fn load_or_create(data_dir: &Path) -> anyhow::Result<(Token, bool)> {
     }
 }
 
-fn write_private(path: &PathBuf, token: &str) -> std::io::Result<()> {
+fn write_private(path: &Path, token: &str) -> std::io::Result<()> {
     let mut options = std::fs::File::options();
     options.write(true).create_new(true);
     #[cfg(unix)]

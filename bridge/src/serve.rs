@@ -3,7 +3,7 @@
 
 use std::io::Write as _;
 use std::net::SocketAddr;
-use std::path::PathBuf;
+use std::path::Path;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -117,7 +117,7 @@ pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
 }
 
 /// Opens the library in `dir` and prints what start-up recovery found.
-fn open_sessions(dir: &PathBuf, relay: &Relay) -> anyhow::Result<Sessions> {
+fn open_sessions(dir: &Path, relay: &Relay) -> anyhow::Result<Sessions> {
     let (sessions, recovered) = Sessions::open(dir, relay)?;
     tracing::info!("recording into {}", dir.display());
     if !recovered.is_empty() {

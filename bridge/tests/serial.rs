@@ -7,8 +7,10 @@ use std::process::Command;
 use std::time::Duration;
 
 use common::{
-    connect_ws, read_until, sample_frames, temp_dir, wait_for_health, Bridge, Received, Socat,
+    connect_ws, http, post_json, read_until, sample_frames, temp_dir, wait_for_health, Bridge,
+    Received, Socat,
 };
+use laptrace_core::protocol::{Event, MarkKind, Message};
 use tokio::io::AsyncWriteExt;
 use tokio_serial::SerialPortBuilderExt;
 
@@ -106,6 +108,113 @@ async fn relays_every_frame_and_recovers_after_a_replug() {
         "{}",
         bridge.stderr()
     );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_replug_is_marked_in_the_recording_and_recovers_within_2_s() {
+    let dir = temp_dir("replug-recorded");
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    let data = dir.join("data");
+    let socat = Socat::start(&a, &b);
+    let bridge = Bridge::serve(&[
+        "--port",
+        b.to_str().unwrap(),
+        "--data-dir",
+        data.to_str().unwrap(),
+    ]);
+    let created = post_json(
+        &bridge.url,
+        "/api/sessions",
+        &[],
+        &serde_json::json!({"task": "replug"}),
+    )
+    .await;
+    assert_eq!(created.status, 201, "{}", created.text());
+    let id = created.json()["id"].as_str().unwrap().to_owned();
+    let frames_ok =
+        |n: u64| move |h: &serde_json::Value| h["sources"][0]["frames_ok"].as_u64() >= Some(n);
+
+    write_samples(&a, 0..1000).await;
+    wait_for_health(
+        &bridge.url,
+        Duration::from_secs(10),
+        "1000 frames",
+        frames_ok(1000),
+    )
+    .await;
+    socat.stop();
+    wait_for_health(
+        &bridge.url,
+        Duration::from_secs(5),
+        "the device to go",
+        |h| source_state(h) == "disconnected",
+    )
+    .await;
+    let replugged = std::time::Instant::now();
+    let _socat = Socat::start(&a, &b);
+    wait_for_health(
+        &bridge.url,
+        Duration::from_secs(5),
+        "the device to come back",
+        |h| h["sources"][0]["reconnects"] == 1,
+    )
+    .await;
+    let back_after = replugged.elapsed();
+    eprintln!("replug: the bridge read the port again after {back_after:?}");
+    assert!(back_after < Duration::from_secs(2), "{back_after:?}");
+    write_samples(&a, 1000..1500).await;
+    wait_for_health(
+        &bridge.url,
+        Duration::from_secs(10),
+        "1500 frames",
+        frames_ok(1500),
+    )
+    .await;
+
+    let stopped = http(
+        &bridge.url,
+        "POST",
+        &format!("/api/sessions/{id}/stop"),
+        &[],
+        &[],
+    )
+    .await;
+    assert_eq!(stopped.status, 200);
+    assert!(
+        stopped.json()["summary"]["gaps"].as_u64() >= Some(1),
+        "{}",
+        stopped.text()
+    );
+    let raw = http(
+        &bridge.url,
+        "GET",
+        &format!("/api/sessions/{id}/raw"),
+        &[],
+        &[],
+    )
+    .await;
+    let mut received = Received::default();
+    received.push(&raw.body);
+    let marks: Vec<(u8, MarkKind)> = received
+        .events
+        .iter()
+        .filter_map(|e| match e {
+            Event::Message(Message::Mark(m)) => Some((m.device_id, m.kind)),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(
+        marks,
+        [
+            (255, MarkKind::RecordingStarted),
+            (DEVICE, MarkKind::DeviceGone),
+            (DEVICE, MarkKind::DeviceBack),
+            (255, MarkKind::RecordingStopped),
+        ]
+    );
+    assert_eq!(received.seqs(DEVICE), (0..1500).collect::<Vec<_>>());
+    assert_eq!(received.stats().crc_errors, 0);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
