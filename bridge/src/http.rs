@@ -32,6 +32,9 @@ pub struct AppState {
     pub(crate) sessions: Option<Arc<Sessions>>,
     /// When set, every write (POST, DELETE, ...) needs `Authorization: Bearer <token>`.
     pub(crate) lab_token: Option<Token>,
+    /// When set, a request must name a loopback host (`Host: 127.0.0.1:...`, `localhost`):
+    /// a bridge listening on loopback is then out of reach of DNS rebinding.
+    pub(crate) loopback_hosts_only: bool,
 }
 
 impl AppState {
@@ -42,7 +45,15 @@ impl AppState {
             clients: Arc::default(),
             sessions: None,
             lab_token: None,
+            loopback_hosts_only: false,
         }
+    }
+
+    /// Answers only requests for a loopback host name (for a bridge listening on loopback).
+    #[must_use]
+    pub fn with_loopback_hosts_only(mut self) -> Self {
+        self.loopback_hosts_only = true;
+        self
     }
 
     /// With recording and the session API.
@@ -135,6 +146,16 @@ fn check(state: &AppState, method: &Method, headers: &HeaderMap) -> Result<(), A
     if declared_len.is_some_and(|n| n > MAX_BODY_BYTES as u64) {
         return Err(AppError::TooLarge);
     }
+    if state.loopback_hosts_only {
+        if let Some(host) = headers.get(header::HOST) {
+            let host = host.to_str().unwrap_or("");
+            if !is_loopback_host(host) {
+                return Err(AppError::Forbidden(format!(
+                    "this bridge listens on loopback only and does not answer for host {host:?}; open it as http://127.0.0.1:PORT/ (or start it with --listen 0.0.0.0:8080 for the lab network)"
+                )));
+            }
+        }
+    }
     if matches!(*method, Method::GET | Method::HEAD) {
         return Ok(());
     }
@@ -160,6 +181,21 @@ fn check(state: &AppState, method: &Method, headers: &HeaderMap) -> Result<(), A
         }
     }
     Ok(())
+}
+
+/// Whether a `Host` header names this machine's loopback (`localhost`, `127.x.x.x`, `[::1]`),
+/// with or without a port.
+fn is_loopback_host(host: &str) -> bool {
+    let name = if let Some(rest) = host.strip_prefix('[') {
+        rest.split(']').next().unwrap_or("")
+    } else {
+        host.rsplit_once(':').map_or(host, |(name, _port)| name)
+    };
+    name.eq_ignore_ascii_case("localhost")
+        || name.to_ascii_lowercase().ends_with(".localhost")
+        || name
+            .parse::<std::net::IpAddr>()
+            .is_ok_and(|ip| ip.is_loopback())
 }
 
 /// The one error type of the handlers; answers `{"error": "..."}` with a sentence that says
@@ -309,5 +345,35 @@ async fn fallback(method: Method, uri: Uri) -> Result<Response, AppError> {
         Ok(html_page())
     } else {
         Err(AppError::NotFound(path.to_owned()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::is_loopback_host;
+
+    #[test]
+    fn loopback_host_names() {
+        for host in [
+            "127.0.0.1:8080",
+            "127.0.0.2",
+            "localhost:1",
+            "LOCALHOST",
+            "[::1]:80",
+            "[::1]",
+            "app.localhost:8080",
+        ] {
+            assert!(is_loopback_host(host), "{host}");
+        }
+        for host in [
+            "evil.example",
+            "evil.example:8080",
+            "10.0.0.1:8080",
+            "[::2]:80",
+            "localhost.evil.example",
+            "",
+        ] {
+            assert!(!is_loopback_host(host), "{host}");
+        }
     }
 }

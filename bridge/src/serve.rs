@@ -81,8 +81,11 @@ pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
             });
             state = state.with_lab_token(token).with_sessions(sessions.clone());
         }
-    } else if let Some(sessions) = &sessions {
-        state = state.with_sessions(sessions.clone());
+    } else {
+        state = state.with_loopback_hosts_only();
+        if let Some(sessions) = &sessions {
+            state = state.with_sessions(sessions.clone());
+        }
     }
     // Tests and scripts read this line to find the port when `--listen` asked for port 0.
     println!("LapTrace is serving on http://{addr}/");

@@ -522,6 +522,16 @@ async fn kill_9_mid_session_then_restart_recovers_it() {
     );
     let (_, current) = http_get(&bridge.url, "/api/sessions/current").await;
     assert_eq!(current, "null");
+    // On loopback, a request for another host name (DNS rebinding) is refused.
+    let rebound = http(
+        &bridge.url,
+        "GET",
+        "/api/sessions",
+        &[("Host", "evil.example:8080")],
+        &[],
+    )
+    .await;
+    assert_eq!(rebound.status, 403, "{}", rebound.text());
 
     // Intact up to the end: no CRC error, no torn frame, no gap, every sample in order.
     let raw = http(
@@ -648,7 +658,7 @@ async fn writes_need_the_lab_token_beyond_loopback() {
     let data_arg = data.to_str().unwrap();
     // 0.0.0.0 is beyond loopback; the test still only talks to 127.0.0.1.
     let bridge = Bridge::serve_on("0.0.0.0:0", &["--data-dir", data_arg]);
-    let stdout = bridge.stdout();
+    let stdout = bridge.stdout_with("Lab token");
     let line = stdout
         .lines()
         .find(|l| l.starts_with("Lab token"))
@@ -794,7 +804,7 @@ async fn writes_need_the_lab_token_beyond_loopback() {
 
     // The token is printed once: a restart keeps it and only says where it is.
     let bridge = Bridge::serve_on("0.0.0.0:0", &["--data-dir", data_arg]);
-    let stdout = bridge.stdout();
+    let stdout = bridge.stdout_with("Writes need the lab token in");
     assert!(!stdout.contains(&token), "{stdout}");
     assert!(stdout.contains("Writes need the lab token in"), "{stdout}");
     let deleted = http(

@@ -156,7 +156,13 @@ pub async fn http(
 ) -> HttpResponse {
     let addr = base_url.trim_start_matches("http://").trim_end_matches('/');
     let mut stream = TcpStream::connect(addr).await.unwrap();
-    let mut request = format!("{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n");
+    let mut request = format!("{method} {path} HTTP/1.1\r\nConnection: close\r\n");
+    if !headers
+        .iter()
+        .any(|(name, _)| name.eq_ignore_ascii_case("host"))
+    {
+        request.push_str(&format!("Host: {addr}\r\n"));
+    }
     for (name, value) in headers {
         request.push_str(&format!("{name}: {value}\r\n"));
     }
@@ -323,11 +329,21 @@ impl Bridge {
         }
     }
 
-    /// Everything the bridge printed on stdout so far.
+    /// Everything the bridge printed on stdout so far (lines before the URL line are in).
     pub fn stdout(&self) -> String {
-        // The URL line is read before this returns; lines printed just before it too.
-        std::thread::sleep(Duration::from_millis(20));
         self.stdout.lock().unwrap().clone()
+    }
+
+    /// Stdout once it holds `needle` (lines printed after the URL line may come later).
+    pub fn stdout_with(&self, needle: &str) -> String {
+        let deadline = Instant::now() + Duration::from_secs(5);
+        loop {
+            let text = self.stdout();
+            if text.contains(needle) || Instant::now() > deadline {
+                return text;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
     }
 
     /// Everything the bridge logged so far.
