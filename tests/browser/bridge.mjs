@@ -1,6 +1,7 @@
 // Starting the real `laptrace serve` on a free port and reading the URL it prints.
 import { spawn } from 'node:child_process';
 
+/// `args` go after `serve --listen <listen>` (e.g. `['--simulate', '--data-dir', dir]`).
 export function startBridge(args, listen = '127.0.0.1:0') {
   const bin = process.env.LAPTRACE_BIN;
   if (!bin) throw new Error('LAPTRACE_BIN is not set (cargo xtask test sets it)');
@@ -18,4 +19,13 @@ export function startBridge(args, listen = '127.0.0.1:0') {
     child.on('exit', (code) => reject(new Error(`laptrace serve exited (${code}) before printing its URL: ${out}`)));
   });
   return { child, url };
+}
+
+/// Stops a bridge started by `startBridge` and waits until it has exited.
+export function stopBridge(child, signal = 'SIGTERM') {
+  if (child.exitCode !== null || child.signalCode !== null) return Promise.resolve();
+  return new Promise((resolve) => {
+    child.once('exit', () => resolve());
+    child.kill(signal);
+  });
 }

@@ -176,6 +176,19 @@ pub fn path_strip(
     }
 }
 
+/// Share of its own colour that a replayed path keeps after the time cursor; the rest is
+/// the background, so the part still to come reads as "not yet" but keeps its shape.
+pub const DIMMED_SHARE: f32 = 0.3;
+
+/// `vertex` as the part of a replayed path after the cursor draws it: opaque, mostly
+/// background colour.
+pub fn dimmed(vertex: LineVertex) -> LineVertex {
+    let [r, g, b, _] = vertex.colour_srgba;
+    let mix = |c: f32, bg: f32| c * DIMMED_SHARE + bg * (1.0 - DIMMED_SHARE);
+    let [br, bg, bb] = BACKGROUND_SRGB;
+    LineVertex::new(vertex.position_m, [mix(r, br), mix(g, bg), mix(b, bb), 1.0])
+}
+
 /// A text label pinned to a point of the scene (drawn by the DOM, not the GPU).
 #[derive(Clone, Debug, PartialEq)]
 pub struct SceneLabel {
@@ -296,6 +309,19 @@ mod tests {
         path_strip(std::iter::once(point), (5.0, 5.0), &mut out);
         let [r, g, b] = viridis_srgb(PATH_COLOUR_RANGE.1);
         assert_eq!(out[0].colour_srgba, [r, g, b, 1.0]);
+    }
+
+    #[test]
+    fn dimmed_vertices_lean_towards_the_background() {
+        let v = LineVertex::new(Vec3::ONE, [1.0, 0.9, 0.1, 1.0]);
+        let d = dimmed(v);
+        assert_eq!(d.position_m, v.position_m);
+        assert_eq!(d.colour_srgba[3], 1.0);
+        for (k, bg) in BACKGROUND_SRGB.into_iter().enumerate() {
+            let towards_bg = (d.colour_srgba[k] - bg).abs();
+            let original = (v.colour_srgba[k] - bg).abs();
+            assert!((towards_bg - original * DIMMED_SHARE).abs() < 1e-6);
+        }
     }
 
     #[test]

@@ -145,9 +145,33 @@ pub fn percent_decode(text: &str) -> String {
     String::from_utf8_lossy(&out).into_owned()
 }
 
-/// The replay page of a session in the lab library.
-pub fn session_page_url(id: &str) -> String {
-    format!("/?session={id}")
+/// Query keys that carry over from one page of the app to another (the graphics backend a
+/// test or a user forced, a fixed camera).
+const CARRIED_KEYS: [&str; 2] = ["backend", "autoframe"];
+
+/// The replay page of a session in the lab library, keeping the current page's
+/// [`CARRIED_KEYS`].
+pub fn session_page_url(id: &str, current_search: &str) -> String {
+    let mut url = format!("/?session={id}");
+    for key in CARRIED_KEYS {
+        if let Some(value) = query_value(current_search, key) {
+            url.push_str(&format!("&{key}={value}"));
+        }
+    }
+    url
+}
+
+/// The live view, keeping the current page's [`CARRIED_KEYS`].
+pub fn live_page_url(current_search: &str) -> String {
+    let kept: Vec<String> = CARRIED_KEYS
+        .iter()
+        .filter_map(|key| Some(format!("{key}={}", query_value(current_search, key)?)))
+        .collect();
+    if kept.is_empty() {
+        "/".to_owned()
+    } else {
+        format!("/?{}", kept.join("&"))
+    }
 }
 
 #[cfg(test)]
@@ -230,6 +254,20 @@ mod tests {
         assert_eq!(
             take_query_param("?token=x&token=y&z", "token"),
             (Some("x".into()), "?z".into())
+        );
+    }
+
+    #[test]
+    fn links_between_pages_keep_the_forced_backend() {
+        assert_eq!(session_page_url(ID, ""), format!("/?session={ID}"));
+        assert_eq!(
+            session_page_url(ID, "?backend=webgl2&connect=0"),
+            format!("/?session={ID}&backend=webgl2")
+        );
+        assert_eq!(live_page_url(&format!("?session={ID}")), "/");
+        assert_eq!(
+            live_page_url("?autoframe=0&backend=webgpu"),
+            "/?backend=webgpu&autoframe=0"
         );
     }
 

@@ -7,25 +7,18 @@
 
 use serde::{Deserialize, Deserializer, Serialize};
 
-/// The tasks offered by the record form: `(key sent to the bridge, label shown)`.
-pub const TASKS: [(&str, &str); 4] = [
-    ("peg_transfer", "peg transfer"),
-    ("pattern_cut", "pattern cut"),
-    ("suturing", "suturing"),
-    ("other", "other"),
-];
+/// The tasks offered by the record form, as sent to the bridge and shown (the bridge keeps
+/// the text as it is, so exports read as plain words).
+pub const TASKS: [&str; 4] = ["peg transfer", "pattern cut", "suturing", "other"];
 
 /// Instruments offered per device.
 pub const INSTRUMENTS: [&str; 5] = ["grasper", "dissector", "needle driver", "scissors", "other"];
 /// Hands offered per device.
 pub const HANDS: [&str; 2] = ["right", "left"];
 
-/// How a task is written: the label of a known key, otherwise the text as it came.
+/// How a task is written: as it came, with `snake_case` keys (from scripts) as words.
 pub fn task_label(task: &str) -> String {
-    TASKS
-        .iter()
-        .find(|(key, label)| *key == task || *label == task)
-        .map_or_else(|| task.replace('_', " "), |(_, label)| (*label).to_owned())
+    task.trim().replace('_', " ")
 }
 
 /// A session as the API returns it. Lenient: fields this page does not need may be absent.
@@ -64,7 +57,10 @@ pub struct Summary {
     pub devices: u64,
     pub frames_dropped: u64,
     pub gaps: u64,
+    /// NaN where the bridge sent `null` (a non-finite figure).
+    #[serde(deserialize_with = "lenient_f64")]
     pub duration_s: f64,
+    #[serde(deserialize_with = "lenient_f64")]
     pub path_length_m: f64,
 }
 
@@ -87,6 +83,11 @@ impl Share {
             format!("/s/{}", self.token)
         }
     }
+}
+
+/// A number, or NaN for `null` (JSON has no word for a non-finite number).
+fn lenient_f64<'de, D: Deserializer<'de>>(deserializer: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(deserializer)?.unwrap_or(f64::NAN))
 }
 
 /// `true`/`false`, or SQLite's 0/1.
@@ -288,7 +289,7 @@ impl ListFilter {
             return false;
         }
         if let Some(task) = &self.task {
-            if task_label(task) != task_label(&session.task) {
+            if task_label(task).to_lowercase() != task_label(&session.task).to_lowercase() {
                 return false;
             }
         }
@@ -386,8 +387,13 @@ pub fn headline(session: &Session) -> String {
             format!("{n} {many}")
         }
     };
+    let path = if summary.path_length_m.is_finite() {
+        format!("path {:.2} m", summary.path_length_m)
+    } else {
+        "path —".to_owned()
+    };
     let mut parts = vec![
-        format!("path {:.2} m", summary.path_length_m),
+        path,
         plural(summary.devices, "device", "devices"),
         plural(summary.frames_dropped, "frame dropped", "frames dropped"),
     ];
@@ -443,6 +449,12 @@ mod tests {
         assert_eq!(open.notes, None);
         assert_eq!(open.duration_s(43_500_000), 42.5);
         assert_eq!(headline(&open), "recording…");
+        let odd: Session = serde_json::from_str(
+            r#"{"id":"b","summary":{"samples":0,"devices":0,"frames_dropped":0,"gaps":0,
+                "duration_s":null,"path_length_m":null}}"#,
+        )
+        .unwrap();
+        assert_eq!(headline(&odd), "path — · 0 devices · 0 frames dropped");
         assert_eq!(open.trainee_label(), "no name");
     }
 
@@ -485,7 +497,7 @@ mod tests {
     fn task_labels() {
         assert_eq!(task_label("peg_transfer"), "peg transfer");
         assert_eq!(task_label("pattern cut"), "pattern cut");
-        assert_eq!(task_label("knot_tying"), "knot tying");
+        assert_eq!(task_label(" knot_tying "), "knot tying");
     }
 
     #[test]
@@ -578,7 +590,7 @@ mod tests {
         };
         assert_eq!(ids(&filter.apply(&lib, 0, 0)), "ca");
         let filter = ListFilter {
-            task: Some("peg_transfer".into()),
+            task: Some("Peg Transfer".into()),
             sort: SortOrder::Oldest,
             ..ListFilter::default()
         };

@@ -221,6 +221,17 @@ pub fn path_legend_text(span_s: f64) -> String {
     }
 }
 
+/// Caption of the colour legend in a replay, e.g. `path: start → end (1.6 min), dim after
+/// the cursor`.
+pub fn replay_legend_text(duration_s: f64) -> String {
+    let length = if duration_s < 120.0 {
+        format!("{duration_s:.0} s")
+    } else {
+        format!("{:.1} min", duration_s / 60.0)
+    };
+    format!("path: start → end ({length}), dim after the cursor")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -326,6 +337,18 @@ mod tests {
         assert_eq!(path_legend_text(0.0), "path: old → new");
         assert_eq!(path_legend_text(41.6), "path: last 42 s, old → new");
         assert_eq!(path_legend_text(210.0), "path: last 3.5 min, old → new");
+    }
+
+    #[test]
+    fn replay_legend_gives_the_length() {
+        assert_eq!(
+            replay_legend_text(95.0),
+            "path: start → end (95 s), dim after the cursor"
+        );
+        assert_eq!(
+            replay_legend_text(600.0),
+            "path: start → end (10.0 min), dim after the cursor"
+        );
     }
 
     #[test]

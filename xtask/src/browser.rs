@@ -8,7 +8,7 @@ use anyhow::{bail, Result};
 use crate::sh;
 
 /// The test scripts under `tests/browser`, run in this order.
-const SCRIPTS: &[&str] = &["live.mjs"];
+const SCRIPTS: &[&str] = &["live.mjs", "replay.mjs"];
 
 /// Runs every browser test script under `tests/browser`; screenshots land in
 /// `target/browser-screenshots/`.

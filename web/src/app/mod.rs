@@ -1,9 +1,16 @@
-//! The running app: the page, the bridge's WebSocket, the tracker and the renderer, wired
-//! together. Bytes from the socket go through a [`StreamTracker`] into one [`PathBuffer`]
-//! per device; every animation frame draws the paths and refreshes the status line.
+//! The running app: the page, the bridge's WebSocket or a recording, the tracker and the
+//! renderer, wired together.
+//!
+//! Live (`/`): bytes from the socket go through a [`StreamTracker`] into one
+//! [`PathBuffer`] per device; every animation frame draws the paths and refreshes the status
+//! line. Replay (`/?session=<id>`, `/s/<token>`): the whole recording is fetched and tracked
+//! once (`replay_view`), and every frame moves the time cursor along it.
 
+mod api;
 mod dom;
 mod input;
+mod panel;
+mod replay_view;
 mod socket;
 
 use std::cell::RefCell;
@@ -19,6 +26,7 @@ use wasm_bindgen::JsCast;
 use web_sys::{HtmlCanvasElement, HtmlElement, Window};
 
 use self::dom::{SceneLabels, StatusView, TextView};
+use self::replay_view::ReplayView;
 use self::socket::LinkEvent;
 use crate::camera::OrbitCamera;
 use crate::colormap::css_gradient;
@@ -32,7 +40,9 @@ use crate::geometry::{
 use crate::path::PathBuffer;
 use crate::rate::RateMeter;
 use crate::render::{FixedScene, FrameInput, RenderError, Renderer};
-use crate::status::{path_legend_text, Link, StatusLine};
+use crate::replay::Recording;
+use crate::route::{live_page_url, route, Route};
+use crate::status::{path_legend_text, replay_legend_text, Link, StatusLine};
 
 /// Length of the drawn X/Y/Z axes: half a major grid square, so the axis names sit clear
 /// of the first cm figure.
@@ -87,9 +97,12 @@ async fn run() -> Result<(), StartError> {
     let canvas: HtmlCanvasElement = dom::element_by_id(&document, "view")?
         .dyn_into()
         .map_err(|_| StartError::Page("the element id=\"view\" is not a <canvas>".into()))?;
+    // The lab token leaves the address bar before anything else reads the URL.
+    api::adopt_token_from_url();
     let location = window.location();
     let search = location.search()?;
     let request = BackendRequest::from_query(&search)?;
+    let page_route = route(&location.pathname()?, &search);
 
     let grid = GridSpec::default();
     dom::element_by_id(&document, "scale")?.set_text_content(Some(&grid.caption()));
@@ -98,8 +111,16 @@ async fn run() -> Result<(), StartError> {
         .style()
         .set_property("background", &css_gradient(PATH_COLOUR_RANGE))?;
     let mut status_view = StatusView::new(dom::element_by_id(&document, "status")?);
-    let mut status = StatusLine::new();
-    status_view.show(&status);
+    let mut mode = match &page_route {
+        Route::Live => Mode::Live(Box::new(Live::new())),
+        Route::Replay(_) | Route::BadLink => {
+            Mode::Replay(Box::new(ReplayView::new(&document, canvas.clone().into())?))
+        }
+    };
+    mode.show_status(&mut status_view);
+    if let (Route::BadLink, Mode::Replay(view)) = (&page_route, &mut mode) {
+        view.set_not_found(true);
+    }
 
     let size_px = drawing_size_px(&window, &canvas, u32::MAX);
     canvas.set_width(size_px.0);
@@ -117,8 +138,8 @@ async fn run() -> Result<(), StartError> {
         dom::show_failure,
     )
     .await?;
-    status.backend = Some(renderer.backend());
-    status_view.show(&status);
+    mode.set_backend(renderer.backend());
+    mode.show_status(&mut status_view);
 
     let labels = SceneLabels::new(
         &document,
@@ -136,15 +157,7 @@ async fn run() -> Result<(), StartError> {
         canvas,
         renderer,
         camera,
-        tracker: StreamTracker::new(),
-        dropped_before: 0,
-        paths: BTreeMap::new(),
-        paths_changed: false,
-        paths_bounds_m: None,
-        path_span_s: 0.0,
-        rate: RateMeter::default(),
-        samples_counted: 0,
-        status,
+        mode,
         status_view,
         legend: TextView::new(dom::element_by_id(&document, "legend-text")?),
         labels,
@@ -156,14 +169,47 @@ async fn run() -> Result<(), StartError> {
     }));
     document.set_title(dom::TITLE_RUNNING);
 
-    if connect_from_query(&search) {
-        let url = websocket_url(&location.protocol()?, &location.host()?);
-        socket::connect(url, {
-            let app = Rc::clone(&app);
-            move |event| app.borrow_mut().on_link(event)
-        });
-    } else {
-        app.borrow_mut().status.link = Link::Off;
+    match page_route {
+        Route::Live => {
+            panel::attach(&document, &search, true, {
+                let app = Rc::clone(&app);
+                move || {
+                    app.try_borrow()
+                        .map(|a| a.live_devices())
+                        .unwrap_or_default()
+                }
+            })?;
+            if connect_from_query(&search) {
+                let url = websocket_url(&location.protocol()?, &location.host()?);
+                socket::connect(url, {
+                    let app = Rc::clone(&app);
+                    move |event| app.borrow_mut().on_link(event)
+                });
+            } else if let Mode::Live(live) = &mut app.borrow_mut().mode {
+                live.status.link = Link::Off;
+            }
+        }
+        Route::Replay(source) => {
+            dom::element_by_id(&document, "controls-hint")?.set_text_content(Some(
+                "space play/pause · ←/→ 0.1 s · shift+←/→ one frame · drag to rotate · \
+                 wheel to zoom · double-click to reset",
+            ));
+            if source.read_only() {
+                dom::set_shown(&dom::element_by_id(&document, "readonly-tag")?, true);
+                // A share link is all its holder gets: the title leads nowhere else.
+                dom::element_by_id(&document, "home")?.remove_attribute("href")?;
+            } else {
+                let live_link = dom::element_by_id(&document, "live-link")?;
+                live_link.set_attribute("href", &live_page_url(&search))?;
+                dom::set_shown(&live_link, true);
+                panel::attach(&document, &search, false, Vec::new)?;
+            }
+            replay_view::attach_controls(&app, &document)?;
+            wasm_bindgen_futures::spawn_local(replay_view::load(Rc::clone(&app), source));
+        }
+        Route::BadLink => {
+            dom::element_by_id(&document, "home")?.remove_attribute("href")?;
+        }
     }
     animate(app, &window)?;
     Ok(())
@@ -200,6 +246,42 @@ struct App {
     canvas: HtmlCanvasElement,
     renderer: Renderer,
     camera: Rc<RefCell<OrbitCamera>>,
+    mode: Mode,
+    status_view: StatusView,
+    legend: TextView,
+    labels: SceneLabels,
+    frames_rendered: u64,
+    last_frame_ms: Option<f64>,
+    // Reused every frame (a replay keeps its uploaded vertices here).
+    path_vertices: Vec<LineVertex>,
+    path_ranges: Vec<Range<u32>>,
+    marker_vertices: Vec<LineVertex>,
+}
+
+/// What the page shows: the live stream or a recording.
+enum Mode {
+    Live(Box<Live>),
+    Replay(Box<ReplayView>),
+}
+
+impl Mode {
+    fn show_status(&self, view: &mut StatusView) {
+        match self {
+            Self::Live(live) => view.show(&live.status),
+            Self::Replay(replay) => view.show(&replay.status),
+        }
+    }
+
+    fn set_backend(&mut self, backend: crate::config::GraphicsBackend) {
+        match self {
+            Self::Live(live) => live.status.backend = Some(backend),
+            Self::Replay(replay) => replay.status.backend = Some(backend),
+        }
+    }
+}
+
+/// The live view's state.
+struct Live {
     /// A fresh tracker per connection: after a reconnect the stream may be a new one (a
     /// restarted bridge or device starts its sequence numbers and clock again), the bytes of
     /// a frame cut by the close must not be glued to the next stream, and frames missed
@@ -215,57 +297,63 @@ struct App {
     /// `tracker.stats().samples` already counted by `rate`.
     samples_counted: u64,
     status: StatusLine,
-    status_view: StatusView,
-    legend: TextView,
-    labels: SceneLabels,
-    frames_rendered: u64,
-    last_frame_ms: Option<f64>,
-    // Reused every frame.
-    path_vertices: Vec<LineVertex>,
-    path_ranges: Vec<Range<u32>>,
-    marker_vertices: Vec<LineVertex>,
+}
+
+impl Live {
+    fn new() -> Self {
+        Self {
+            tracker: StreamTracker::new(),
+            dropped_before: 0,
+            paths: BTreeMap::new(),
+            paths_changed: false,
+            paths_bounds_m: None,
+            path_span_s: 0.0,
+            rate: RateMeter::default(),
+            samples_counted: 0,
+            status: StatusLine::new(),
+        }
+    }
 }
 
 impl App {
-    fn on_link(&mut self, event: LinkEvent<'_>) {
-        match event {
-            LinkEvent::Opened => {
-                self.start_stream();
-                self.status.link = Link::Connected;
-            }
-            LinkEvent::Closed => self.status.link = Link::Reconnecting,
-            LinkEvent::Bytes(bytes) => self.ingest(bytes),
+    /// Devices with a path in the live view now (for a new session's setup).
+    fn live_devices(&self) -> Vec<u8> {
+        match &self.mode {
+            Mode::Live(live) => live.paths.keys().copied().collect(),
+            Mode::Replay(_) => Vec::new(),
         }
     }
 
-    /// Starts tracking a new stream. Its poses are in a new world frame (heading and origin
-    /// restart), so the old paths are cleared rather than joined to the new ones.
-    fn start_stream(&mut self) {
-        self.dropped_before += self.tracker.stats().frames_dropped;
-        self.tracker = StreamTracker::new();
-        self.samples_counted = 0;
-        self.paths.clear();
-        self.paths_changed = true;
+    fn on_link(&mut self, event: LinkEvent<'_>) {
+        let Mode::Live(live) = &mut self.mode else {
+            return;
+        };
+        match event {
+            LinkEvent::Opened => {
+                live.start_stream();
+                live.status.link = Link::Connected;
+            }
+            LinkEvent::Closed => live.status.link = Link::Reconnecting,
+            LinkEvent::Bytes(bytes) => {
+                let now_ms = self.window.performance().map_or(0.0, |p| p.now());
+                live.ingest(bytes, now_ms);
+            }
+        }
     }
 
-    fn ingest(&mut self, bytes: &[u8]) {
-        let paths = &mut self.paths;
-        let mut any_pose = false;
-        self.tracker.push_bytes(bytes, |pose| {
-            paths
-                .entry(pose.device_id)
-                .or_default()
-                .push(pose.t_s, pose.position_m);
-            any_pose = true;
-        });
-        self.paths_changed |= any_pose;
-
-        let stats = self.tracker.stats();
-        let now_ms = self.window.performance().map_or(0.0, |p| p.now());
-        self.rate
-            .record(now_ms, stats.samples.saturating_sub(self.samples_counted));
-        self.samples_counted = stats.samples;
-        self.status.frames_dropped = self.dropped_before + stats.frames_dropped;
+    /// Takes a tracked recording: uploads its paths and frames the camera on them at once.
+    fn load_recording(&mut self, recording: Recording) {
+        let Mode::Replay(view) = &mut self.mode else {
+            return;
+        };
+        view.set_recording_into(recording, &mut self.path_vertices);
+        self.path_ranges.clear();
+        self.renderer.set_paths(&self.path_vertices, &[]);
+        let aspect = self.canvas.width() as f32 / self.canvas.height().max(1) as f32;
+        // A long step lands the auto-framing on the whole path at once.
+        self.camera
+            .borrow_mut()
+            .follow(view.bounds_m(), aspect, 60.0);
     }
 
     fn frame(&mut self, now_ms: f64) {
@@ -281,27 +369,48 @@ impl App {
             self.canvas.set_height(height_px);
             self.renderer.resize((width_px, height_px));
         }
-        if self.paths_changed {
-            self.rebuild_paths();
-        }
-
         let aspect = width_px as f32 / height_px as f32;
-        let (clip_from_world, marker_size_m) = {
-            let mut camera = self.camera.borrow_mut();
-            camera.follow(self.paths_bounds_m, aspect, dt_s);
-            (
-                camera.clip_from_world(aspect),
-                camera.distance_m * MARKER_SIZE_PER_DISTANCE,
-            )
-        };
+        let marker_size_m = self.camera.borrow().distance_m * MARKER_SIZE_PER_DISTANCE;
+
         self.marker_vertices.clear();
-        for latest in self.paths.values().filter_map(PathBuffer::latest) {
-            marker_segments(
-                latest.position_m.as_vec3(),
-                marker_size_m,
-                &mut self.marker_vertices,
-            );
-        }
+        let (bounds_m, legend) = match &mut self.mode {
+            Mode::Live(live) => {
+                if live.paths_changed {
+                    live.rebuild_paths(
+                        &mut self.renderer,
+                        &mut self.path_vertices,
+                        &mut self.path_ranges,
+                    );
+                }
+                for latest in live.paths.values().filter_map(PathBuffer::latest) {
+                    marker_segments(
+                        latest.position_m.as_vec3(),
+                        marker_size_m,
+                        &mut self.marker_vertices,
+                    );
+                }
+                live.status.samples_per_s = live.rate.per_second(now_ms);
+                (live.paths_bounds_m, path_legend_text(live.path_span_s))
+            }
+            Mode::Replay(view) => {
+                view.frame(
+                    f64::from(dt_s),
+                    &self.path_vertices,
+                    marker_size_m,
+                    &mut self.path_ranges,
+                    &mut self.marker_vertices,
+                );
+                self.renderer.set_path_ranges(&self.path_ranges);
+                view.sync_controls();
+                (view.bounds_m(), replay_legend_text(view.duration_s()))
+            }
+        };
+
+        let clip_from_world = {
+            let mut camera = self.camera.borrow_mut();
+            camera.follow(bounds_m, aspect, dt_s);
+            camera.clip_from_world(aspect)
+        };
 
         let pixel_ratio = self.window.device_pixel_ratio() as f32;
         let drawn = self.renderer.render(&FrameInput {
@@ -314,6 +423,9 @@ impl App {
             let _ = self
                 .canvas
                 .set_attribute("data-frames-rendered", &self.frames_rendered.to_string());
+            if let Mode::Replay(view) = &mut self.mode {
+                view.drawn();
+            }
         }
 
         let size_css_px = Vec2::new(
@@ -321,29 +433,62 @@ impl App {
             self.canvas.client_height() as f32,
         );
         self.labels.place(clip_from_world, size_css_px);
-        self.status.samples_per_s = self.rate.per_second(now_ms);
-        self.status_view.show(&self.status);
-        self.legend.show(path_legend_text(self.path_span_s));
+        self.mode.show_status(&mut self.status_view);
+        self.legend.show(legend);
+    }
+}
+
+impl Live {
+    /// Starts tracking a new stream. Its poses are in a new world frame (heading and origin
+    /// restart), so the old paths are cleared rather than joined to the new ones.
+    fn start_stream(&mut self) {
+        self.dropped_before += self.tracker.stats().frames_dropped;
+        self.tracker = StreamTracker::new();
+        self.samples_counted = 0;
+        self.paths.clear();
+        self.paths_changed = true;
+    }
+
+    fn ingest(&mut self, bytes: &[u8], now_ms: f64) {
+        let paths = &mut self.paths;
+        let mut any_pose = false;
+        self.tracker.push_bytes(bytes, |pose| {
+            paths
+                .entry(pose.device_id)
+                .or_default()
+                .push(pose.t_s, pose.position_m);
+            any_pose = true;
+        });
+        self.paths_changed |= any_pose;
+
+        let stats = self.tracker.stats();
+        self.rate
+            .record(now_ms, stats.samples.saturating_sub(self.samples_counted));
+        self.samples_counted = stats.samples;
+        self.status.frames_dropped = self.dropped_before + stats.frames_dropped;
     }
 
     /// Re-lays all paths into one vertex list, coloured on one time scale, and re-frames.
-    fn rebuild_paths(&mut self) {
+    fn rebuild_paths(
+        &mut self,
+        renderer: &mut Renderer,
+        vertices: &mut Vec<LineVertex>,
+        ranges: &mut Vec<Range<u32>>,
+    ) {
         let t_range_s = self
             .paths
             .values()
             .filter_map(|path| Some((path.points().next()?.t_s, path.latest()?.t_s)))
             .reduce(|(a0, a1), (b0, b1)| (a0.min(b0), a1.max(b1)))
             .unwrap_or((0.0, 0.0));
-        self.path_vertices.clear();
-        self.path_ranges.clear();
+        vertices.clear();
+        ranges.clear();
         for path in self.paths.values() {
-            let start = self.path_vertices.len() as u32;
-            path_strip(path.points(), t_range_s, &mut self.path_vertices);
-            self.path_ranges
-                .push(start..self.path_vertices.len() as u32);
+            let start = vertices.len() as u32;
+            path_strip(path.points(), t_range_s, vertices);
+            ranges.push(start..vertices.len() as u32);
         }
-        self.renderer
-            .set_paths(&self.path_vertices, &self.path_ranges);
+        renderer.set_paths(vertices, ranges);
 
         self.paths_bounds_m = self
             .paths

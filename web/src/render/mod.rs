@@ -3,7 +3,8 @@
 //! Three pipelines share one shader (`lines.wgsl`): 1-pixel lines for the grid, and
 //! screen-space thick lines for the path (a strip: segment i joins vertices i and i+1) and
 //! for the axes and markers (a list: vertex pairs). The grid and axes never change and are
-//! uploaded once; the paths are uploaded when they change, the markers every frame.
+//! uploaded once; the paths are uploaded when they change (a replay then only moves the
+//! ranges it draws), the markers every frame.
 
 use std::ops::Range;
 use std::sync::Arc;
@@ -289,6 +290,18 @@ impl Renderer {
         self.upload(Slot::Paths, vertices);
         self.path_ranges.clear();
         self.path_ranges.extend_from_slice(ranges);
+    }
+
+    /// Draws other parts of the uploaded paths (a replay moves the split between the part
+    /// before its cursor and the part after it every frame, without re-uploading).
+    pub fn set_path_ranges(&mut self, ranges: &[Range<u32>]) {
+        let uploaded = self.paths.vertex_count;
+        self.path_ranges.clear();
+        self.path_ranges.extend(
+            ranges
+                .iter()
+                .map(|r| r.start.min(uploaded)..r.end.min(uploaded)),
+        );
     }
 
     /// Draws one frame. Returns false when the surface had no texture to give (the frame is

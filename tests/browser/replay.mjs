@@ -1,0 +1,279 @@
+// Sessions and replay, end to end: the real `laptrace serve --simulate --data-dir <tmp>`
+// records a session started and stopped through its API; a share link to it opens in
+// headless Chromium (WebGL2, then WebGPU) straight into the read-only replay.
+//
+// Asserts that the replay loads and names the session on the status line, that the path is
+// drawn (the canvas differs from the empty scene under one fixed camera), that playback,
+// stepping, seeking and speed work from the keyboard and the controls, that a revoked link
+// says so (the API's 404), and that the sessions panel records, lists and shares.
+//
+// Also measures the time from opening the share link of a 10-minute session to its fully
+// drawn path: the recording's bytes are a synthetic 10-minute `.ltraw` from core's simulator
+// (web/examples/simulated_recording.rs), served in place of that link's real recording.
+// Screenshots go to $SCREENSHOT_DIR.
+import { execFileSync } from 'node:child_process';
+import { existsSync, mkdirSync, mkdtempSync, readFileSync, rmSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import { dirname, join, resolve } from 'node:path';
+import { launch } from './chromium.mjs';
+import { startBridge, stopBridge } from './bridge.mjs';
+import {
+  tap, assert, status, waitForStatus, waitForFrames, hideOverlays, differingPixels,
+} from './page.mjs';
+
+const SCREENSHOT_DIR = process.env.SCREENSHOT_DIR || 'screenshots';
+mkdirSync(SCREENSHOT_DIR, { recursive: true });
+const LONG_MINUTES = Number(process.env.LONG_SESSION_MINUTES || 10);
+const { check, counts } = tap();
+
+const TRAINEE = 'Test Trainee';
+const TASK = 'peg transfer';
+
+async function api(base, method, path, body) {
+  const res = await fetch(`${base}${path}`, {
+    method,
+    headers: body ? { 'content-type': 'application/json' } : {},
+    body: body ? JSON.stringify(body) : undefined,
+  });
+  const text = await res.text();
+  return { status: res.status, json: text ? JSON.parse(text) : null };
+}
+
+/// A synthetic recording of `minutes` of the simulated instrument (built on demand).
+function longRecording(minutes) {
+  const bin = process.env.SIMULATED_RECORDING_BIN
+    || join(dirname(resolve(process.env.LAPTRACE_BIN)), 'examples', 'simulated_recording');
+  if (!existsSync(bin)) {
+    execFileSync('cargo', ['build', '--quiet', '-p', 'laptrace-web', '--example', 'simulated_recording'],
+      { cwd: resolve('../..'), stdio: 'inherit' });
+  }
+  const out = join(mkdtempSync(join(tmpdir(), 'laptrace-long-')), 'long.ltraw');
+  execFileSync(bin, ['--minutes', String(minutes), '--out', out], { stdio: 'inherit' });
+  const bytes = readFileSync(out);
+  rmSync(dirname(out), { recursive: true, force: true });
+  return bytes;
+}
+
+const dataDir = mkdtempSync(join(tmpdir(), 'laptrace-data-'));
+const bridge = startBridge(['--simulate', '--data-dir', dataDir]);
+const consoleLines = [];
+let context;
+try {
+  const base = await bridge.url;
+  let session;
+  let share;
+
+  await check('a session recorded through the API (start, ~3 s, stop) gets a share link', async () => {
+    const started = await api(base, 'POST', '/api/sessions', {
+      trainee: TRAINEE, task: TASK, notes: 'browser test', expert: false,
+      devices: [{ device_id: 0, instrument: 'grasper', hand: 'right', mode: 'free', geometry: { sensor_to_tip_m: 0.4 } }],
+    });
+    assert(started.status === 201, `start: ${started.status} ${JSON.stringify(started.json)}`);
+    await new Promise((r) => setTimeout(r, 3000));
+    const stopped = await api(base, 'POST', `/api/sessions/${started.json.id}/stop`);
+    assert(stopped.status === 200, `stop: ${stopped.status} ${JSON.stringify(stopped.json)}`);
+    session = stopped.json;
+    assert(session.duration_s > 2.5 && session.duration_s < 5, `duration ${session.duration_s}`);
+    const made = await api(base, 'POST', `/api/sessions/${session.id}/shares`);
+    assert(made.status === 201 && made.json.url === `/s/${made.json.token}`, `share: ${JSON.stringify(made.json)}`);
+    share = made.json;
+  });
+  if (!share) throw new Error('no session to replay');
+
+  for (const backend of ['webgl2', 'webgpu']) {
+    context = await launch(backend);
+    const page = await context.newPage();
+    page.on('console', (m) => consoleLines.push(`[${backend} ${m.type()}] ${m.text()}`));
+    const link = `${base}${share.url}?backend=${backend}`;
+
+    await check(`${backend}: the share link opens the read-only replay, named on the status line`, async () => {
+      await page.goto(link);
+      const s = await waitForStatus(page, (s) => s.state === 'ready', 'replay ready');
+      assert(s.backend === backend, `backend ${s.backend}, asked for ${backend}`);
+      assert(/^replay · Test Trainee · peg transfer · t = \d+\.\d s \/ \d+\.\d s$/.test(s.text), `status: ${s.text}`);
+      const duration = Number(s.duration);
+      assert(Math.abs(duration - session.duration_s) < 1, `replay lasts ${duration} s, the session ${session.duration_s} s`);
+      const chrome = await page.evaluate(() => ({
+        toggle: document.getElementById('panel-toggle').hidden,
+        panel: document.getElementById('panel').hidden,
+        readOnly: !document.getElementById('readonly-tag').hidden,
+        deletes: document.querySelectorAll('[data-action="delete"], #rec-start').length,
+        bar: !document.getElementById('replay-bar').hidden,
+      }));
+      assert(chrome.toggle && chrome.panel && chrome.readOnly, `read-only chrome: ${JSON.stringify(chrome)}`);
+      assert(chrome.bar, 'the replay controls are shown');
+      await waitForFrames(page, 5);
+      await page.screenshot({ path: join(SCREENSHOT_DIR, `replay-${backend}.png`) });
+    });
+
+    await check(`${backend}: the path is drawn (canvas differs from the empty scene)`, async () => {
+      const shot = async (url, name) => {
+        const p = await context.newPage();
+        await p.goto(url);
+        await waitForFrames(p, 5);
+        if (url.includes('/s/')) await waitForStatus(p, (s) => s.state === 'ready', 'replay ready (fixed camera)');
+        await hideOverlays(p);
+        await waitForFrames(p, Number(await p.evaluate(() => document.getElementById('view').dataset.framesRendered)) + 3);
+        const png = await p.locator('#view').screenshot({ path: join(SCREENSHOT_DIR, `${name}-${backend}.png`) });
+        const points = await p.evaluate(() => document.getElementById('view').dataset.replayPoints);
+        await p.close();
+        return { png, points };
+      };
+      const empty = await shot(`${base}/?backend=${backend}&autoframe=0&connect=0`, 'replay-empty');
+      const drawn = await shot(`${link}&autoframe=0`, 'replay-fixed-camera');
+      const changed = await differingPixels(page, drawn.png, empty.png);
+      console.log(`  ${backend}: ${changed} pixels differ from the empty scene (fixed camera; ${drawn.points} path points)`);
+      assert(changed > 300, `only ${changed} pixels differ from the empty scene: no path drawn?`);
+    });
+
+    await check(`${backend}: playback runs, steps, seeks and changes speed`, async () => {
+      await page.bringToFront();
+      await page.locator('#view').click({ position: { x: 20, y: 300 } });
+      // Opened at the end (whole path coloured): play starts again from the beginning.
+      await page.keyboard.press('Space');
+      const playing = await waitForStatus(page, (s) => s.playing === 'true', 'playing');
+      await page.waitForTimeout(800);
+      let s = await status(page);
+      assert(Number(s.t) > 0.2 && Number(s.t) < Number(s.duration), `t after 0.8 s of play: ${s.t} (${playing.t} at start)`);
+      await page.keyboard.press('Space');
+      s = await waitForStatus(page, (s) => s.playing === 'false', 'paused');
+      const t0 = Number(s.t);
+      await page.waitForTimeout(300);
+      assert(Number((await status(page)).t) === t0, 'paused: time stands still');
+      await page.keyboard.press('ArrowRight');
+      s = await waitForStatus(page, (s) => Math.abs(Number(s.t) - (t0 + 0.1)) < 0.0015, `t = ${t0} + 0.1 s after →`, 3000);
+      await page.keyboard.press('Shift+ArrowLeft');
+      await waitForStatus(page, (s) => Math.abs(Number(s.t) - (t0 + 0.099)) < 0.0015, 'one frame back after shift+←', 3000);
+      await page.locator('#rp-seek').fill('1500');
+      await waitForStatus(page, (s) => Math.abs(Number(s.t) - 1.5) < 0.002, 'seeked to 1.5 s', 3000);
+      await page.getByRole('button', { name: '2×', exact: true }).click();
+      await waitForStatus(page, (s) => s.speed === '2', 'speed 2×', 3000);
+      await page.locator('#rp-play').click();
+      await page.waitForTimeout(500);
+      s = await status(page);
+      const advanced = Number(s.t) - 1.5;
+      assert(advanced > 0.6 && s.speed === '2', `at 2× half a second moved the cursor ${advanced.toFixed(3)} s`);
+      assert(/t = \d+\.\d s/.test(s.text), `status: ${s.text}`);
+      await page.screenshot({ path: join(SCREENSHOT_DIR, `replay-playing-${backend}.png`) });
+    });
+
+    await context.close();
+    context = undefined;
+  }
+
+  await check('a revoked share link says it was revoked or never existed (404 from the API)', async () => {
+    const revoked = await api(base, 'DELETE', `/api/shares/${share.token}`);
+    assert(revoked.status === 204, `revoke: ${revoked.status}`);
+    const gone = await api(base, 'GET', `/api/shared/${share.token}`);
+    assert(gone.status === 404, `the API still answers ${gone.status}`);
+    context = await launch('webgl2');
+    const page = await context.newPage();
+    await page.goto(`${base}${share.url}?backend=webgl2`);
+    const s = await waitForStatus(page, (s) => s.state === 'not-found', 'not found');
+    assert(s.text === 'this link was revoked or never existed', `status: ${s.text}`);
+    const notice = await page.evaluate(() => !document.getElementById('notice').hidden
+      && document.getElementById('notice-title').textContent);
+    assert(/revoked or never existed/.test(notice || ''), `notice: ${notice}`);
+    await page.screenshot({ path: join(SCREENSHOT_DIR, 'replay-revoked.png') });
+    // A token that cannot exist never reaches the API.
+    await page.goto(`${base}/s/not-a-token?backend=webgl2`);
+    await waitForStatus(page, (s) => s.state === 'not-found', 'not found (malformed token)');
+    await context.close();
+    context = undefined;
+  });
+
+  await check('the sessions panel records, lists, opens the replay and shares', async () => {
+    context = await launch('webgl2');
+    const page = await context.newPage();
+    await page.setViewportSize({ width: 1400, height: 860 });
+    await page.goto(`${base}/?backend=webgl2`);
+    await waitForStatus(page, (s) => s.connected === 'true', 'live view connected');
+    if (await page.locator('#panel').isHidden()) await page.locator('#panel-toggle').click();
+    await page.locator('#lib-list li.session').first().waitFor({ timeout: 10000 });
+    await page.locator('#rec-trainee').fill('Panel Trainee');
+    await page.locator('#rec-task').selectOption('suturing');
+    await page.locator('#rec-notes').fill('from the panel');
+    await page.locator('#rec-expert').check();
+    await page.locator('#rec-start').click();
+    await page.locator('#rec-indicator').waitFor({ state: 'visible', timeout: 5000 });
+    await page.waitForTimeout(2200);
+    await page.screenshot({ path: join(SCREENSHOT_DIR, 'sessions-recording.png') });
+    await page.locator('#rec-stop').click();
+    await page.locator('#rec-indicator').waitFor({ state: 'hidden', timeout: 5000 });
+    const rows = page.locator('#lib-list li.session');
+    await page.waitForFunction(() => document.querySelectorAll('#lib-list li.session').length === 2, null, { timeout: 10000 });
+    const first = rows.first();
+    const text = await first.textContent();
+    assert(/Panel Trainee/.test(text) && /suturing/.test(text) && /expert/.test(text), `newest row: ${text}`);
+    const listed = (await api(base, 'GET', '/api/sessions')).json;
+    const mine = listed.find((s) => s.trainee === 'Panel Trainee');
+    assert(mine && mine.task === 'suturing' && mine.expert === true && mine.notes === 'from the panel'
+      && mine.devices.length === 1 && mine.devices[0].device_id === 0, `the bridge has ${JSON.stringify(mine)}`);
+    // Filters.
+    await page.locator('#f-trainee').fill('test');
+    await page.waitForFunction(() => document.querySelectorAll('#lib-list li.session').length === 1);
+    assert(/Test Trainee/.test(await rows.first().textContent()), 'trainee filter');
+    await page.locator('#f-trainee').fill('');
+    await page.locator('#f-sort').selectOption('oldest');
+    await page.waitForFunction(() => /Test Trainee/.test(document.querySelector('#lib-list li.session').textContent));
+    await page.locator('#f-sort').selectOption('newest');
+    // Share from the panel: the absolute link appears (and is copied where the browser lets it).
+    await page.waitForFunction(() => /Panel Trainee/.test(document.querySelector('#lib-list li.session').textContent));
+    await rows.first().getByRole('button', { name: 'Share' }).click();
+    const field = rows.first().locator('input[data-share]');
+    await field.waitFor({ timeout: 5000 });
+    const url = await field.inputValue();
+    assert(url.startsWith(`${base}/s/`) && url.length === `${base}/s/`.length + 43, `share link ${url}`);
+    const shared = await api(base, 'GET', `/api/shared/${url.slice(-43)}`);
+    assert(shared.status === 200 && shared.json.trainee === 'Panel Trainee' && shared.json.notes === undefined,
+      `the link opens ${JSON.stringify(shared.json)}`);
+    await page.waitForTimeout(300);
+    await page.screenshot({ path: join(SCREENSHOT_DIR, 'sessions-panel.png') });
+    // Replay from the list: the lab's own view, with the panel and a way back to live.
+    await rows.first().getByRole('link', { name: 'Replay' }).click();
+    const s = await waitForStatus(page, (s) => s.state === 'ready', 'replay from the list');
+    assert(/^replay · Panel Trainee · suturing · t = /.test(s.text), `status: ${s.text}`);
+    assert(await page.locator('#live-link').isVisible(), 'a link back to the live view');
+    await page.screenshot({ path: join(SCREENSHOT_DIR, 'replay-from-list.png') });
+    await context.close();
+    context = undefined;
+  });
+
+  await check(`time from opening the share link of a ${LONG_MINUTES}-minute session to its fully drawn path`, async () => {
+    const bytes = longRecording(LONG_MINUTES);
+    const made = await api(base, 'POST', `/api/sessions/${session.id}/shares`);
+    assert(made.status === 201, `share: ${made.status}`);
+    for (const backend of ['webgl2', 'webgpu']) {
+      context = await launch(backend);
+      const page = await context.newPage();
+      page.on('console', (m) => consoleLines.push(`[long ${backend} ${m.type()}] ${m.text()}`));
+      // The session's details come from the bridge; its recording is the long one.
+      await page.route(`**/api/shared/${made.json.token}/raw`, (route) => route.fulfill({
+        status: 200, contentType: 'application/octet-stream', body: bytes,
+      }));
+      const t0 = Date.now();
+      await page.goto(`${base}${made.json.url}?backend=${backend}`);
+      await page.waitForFunction(() => document.getElementById('view').dataset.replayDrawnMs, null, { timeout: 120000 });
+      const wallMs = Date.now() - t0;
+      const t = await page.evaluate(() => {
+        const d = document.getElementById('view').dataset;
+        return { fetched: d.replayFetchedMs, tracked: d.replayTrackedMs, drawn: d.replayDrawnMs, samples: d.replaySamples, points: d.replayPoints };
+      });
+      const s = await status(page);
+      console.log(`  ${backend}: ${LONG_MINUTES} min (${(bytes.length / 1e6).toFixed(1)} MB, ${t.samples} samples, ${t.points} path points): `
+        + `fully drawn ${t.drawn} ms after navigation (fetched ${t.fetched} ms, tracked ${t.tracked} ms); ${wallMs} ms wall clock from goto`);
+      assert(Number(t.samples) === LONG_MINUTES * 60000, `samples ${t.samples}`);
+      assert(Math.abs(Number(s.duration) - LONG_MINUTES * 60) < 1, `duration ${s.duration}`);
+      await page.screenshot({ path: join(SCREENSHOT_DIR, `replay-long-${backend}.png`) });
+      await context.close();
+      context = undefined;
+    }
+  });
+} finally {
+  if (counts.failed) console.log(consoleLines.slice(-40).join('\n'));
+  if (context) await context.close();
+  await stopBridge(bridge.child);
+  rmSync(dataDir, { recursive: true, force: true });
+}
+console.log(`\nbrowser tests: ${counts.passed} passed, ${counts.failed} failed`);
+process.exit(counts.failed ? 1 : 0);

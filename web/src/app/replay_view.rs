@@ -1,0 +1,520 @@
+//! The replay of a recorded session: fetching it, tracking it with `core` in pieces (the
+//! page stays responsive and shows progress), and the controls: play/pause, seek, step,
+//! speed, and the keyboard.
+
+use std::cell::RefCell;
+use std::ops::Range;
+use std::rc::Rc;
+
+use glam::Vec3;
+use wasm_bindgen::prelude::*;
+use wasm_bindgen::JsCast;
+use web_sys::{
+    Document, Element, HtmlElement, HtmlInputElement, HtmlProgressElement, KeyboardEvent,
+};
+
+use super::api::{self, ApiError};
+use super::dom;
+use super::{App, Mode};
+use crate::geometry::{dimmed, marker_segments, path_strip, LineVertex};
+use crate::path::PathPoint;
+use crate::playback::{speed_label, Playback, SHORT_STEP_S, SPEEDS};
+use crate::replay::{Recording, RecordingBuilder};
+use crate::route::ReplaySource;
+use crate::sessions::{task_label, Session};
+use crate::status::{ReplayState, ReplayStatus};
+
+/// Bytes fed to the tracker between checks of the time budget.
+const PIECE_BYTES: usize = 64 * 1024;
+/// Longest stretch of tracking before the page gets to paint (ms).
+const TRACKING_BUDGET_MS: f64 = 40.0;
+
+/// What the controls and keys ask of the replay.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Control {
+    Toggle,
+    StepFrames(i32),
+    StepSeconds(f64),
+    SeekS(f64),
+    Speed(usize),
+    Faster,
+    Slower,
+    /// The user holds the slider: the clock must not move it under them.
+    Scrubbing(bool),
+}
+
+/// Where one device's strips lie in the uploaded vertices.
+#[derive(Clone, Copy, Debug)]
+struct Layout {
+    device_id: u8,
+    /// First vertex of the coloured copy.
+    coloured: u32,
+    /// First vertex of the dimmed copy.
+    dimmed: u32,
+    len: u32,
+}
+
+/// The replay's state and its part of the page.
+#[derive(Debug)]
+pub struct ReplayView {
+    pub status: ReplayStatus,
+    recording: Option<Recording>,
+    playback: Playback,
+    t0_s: f64,
+    t_range_s: (f64, f64),
+    layouts: Vec<Layout>,
+    scrubbing: bool,
+    drawn_reported: bool,
+    ui: Controls,
+}
+
+/// The page's replay elements.
+#[derive(Debug)]
+struct Controls {
+    canvas: Element,
+    bar: Element,
+    play: HtmlElement,
+    seek: HtmlInputElement,
+    time: Element,
+    duration: Element,
+    speeds: Vec<HtmlElement>,
+    notice: Element,
+    notice_title: Element,
+    notice_text: Element,
+    notice_progress: HtmlProgressElement,
+    /// What the controls show now: (cursor ms, playing, speed index, duration ms).
+    shown: Option<(i64, bool, usize, i64)>,
+}
+
+impl ReplayView {
+    pub fn new(document: &Document, canvas: Element) -> Result<Self, JsValue> {
+        let speeds_box = dom::element_by_id(document, "rp-speeds")?;
+        let speeds = SPEEDS
+            .iter()
+            .enumerate()
+            .map(|(index, &speed)| {
+                let button = dom::create(document, "button", "", Some(&speed_label(speed)))?;
+                button.set_attribute("type", "button")?;
+                button.set_attribute("data-speed", &index.to_string())?;
+                button.set_attribute("aria-pressed", "false")?;
+                speeds_box.append_child(&button)?;
+                Ok(button)
+            })
+            .collect::<Result<Vec<_>, JsValue>>()?;
+        let ui = Controls {
+            canvas,
+            bar: dom::element_by_id(document, "replay-bar")?,
+            play: dom::typed_by_id(document, "rp-play")?,
+            seek: dom::typed_by_id(document, "rp-seek")?,
+            time: dom::element_by_id(document, "rp-time")?,
+            duration: dom::element_by_id(document, "rp-duration")?,
+            speeds,
+            notice: dom::element_by_id(document, "notice")?,
+            notice_title: dom::element_by_id(document, "notice-title")?,
+            notice_text: dom::element_by_id(document, "notice-text")?,
+            notice_progress: dom::typed_by_id(document, "notice-progress")?,
+            shown: None,
+        };
+        let view = Self {
+            status: ReplayStatus::new(),
+            recording: None,
+            playback: Playback::new(0.0, 1e-3),
+            t0_s: 0.0,
+            t_range_s: (0.0, 0.0),
+            layouts: Vec::new(),
+            scrubbing: false,
+            drawn_reported: false,
+            ui,
+        };
+        view.notice("Loading the recording…", "", Some(0));
+        Ok(view)
+    }
+
+    fn notice(&self, title: &str, text: &str, progress_percent: Option<u8>) {
+        let ui = &self.ui;
+        ui.notice_title.set_text_content(Some(title));
+        ui.notice_text.set_text_content(Some(text));
+        match progress_percent {
+            Some(percent) => {
+                ui.notice_progress.set_value(f64::from(percent));
+                dom::set_shown(&ui.notice_progress, true);
+            }
+            None => dom::set_shown(&ui.notice_progress, false),
+        }
+        dom::set_shown(&ui.notice, true);
+    }
+
+    fn set_session(&mut self, session: &Session) {
+        self.status.trainee = session.trainee_label().to_owned();
+        self.status.task = task_label(&session.task);
+        if session.task.trim().is_empty() {
+            self.status.task = "no task".to_owned();
+        }
+    }
+
+    fn set_progress(&mut self, percent: u8) {
+        self.status.state = ReplayState::Tracking(percent);
+        self.notice(
+            "Tracking the recording…",
+            &format!("{percent} %"),
+            Some(percent),
+        );
+    }
+
+    pub fn set_not_found(&mut self, read_only: bool) {
+        self.status.state = ReplayState::NotFound;
+        let advice = if read_only {
+            "Ask whoever sent it for a new link."
+        } else {
+            "It may have been deleted. Pick another from the sessions list."
+        };
+        self.notice("This link was revoked or never existed", advice, None);
+    }
+
+    fn set_failed(&mut self, error: &ApiError) {
+        self.status.state = ReplayState::Failed(error.message.clone());
+        self.notice("The recording could not be loaded", &error.message, None);
+    }
+
+    /// Takes the tracked recording and lays out the vertices to upload into `vertices`: per
+    /// device, the path coloured by time, then the same path dimmed.
+    pub fn set_recording_into(&mut self, recording: Recording, vertices: &mut Vec<LineVertex>) {
+        self.t_range_s = recording.time_range_s().unwrap_or((0.0, 0.0));
+        self.t0_s = self.t_range_s.0;
+        self.playback = Playback::new(recording.duration_s(), recording.frame_s);
+        // Opens on the whole path, coloured: play starts it again from the beginning.
+        self.playback.seek(self.playback.duration_s());
+        vertices.clear();
+        self.layouts.clear();
+        for (&device_id, track) in &recording.tracks {
+            let coloured = vertices.len() as u32;
+            path_strip(track.points().iter().copied(), self.t_range_s, vertices);
+            let len = vertices.len() as u32 - coloured;
+            let dimmed_start = vertices.len() as u32;
+            vertices.extend_from_within(coloured as usize..);
+            dim_from(vertices, dimmed_start as usize);
+            self.layouts.push(Layout {
+                device_id,
+                coloured,
+                dimmed: dimmed_start,
+                len,
+            });
+        }
+        self.status.duration_s = self.playback.duration_s();
+        self.status.state = ReplayState::Ready;
+        if recording.stats.samples == 0 {
+            self.notice(
+                "This recording holds no samples",
+                "Nothing was streaming while it recorded.",
+                None,
+            );
+        } else {
+            dom::set_shown(&self.ui.notice, false);
+        }
+        dom::set_shown(&self.ui.bar, true);
+        let canvas = &self.ui.canvas;
+        let _ = canvas.set_attribute("data-replay-samples", &recording.stats.samples.to_string());
+        let _ = canvas.set_attribute("data-replay-points", &recording.point_count().to_string());
+        let _ = canvas.set_attribute("data-replay-tracker", recording.tracker);
+        self.recording = Some(recording);
+    }
+
+    pub fn bounds_m(&self) -> Option<(Vec3, Vec3)> {
+        self.recording
+            .as_ref()?
+            .bounds_m()
+            .map(|(lo, hi)| (lo.as_vec3(), hi.as_vec3()))
+    }
+
+    pub fn duration_s(&self) -> f64 {
+        self.playback.duration_s()
+    }
+
+    pub fn control(&mut self, control: Control) {
+        if self.recording.is_none() {
+            return;
+        }
+        let p = &mut self.playback;
+        match control {
+            Control::Toggle => p.toggle(),
+            Control::StepFrames(n) => p.step_frames(n),
+            Control::StepSeconds(dt) => p.step_seconds(dt),
+            Control::SeekS(t) => p.seek(t),
+            Control::Speed(index) => p.set_speed_index(index),
+            Control::Faster => p.faster(),
+            Control::Slower => p.slower(),
+            Control::Scrubbing(on) => self.scrubbing = on,
+        }
+    }
+
+    /// Advances the clock and lays out this frame: which parts of the uploaded strips to
+    /// draw (`ranges`), and the cursor's markers plus the two short segments that join
+    /// each strip to the exact cursor position (`markers`).
+    pub fn frame(
+        &mut self,
+        dt_s: f64,
+        vertices: &[LineVertex],
+        marker_size_m: f32,
+        ranges: &mut Vec<Range<u32>>,
+        markers: &mut Vec<LineVertex>,
+    ) {
+        ranges.clear();
+        markers.clear();
+        let Some(recording) = &self.recording else {
+            return;
+        };
+        if !self.scrubbing {
+            self.playback.advance(dt_s);
+        }
+        let t_s = self.t0_s + self.playback.position_s();
+        for layout in &self.layouts {
+            let Some(track) = recording.tracks.get(&layout.device_id) else {
+                continue;
+            };
+            let k = (track.count_until(t_s) as u32).min(layout.len);
+            ranges.push(layout.coloured..layout.coloured + k);
+            ranges.push(layout.dimmed + k..layout.dimmed + layout.len);
+            let Some(position) = track.position_at(t_s) else {
+                continue;
+            };
+            let cursor = position.as_vec3();
+            if k > 0 {
+                let mut head = Vec::with_capacity(1);
+                path_strip(
+                    std::iter::once(PathPoint {
+                        t_s,
+                        position_m: position,
+                    }),
+                    self.t_range_s,
+                    &mut head,
+                );
+                let before = vertices[(layout.coloured + k - 1) as usize];
+                markers.extend([before, head[0]]);
+            }
+            if k < layout.len {
+                let after = vertices[(layout.dimmed + k) as usize];
+                markers.extend([LineVertex::new(cursor, after.colour_srgba), after]);
+            }
+            marker_segments(cursor, marker_size_m, markers);
+        }
+        self.status.t_s = self.playback.position_s();
+        self.status.playing = self.playback.is_playing();
+        self.status.speed = self.playback.speed();
+    }
+
+    /// After a frame was drawn: the first one with the whole path says so (for the
+    /// share-link-to-drawn-path time).
+    pub fn drawn(&mut self) {
+        if self.recording.is_some() && !self.drawn_reported {
+            self.drawn_reported = true;
+            let _ = self
+                .ui
+                .canvas
+                .set_attribute("data-replay-drawn-ms", &format!("{:.0}", dom::now_ms()));
+        }
+    }
+
+    /// Brings the controls up to date (only what changed).
+    pub fn sync_controls(&mut self) {
+        if self.recording.is_none() {
+            return;
+        }
+        let p = &self.playback;
+        let now = (
+            (p.position_s() * 1000.0).round() as i64,
+            p.is_playing(),
+            p.speed_index(),
+            (p.duration_s() * 1000.0).round() as i64,
+        );
+        let ui = &mut self.ui;
+        let Some(before) = ui.shown.replace(now) else {
+            ui.seek.set_max(&now.3.to_string());
+            ui.duration
+                .set_text_content(Some(&crate::sessions::format_seconds(p.duration_s())));
+            return self.sync_all(now);
+        };
+        if before != now {
+            self.sync_all(now);
+        }
+    }
+
+    fn sync_all(&mut self, (ms, playing, speed, duration_ms): (i64, bool, usize, i64)) {
+        let ui = &self.ui;
+        ui.seek.set_max(&duration_ms.to_string());
+        if !self.scrubbing {
+            ui.seek.set_value(&ms.to_string());
+        }
+        ui.time
+            .set_text_content(Some(&crate::sessions::format_seconds(ms as f64 / 1000.0)));
+        ui.play
+            .set_text_content(Some(if playing { "❚❚" } else { "▶" }));
+        let _ = ui
+            .play
+            .set_attribute("aria-label", if playing { "pause" } else { "play" });
+        for (index, button) in ui.speeds.iter().enumerate() {
+            let _ = button.set_attribute("aria-pressed", &(index == speed).to_string());
+        }
+    }
+}
+
+/// Makes the tail of `vertices` from `start` the dimmed copy.
+fn dim_from(vertices: &mut [LineVertex], start: usize) {
+    for v in &mut vertices[start..] {
+        *v = dimmed(*v);
+    }
+}
+
+/// Runs `f` on the replay, if the page is one.
+fn with_view(app: &Rc<RefCell<App>>, f: impl FnOnce(&mut ReplayView)) {
+    if let Mode::Replay(view) = &mut app.borrow_mut().mode {
+        f(view);
+    }
+}
+
+/// Fetches the session and its recording, tracks it and hands it to the app.
+pub async fn load(app: Rc<RefCell<App>>, source: ReplaySource) {
+    let started_ms = dom::now_ms();
+    // Both requests start now; the recording downloads while the details are read.
+    let meta = api::start("GET", &source.meta_url(), None);
+    let raw = api::start("GET", &source.raw_url(), None);
+    let fetched = async {
+        let meta = api::response(meta?).await?;
+        let session: Session = api::json_of(&meta).await?;
+        with_view(&app, |view| view.set_session(&session));
+        let raw = api::response(raw?).await?;
+        api::bytes_of(&raw).await
+    }
+    .await;
+    let bytes = match fetched {
+        Ok(bytes) => bytes,
+        Err(error) if error.not_found() => {
+            return with_view(&app, |view| view.set_not_found(source.read_only()));
+        }
+        Err(error) => return with_view(&app, |view| view.set_failed(&error)),
+    };
+    let fetched_ms = dom::now_ms();
+
+    let mut builder = RecordingBuilder::new();
+    let mut slice_start_ms = dom::now_ms();
+    let mut done = 0;
+    for piece in bytes.chunks(PIECE_BYTES) {
+        builder.push(piece);
+        done += piece.len();
+        if dom::now_ms() - slice_start_ms > TRACKING_BUDGET_MS {
+            let percent = (done * 100 / bytes.len().max(1)) as u8;
+            with_view(&app, |view| view.set_progress(percent));
+            dom::next_task().await;
+            slice_start_ms = dom::now_ms();
+        }
+    }
+    let recording = builder.finish();
+    let tracked_ms = dom::now_ms();
+    web_sys::console::info_1(
+        &format!(
+            "LapTrace replay: {} bytes fetched in {:.0} ms; {} samples tracked ({} tracker) \
+             in {:.0} ms; {} path points",
+            bytes.len(),
+            fetched_ms - started_ms,
+            recording.stats.samples,
+            recording.tracker,
+            tracked_ms - fetched_ms,
+            recording.point_count()
+        )
+        .into(),
+    );
+    let mut app = app.borrow_mut();
+    let _ = app
+        .canvas
+        .set_attribute("data-replay-fetched-ms", &format!("{fetched_ms:.0}"));
+    let _ = app
+        .canvas
+        .set_attribute("data-replay-tracked-ms", &format!("{tracked_ms:.0}"));
+    app.load_recording(recording);
+}
+
+/// Wires the replay controls and keys to the app.
+pub fn attach_controls(app: &Rc<RefCell<App>>, document: &Document) -> Result<(), JsValue> {
+    let send = {
+        let app = Rc::clone(app);
+        move |control: Control| {
+            if let Mode::Replay(view) = &mut app.borrow_mut().mode {
+                view.control(control);
+            }
+        }
+    };
+    let bar = dom::element_by_id(document, "replay-bar")?;
+    dom::listen(&bar, "click", {
+        let send = send.clone();
+        move |event: web_sys::Event| {
+            let Some(button) = event
+                .target()
+                .and_then(|t| t.dyn_into::<Element>().ok())
+                .and_then(|t| t.closest("button").ok().flatten())
+            else {
+                return;
+            };
+            let attribute = |name: &str| button.get_attribute(name);
+            if button.id() == "rp-play" {
+                send(Control::Toggle);
+            } else if let Some(dt) = attribute("data-step-s").and_then(|v| v.parse().ok()) {
+                send(Control::StepSeconds(dt));
+            } else if let Some(n) = attribute("data-step-frames").and_then(|v| v.parse().ok()) {
+                send(Control::StepFrames(n));
+            } else if let Some(i) = attribute("data-speed").and_then(|v| v.parse().ok()) {
+                send(Control::Speed(i));
+            }
+        }
+    })?;
+    let seek: HtmlInputElement = dom::typed_by_id(document, "rp-seek")?;
+    dom::listen(&seek, "input", {
+        let send = send.clone();
+        let seek = seek.clone();
+        move |_event: web_sys::Event| {
+            if let Ok(ms) = seek.value().parse::<f64>() {
+                send(Control::SeekS(ms / 1000.0));
+            }
+        }
+    })?;
+    for (name, on) in [
+        ("pointerdown", true),
+        ("pointerup", false),
+        ("change", false),
+    ] {
+        let send = send.clone();
+        dom::listen(&seek, name, move |_event: web_sys::Event| {
+            send(Control::Scrubbing(on))
+        })?;
+    }
+    let window = web_sys::window().ok_or_else(|| JsValue::from_str("no window"))?;
+    dom::listen(&window, "keydown", move |event: KeyboardEvent| {
+        if event.ctrl_key() || event.meta_key() || event.alt_key() {
+            return;
+        }
+        let target = event.target().and_then(|t| t.dyn_into::<Element>().ok());
+        let tag = target.as_ref().map(|t| t.tag_name().to_lowercase());
+        let typing = match tag.as_deref() {
+            Some("textarea" | "select") => true,
+            Some("input") => target
+                .as_ref()
+                .and_then(|t| t.get_attribute("type"))
+                .is_none_or(|kind| kind != "range" && kind != "checkbox"),
+            _ => false,
+        };
+        if typing {
+            return;
+        }
+        let control = match (event.key().as_str(), event.shift_key()) {
+            (" ", _) => Control::Toggle,
+            ("ArrowLeft", false) => Control::StepSeconds(-SHORT_STEP_S),
+            ("ArrowRight", false) => Control::StepSeconds(SHORT_STEP_S),
+            ("ArrowLeft", true) | (",", _) => Control::StepFrames(-1),
+            ("ArrowRight", true) | (".", _) => Control::StepFrames(1),
+            ("+" | "]", _) => Control::Faster,
+            ("-" | "[", _) => Control::Slower,
+            _ => return,
+        };
+        event.prevent_default();
+        send(control);
+    })?;
+    Ok(())
+}
