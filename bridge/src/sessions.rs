@@ -241,23 +241,34 @@ impl Sessions {
         }
     }
 
+    /// An open session's `raw_bytes` are what the recorder has written so far.
+    fn live(&self, mut session: Session) -> Session {
+        if session.ended_at_us.is_none() {
+            session.raw_bytes = self.recorder.counts().bytes_written;
+        }
+        session
+    }
+
     /// One session.
     pub async fn get(&self, id: &SessionId) -> Result<Session, SessionError> {
         let id = id.clone();
-        self.db(move |lib| lib.get(&id))
+        let session = self
+            .db(move |lib| lib.get(&id))
             .await?
-            .ok_or(SessionError::NotFound)
+            .ok_or(SessionError::NotFound)?;
+        Ok(self.live(session))
     }
 
     /// The open session, if any.
     pub async fn current(&self) -> Result<Option<Session>, SessionError> {
-        self.db(Library::current).await
+        Ok(self.db(Library::current).await?.map(|s| self.live(s)))
     }
 
     /// A listing.
     pub async fn list(&self, filter: ListFilter) -> Result<Vec<Session>, SessionError> {
         let now = now_us() as i64;
-        self.db(move |lib| lib.list(&filter, now)).await
+        let list = self.db(move |lib| lib.list(&filter, now)).await?;
+        Ok(list.into_iter().map(|s| self.live(s)).collect())
     }
 
     /// Deletes a stopped session, its file and its shares.

@@ -140,6 +140,22 @@ async fn record_list_export_share_revoke_delete() {
             frames.clear();
         }
     }
+    // An open session's raw_bytes grow as the recorder writes (it runs behind on its own thread).
+    let deadline = std::time::Instant::now() + Duration::from_secs(5);
+    loop {
+        let (_, current) = http_get(&url, "/api/sessions/current").await;
+        let written = serde_json::from_str::<Value>(&current).unwrap()["raw_bytes"]
+            .as_u64()
+            .unwrap();
+        if written >= SAMPLES as u64 * 25 {
+            break;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "raw_bytes of the open session: {written}"
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
     let delete_open = http(&url, "DELETE", &format!("/api/sessions/{id}"), &[], &[]).await;
     assert_eq!(delete_open.status, 409, "{}", delete_open.text());
 
