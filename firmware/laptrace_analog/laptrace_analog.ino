@@ -8,7 +8,7 @@
 //   Timer1 (CTC), 4^n ticks per sample period
 //     each tick --> ADC, by interrupt: one read of A0..A5 (a "burst", ~100 us), summed
 //     after 4^n bursts: one finished sample --> 8-slot ring
-//   loop()  <-- encode, Serial.write; commands; Info and Status
+//   loop()  <-- encode, queue for the UART (LapTraceUart); commands; Info and Status
 //
 // The 4^n reads of a channel are spread evenly over the period (oversampling at 4^n times
 // the sample rate, Atmel AVR121), so the sum averages the whole period, not 64 us of it.
@@ -20,6 +20,7 @@
 // Datasheet references are to the ATmega328P datasheet, Atmel-8271J-AVR-11/2015.
 
 #include <LapTraceFrame.h>
+#include <LapTraceUart.h>
 #include <avr/sleep.h>
 #include <util/atomic.h>
 
@@ -264,7 +265,7 @@ bool statusDue() {
 // Info and Status go before samples, so a new Info always precedes the samples it describes.
 void sendControl() {
   uint8_t buf[laptrace::kMaxWireLen];
-  if (gInfoPending && Serial.availableForWrite() >= laptrace::kInfoWireLen) {
+  if (gInfoPending && laptrace::uart::txFree() >= laptrace::kInfoWireLen) {
     laptrace::Info info;
     info.deviceId = kDeviceId;
     memcpy(info.firmwareVersion, kFirmwareVersion, 3);
@@ -273,34 +274,38 @@ void sendControl() {
     info.adcRefMv = LAPTRACE_AREF_MV;
     info.adcBits = 10 + gShift;
     info.oversampling = gReadsPerChannel;
-    Serial.write(buf, laptrace::encodeInfo(buf, info));
+    laptrace::uart::write(buf, laptrace::encodeInfo(buf, info));
     gInfoPending = false;
   }
-  if (statusDue() && Serial.availableForWrite() >= laptrace::kStatusWireLen) {
+  if (statusDue() && laptrace::uart::txFree() >= laptrace::kStatusWireLen) {
     gReportedOverruns = overruns();
-    Serial.write(buf, laptrace::encodeStatus(buf, kDeviceId, gReportedOverruns, gStreaming));
+    laptrace::uart::write(buf,
+                          laptrace::encodeStatus(buf, kDeviceId, gReportedOverruns, gStreaming));
     gLastStatusMs = millis();
     gStatusPending = false;
   }
 }
 
-void sendSamples() {
-  uint8_t buf[laptrace::kSampleWireLen];
-  while (!gInfoPending && !ringEmpty() &&
-         Serial.availableForWrite() >= laptrace::kSampleWireLen) {
-    // The interrupts only write gRing[gRingHead], never the tail slot while it is full.
-    const volatile Slot &slot = gRing[gRingTail];
-    int16_t raw[kChannels];
-    for (uint8_t i = 0; i < kChannels; i++) raw[i] = slot.raw[i];
-    Serial.write(buf, laptrace::encodeSample(buf, kDeviceId, slot.seq, slot.tUs, raw));
-    gRingTail = (gRingTail + 1) & kRingMask;
+// Sends at most one sample, so Info and Status get their turn in between even when the
+// samples never stop coming; returns whether it sent one.
+bool sendSample() {
+  if (gInfoPending || ringEmpty() || laptrace::uart::txFree() < laptrace::kSampleWireLen) {
+    return false;
   }
+  // The interrupts only write gRing[gRingHead], never the tail slot while it is full.
+  const volatile Slot &slot = gRing[gRingTail];
+  int16_t raw[kChannels];
+  for (uint8_t i = 0; i < kChannels; i++) raw[i] = slot.raw[i];
+  uint8_t buf[laptrace::kSampleWireLen];
+  laptrace::uart::write(buf, laptrace::encodeSample(buf, kDeviceId, slot.seq, slot.tUs, raw));
+  gRingTail = (gRingTail + 1) & kRingMask;
+  return true;
 }
 
 // Idle sleep (9.5) keeps the timers, ADC and USART running and wakes on any of their
 // interrupts. Only a finished sample needs an immediate wake-up, and it cannot be lost:
 // the check runs with interrupts off, and `sei; sleep` executes the SLEEP before any
-// pending interrupt (7.7). Anything else (a command byte, room in the serial buffer, the
+// pending interrupt (7.7). Anything else (a command byte, room in the transmit ring, the
 // Status timer) comes with an interrupt of its own (RX, UDRE, Timer0 every 1.024 ms).
 // Interrupts stay off here for a few cycles only, so the ADC chain is not held up.
 void sleepUnlessSampleReady(uint8_t seenHead) {
@@ -317,7 +322,7 @@ void sleepUnlessSampleReady(uint8_t seenHead) {
 }  // namespace
 
 void setup() {
-  Serial.begin(LAPTRACE_BAUD);
+  laptrace::uart::begin(LAPTRACE_BAUD);
   DIDR0 = 0x3F;  // A0..A5 digital input buffers off: less noise and current (24.9.5)
   ADMUX = kAdmuxAref;
   ADCSRA = kAdcsra;
@@ -331,13 +336,10 @@ void setup() {
 
 void loop() {
   const uint8_t seenHead = gRingHead;
-  while (Serial.available() > 0) {
-    if (gParser.feed(static_cast<uint8_t>(Serial.read()))) {
-      handleCommand(gParser.code(), gParser.arg());
-    }
+  for (int16_t b; (b = laptrace::uart::read()) >= 0;) {
+    if (gParser.feed(static_cast<uint8_t>(b))) handleCommand(gParser.code(), gParser.arg());
   }
   applyPendingRate();
   sendControl();
-  sendSamples();
-  if (Serial.available() == 0) sleepUnlessSampleReady(seenHead);
+  if (!sendSample() && !laptrace::uart::rxAvailable()) sleepUnlessSampleReady(seenHead);
 }

@@ -82,6 +82,7 @@ async fn analog_firmware_streams_60_s_at_1_khz_through_the_bridge() {
     let session = Session::simulate(SEED, RATE_HZ, READS_PER_SAMPLE, SIM_SECONDS + 1.0);
     let voltages = dir.join("voltages.txt");
     session.write_voltage_file(&voltages);
+    let prepared_s = started.elapsed().as_secs_f64();
 
     let mut harness = Harness::start(
         &harness_exe,
@@ -121,36 +122,63 @@ async fn analog_firmware_streams_60_s_at_1_khz_through_the_bridge() {
         .await
         .expect("connecting to the bridge's WebSocket");
 
+    // A task of its own reads the WebSocket, so no read is ever cancelled half-way.
+    let (chunks_tx, mut chunks) = tokio::sync::mpsc::unbounded_channel();
+    let reader = tokio::spawn(async move {
+        while let Some(message) = ws.next().await {
+            match message {
+                Ok(WsMessage::Binary(b)) => {
+                    if chunks_tx.send(b).is_err() {
+                        break;
+                    }
+                }
+                Ok(_) => {}
+                Err(e) => panic!("WebSocket error: {e}"),
+            }
+        }
+    });
+
     // Only now does the firmware boot, so nothing it sends is missed.
     harness.go();
+    let streaming_since = Instant::now();
     let mut bytes = Vec::new();
     let mut done = None;
     let mut quiet_since = Instant::now();
     loop {
-        match tokio::time::timeout(Duration::from_millis(200), ws.next()).await {
-            Ok(Some(Ok(WsMessage::Binary(b)))) => {
+        match tokio::time::timeout(Duration::from_millis(200), chunks.recv()).await {
+            Ok(Some(b)) => {
                 bytes.extend_from_slice(&b);
                 quiet_since = Instant::now();
             }
-            Ok(Some(Ok(_))) => {}
-            Ok(Some(Err(e))) => panic!("WebSocket error: {e}"),
             Ok(None) => panic!("the bridge closed the WebSocket"),
             Err(_) => {}
         }
         if done.is_none() {
             done = harness.try_done();
         }
-        // After the simulated run, wait for the stream to run dry.
-        if done.is_some() && quiet_since.elapsed() > Duration::from_millis(1500) {
-            break;
+        // After the simulated run, wait until all but the last (perhaps torn) frame has
+        // come through; a loaded machine may take a while, so only long silence ends it.
+        if let Some(d) = &done {
+            let all_but_torn = bytes.len() as u64 + 25 > d.tx_bytes;
+            let quiet = quiet_since.elapsed();
+            if (all_but_torn && quiet > Duration::from_millis(300))
+                || quiet > Duration::from_secs(15)
+            {
+                break;
+            }
         }
         assert!(
-            started.elapsed() < Duration::from_secs(240),
-            "no end after 4 minutes ({} bytes so far)",
+            streaming_since.elapsed() < Duration::from_secs(180),
+            "the simulated run did not end within 3 minutes ({} bytes so far)",
             bytes.len()
         );
     }
+    reader.abort();
     let done = done.unwrap();
+    let streamed_s = started.elapsed().as_secs_f64() - prepared_s;
+    // The bridge's own view, for the report (and for telling a serial-side loss from a
+    // WebSocket-side one).
+    let health = http_get(&addr, "/api/health").await;
     tokio::task::block_in_place(move || harness.finish());
     let _ = bridge.kill().await;
 
@@ -168,7 +196,7 @@ async fn analog_firmware_streams_60_s_at_1_khz_through_the_bridge() {
     );
     assert!(
         done.tx_bytes >= whole.len() as u64 && done.tx_bytes - (whole.len() as u64) < 25,
-        "the firmware sent {} bytes, {} came through",
+        "the firmware sent {} bytes, {} came through the WebSocket; the bridge says: {health}",
         done.tx_bytes,
         whole.len()
     );
@@ -304,10 +332,33 @@ async fn analog_firmware_streams_60_s_at_1_khz_through_the_bridge() {
          (same tracker, ideal ADC on the same voltages: worst {ideal_worst_deg:.2}°, RMS {ideal_rms_deg:.2}°)"
     )
     .unwrap();
-    writeln!(report, "  wall time {:.1} s", started.elapsed().as_secs_f64()).unwrap();
+    writeln!(
+        report,
+        "  wall time {:.1} s (builds and ground truth {prepared_s:.1} s, simulated run {streamed_s:.1} s)",
+        started.elapsed().as_secs_f64()
+    )
+    .unwrap();
     eprintln!("{report}");
     std::fs::write(dir.join("summary.txt"), &report).unwrap();
     assert!(tilt_worst_deg < 3.0, "worst tilt error {tilt_worst_deg:.2}°");
+}
+
+/// A plain HTTP/1.0 GET; returns the body (or what went wrong, as text).
+async fn http_get(addr: &str, path: &str) -> String {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let fetch = async {
+        let mut tcp = tokio::net::TcpStream::connect(addr).await?;
+        tcp.write_all(format!("GET {path} HTTP/1.0\r\nHost: {addr}\r\n\r\n").as_bytes())
+            .await?;
+        let mut text = String::new();
+        tcp.read_to_string(&mut text).await?;
+        Ok::<_, std::io::Error>(text.split("\r\n\r\n").nth(1).unwrap_or("").to_owned())
+    };
+    match tokio::time::timeout(Duration::from_secs(5), fetch).await {
+        Ok(Ok(body)) => body,
+        Ok(Err(e)) => format!("(GET {path} failed: {e})"),
+        Err(_) => format!("(GET {path} timed out)"),
+    }
 }
 
 /// Waits for the next sample after event `from` and returns it with its index.

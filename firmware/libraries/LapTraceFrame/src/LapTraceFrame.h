@@ -64,21 +64,41 @@ inline uint16_t crcUpdate(uint16_t crc, uint8_t data) {
 #endif
 }
 
-// Writes one frame straight into its wire form: every byte goes through the CRC and the
-// COBS encoder (Cheshire & Baker, IEEE/ACM ToN 7(2), 1999) as it is put, so no second
-// buffer is needed. finish() appends the CRC and the 0x00 delimiter.
-class FrameWriter {
+// Longest frame before COBS: header, the Sample payload, CRC.
+const uint8_t kMaxFrameLen = kSampleWireLen - 2;
+
+// COBS (Cheshire & Baker, IEEE/ACM ToN 7(2), 1999): copies `n` bytes from `in` to `out`
+// with every 0x00 removed, then appends the 0x00 delimiter; returns the bytes written
+// (n + 2 for frames shorter than 254 bytes).
+inline uint8_t cobsEncode(const uint8_t *in, uint8_t n, uint8_t *out) {
+  uint8_t codeAt = 0;
+  uint8_t len = 1;
+  uint8_t code = 1;
+  for (uint8_t i = 0; i < n; i++) {
+    if (in[i] != 0) {
+      out[len++] = in[i];
+      if (++code != 0xFF) continue;  // never for our frames; kept exact
+    }
+    out[codeAt] = code;
+    codeAt = len++;
+    code = 1;
+  }
+  out[codeAt] = code;
+  out[len++] = 0x00;
+  return len;
+}
+
+// Builds one frame the way core's encode() does: header and payload into a buffer, then
+// finish() appends the CRC and writes the COBS-encoded frame with its delimiter.
+// (Three plain passes over 23 bytes cost about half the cycles of stuffing byte by byte.)
+class FrameBuilder {
  public:
-  FrameWriter(uint8_t *out, uint8_t type)
-      : out_(out), codeAt_(0), len_(1), code_(1), crc_(kCrcInit) {
-    put(kProtocolVersion);
-    put(type);
+  explicit FrameBuilder(uint8_t type) : len_(2) {
+    body_[0] = kProtocolVersion;
+    body_[1] = type;
   }
 
-  void put(uint8_t b) {
-    crc_ = crcUpdate(crc_, b);
-    stuff(b);
-  }
+  void put(uint8_t b) { body_[len_++] = b; }
   void putU16(uint16_t v) {
     put(static_cast<uint8_t>(v));
     put(static_cast<uint8_t>(v >> 8));
@@ -88,47 +108,29 @@ class FrameWriter {
     putU16(static_cast<uint16_t>(v >> 16));
   }
 
-  // Returns the wire length, delimiter included.
-  uint8_t finish() {
-    const uint16_t crc = crc_;
-    stuff(static_cast<uint8_t>(crc));
-    stuff(static_cast<uint8_t>(crc >> 8));
-    out_[codeAt_] = code_;
-    out_[len_++] = 0x00;
-    return len_;
+  // Writes the wire frame to `out` (kMaxWireLen bytes); returns its length.
+  uint8_t finish(uint8_t *out) {
+    uint16_t crc = kCrcInit;
+    for (uint8_t i = 0; i < len_; i++) crc = crcUpdate(crc, body_[i]);
+    put(static_cast<uint8_t>(crc));
+    put(static_cast<uint8_t>(crc >> 8));
+    return cobsEncode(body_, len_, out);
   }
 
  private:
-  void stuff(uint8_t b) {
-    if (b == 0) {
-      closeBlock();
-    } else {
-      out_[len_++] = b;
-      if (++code_ == 0xFF) closeBlock();  // never for our < 254-byte frames; kept exact
-    }
-  }
-  void closeBlock() {
-    out_[codeAt_] = code_;
-    codeAt_ = len_++;
-    code_ = 1;
-  }
-
-  uint8_t *out_;
-  uint8_t codeAt_;
+  uint8_t body_[kMaxFrameLen];
   uint8_t len_;
-  uint8_t code_;
-  uint16_t crc_;
 };
 
 // PROTOCOL.md "Sample": six raw channels in the device's channel order.
 inline uint8_t encodeSample(uint8_t *out, uint8_t deviceId, uint16_t seq, uint32_t tUs,
                             const int16_t raw[6]) {
-  FrameWriter w(out, kTypeSample);
+  FrameBuilder w(kTypeSample);
   w.put(deviceId);
   w.putU16(seq);
   w.putU32(tUs);
   for (uint8_t i = 0; i < 6; i++) w.putU16(static_cast<uint16_t>(raw[i]));
-  return w.finish();
+  return w.finish(out);
 }
 
 // PROTOCOL.md "Info": what the device is.
@@ -143,7 +145,7 @@ struct Info {
 };
 
 inline uint8_t encodeInfo(uint8_t *out, const Info &info) {
-  FrameWriter w(out, kTypeInfo);
+  FrameBuilder w(kTypeInfo);
   w.put(info.deviceId);
   for (uint8_t i = 0; i < 3; i++) w.put(info.firmwareVersion[i]);
   w.put(info.profile);
@@ -151,25 +153,25 @@ inline uint8_t encodeInfo(uint8_t *out, const Info &info) {
   w.putU16(info.adcRefMv);
   w.put(info.adcBits);
   w.put(info.oversampling);
-  return w.finish();
+  return w.finish(out);
 }
 
 // PROTOCOL.md "Status": the overrun count is never reset, so no loss can hide.
 inline uint8_t encodeStatus(uint8_t *out, uint8_t deviceId, uint32_t overruns,
                             bool streaming) {
-  FrameWriter w(out, kTypeStatus);
+  FrameBuilder w(kTypeStatus);
   w.put(deviceId);
   w.putU32(overruns);
   w.put(streaming ? 1 : 0);
-  return w.finish();
+  return w.finish(out);
 }
 
 // PROTOCOL.md "Command" (PC -> device); here for tests and for boards that drive others.
 inline uint8_t encodeCommand(uint8_t *out, uint8_t code, uint16_t arg) {
-  FrameWriter w(out, kTypeCommand);
+  FrameBuilder w(kTypeCommand);
   w.put(code);
   w.putU16(arg);
-  return w.finish();
+  return w.finish(out);
 }
 
 // Collects bytes from the PC and yields each intact Command frame. Anything else (a torn
