@@ -113,6 +113,7 @@ fn apply_setting(settings: &mut Settings, key: &str, value: f64) -> Result<(), S
             "scale_initial" => p.acc_scale_initial = value,
             "zupt" => p.zupt_m_s_sqrt_s = value,
             "kf_period_s" => p.kf_period_s = value,
+            "pprior" => p.position_prior_m_sqrt_s = value,
             _ => return Err(format!("unknown setting {key}")),
         }
         return Ok(());
@@ -132,6 +133,7 @@ fn apply_setting(settings: &mut Settings, key: &str, value: f64) -> Result<(), S
         "gyr_noise" => ins.gyr_noise_rad_s_sqrt_hz = value,
         "gyr_scale" => ins.gyr_scale_noise_sqrt_s = value,
         "gyr_bias_walk" => ins.gyr_bias_walk_rad_s_sqrt_s = value,
+        "vert_ratio" => ins.gyr_bias_walk_vertical_ratio = value,
         "acc_noise" => ins.acc_noise_m_s2_sqrt_hz = value,
         "acc_bias_walk" => ins.acc_bias_walk_m_s2_sqrt_s = value,
         "acc_bias_initial" => ins.acc_bias_initial_m_s2 = value,
@@ -299,6 +301,28 @@ fn run() -> Result<(), String> {
         rows.push(row);
     }
 
+    if only.is_none() {
+        // Reference for the position columns: a "tracker" whose position never leaves the
+        // start (its orientation is not scored).
+        let mut row = Row {
+            name: "reference: position stays at the start".to_string(),
+            per_trial: Vec::new(),
+            samples: 0,
+            seconds: f64::NAN,
+            with_breaks: Vec::new(),
+            note: "–",
+        };
+        for trial in &trials {
+            let zeros = vec![DVec3::ZERO; trial.imu.len()];
+            let mut s = score(trial, &trial.truth_quat, Some(&zeros));
+            s.tilt_deg = f64::NAN;
+            s.heading_deg = f64::NAN;
+            s.total_deg = f64::NAN;
+            row.per_trial.push((trial.name.clone(), s));
+            row.with_breaks.push(trial.with_breaks());
+        }
+        rows.push(row);
+    }
     if let Some(dir) = &peers_dir {
         rows.extend(peer_rows(dir, &trials)?);
     }
@@ -416,14 +440,27 @@ fn print_table(rows: &[Row], n_trials: usize) {
             format!("{:.1}", 100.0 * median(&mut p5))
         };
         let rate = row.samples as f64 / row.seconds;
-        let rate_txt = if rate >= 1e6 {
+        let rate_txt = if !rate.is_finite() || row.samples == 0 {
+            "–".to_string()
+        } else if rate >= 1e6 {
             format!("{:.1} M", rate / 1e6)
         } else {
             format!("{:.0} k", rate / 1e3)
         };
+        let deg = |v: f64| {
+            if v.is_finite() {
+                format!("{v:.3}")
+            } else {
+                "–".to_string()
+            }
+        };
         println!(
-            "| {} | {tilt:.3} | {heading:.3} | {total:.3} | {pos_txt} | {p5_txt} | {rate_txt} | {} |",
-            row.name, row.note
+            "| {} | {} | {} | {} | {pos_txt} | {p5_txt} | {rate_txt} | {} |",
+            row.name,
+            deg(tilt),
+            deg(heading),
+            deg(total),
+            row.note
         );
         summary.insert(row.name.clone(), tilt);
     }

@@ -57,6 +57,11 @@ pub struct RestDetector {
     pub still_for_s: f64,
     /// Whether any sample has been seen (the filters start at the first one).
     pub primed: bool,
+    /// The sample period and time constant the low-pass gain was computed for (so that
+    /// `exp` runs only when one of them changes).
+    pub gain_for_s: (f64, f64),
+    /// Low-pass gain for `gain_for_s`.
+    pub gain: f64,
 }
 
 impl RestDetector {
@@ -77,9 +82,15 @@ impl RestDetector {
                 acc_lp_m_s2: acc_m_s2,
                 primed: true,
                 still_for_s: 0.0,
+                gain_for_s: (0.0, 0.0),
+                gain: 0.0,
             };
         }
-        let k = low_pass_gain(dt_s, settings.filter_tau_s);
+        if (dt_s, settings.filter_tau_s) != self.gain_for_s {
+            self.gain_for_s = (dt_s, settings.filter_tau_s);
+            self.gain = low_pass_gain(dt_s, settings.filter_tau_s);
+        }
+        let k = self.gain;
         self.gyr_lp_rad_s += k * (gyr_rad_s - self.gyr_lp_rad_s);
         self.acc_lp_m_s2 += k * (acc_m_s2 - self.acc_lp_m_s2);
         let gyr_max_rad_s = if bias_known {

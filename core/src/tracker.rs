@@ -149,7 +149,7 @@ impl Tracker {
                     imu,
                     dt_s,
                     None,
-                    |_| {},
+                    None,
                 );
                 let n = &st.live.ins.nominal;
                 st.world_from_sensor = o.world_from_sensor;

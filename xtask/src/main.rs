@@ -5,6 +5,7 @@
 //! pinned wasm-bindgen-cli, Debian packages when running as root, npm packages for the
 //! browser tests), and otherwise says exactly what to install.
 
+mod bench;
 mod browser;
 mod setup;
 mod sh;
@@ -21,6 +22,10 @@ commands:
   test                  everything CI runs: fmt, clippy (native + wasm), cargo tests,
                         shader validation, browser tests in headless Chromium
   build-web             build the wasm app into web/dist/pkg only
+  bench [--no-peers] [--no-criterion]
+                        accuracy and throughput on the BROAD trials: LapTrace (live,
+                        offline, the seed's method) and peers (VQF, Fusion, Madgwick,
+                        Mahony) in one table, then the tracker's per-sample cost
 ";
 
 fn main() -> std::process::ExitCode {
@@ -45,6 +50,7 @@ fn dispatch() -> Result<()> {
     match command.as_str() {
         "run" => run(rest),
         "test" => test(),
+        "bench" => bench::run(rest),
         "build-web" => {
             setup::ensure_web_toolchain()?;
             wasm::build_web()

@@ -38,7 +38,7 @@
 
 use glam::{DMat3, DQuat, DVec3};
 
-use super::linalg::{self, Mat};
+use super::linalg::{self, Block, Mat};
 use super::quat::{exp_rotation, renormalize, rotation_matrix, skew};
 use crate::STANDARD_GRAVITY_M_S2;
 
@@ -71,6 +71,12 @@ pub struct InsSettings {
     /// Gyro bias random walk, rad/s/√s. VQF's bias forgetting time (variance grows by
     /// (0.1 °/s)² in 100 s, Laidig & Seel 2023 §4.3) gives 0.01 °/s/√s.
     pub gyr_bias_walk_rad_s_sqrt_s: f64,
+    /// Bias random walk of the component about world vertical, relative to
+    /// `gyr_bias_walk_rad_s_sqrt_s` (tuned). That component is unobservable in motion (it
+    /// only turns the heading), so letting it wander would only let unmodelled accelerations
+    /// push it; VQF treats it the same way (`biasVerticalForgettingFactor`, Laidig & Seel
+    /// 2023 §4.4).
+    pub gyr_bias_walk_vertical_ratio: f64,
     /// Accelerometer white noise plus unmodelled errors, m/s²/√Hz.
     pub acc_noise_m_s2_sqrt_hz: f64,
     /// Accelerometer bias random walk, m/s²/√s (only with the accelerometer-bias states).
@@ -96,10 +102,11 @@ pub struct InsSettings {
 impl Default for InsSettings {
     fn default() -> Self {
         Self {
-            kf_period_s: 0.02,
+            kf_period_s: 0.1,
             gyr_noise_rad_s_sqrt_hz: 1e-4,
             gyr_scale_noise_sqrt_s: 0.001,
             gyr_bias_walk_rad_s_sqrt_s: 0.01f64.to_radians(),
+            gyr_bias_walk_vertical_ratio: 1.0,
             acc_noise_m_s2_sqrt_hz: 0.01,
             acc_bias_walk_m_s2_sqrt_s: 1e-4,
             acc_bias_initial_m_s2: 0.1,
@@ -147,8 +154,8 @@ impl Default for Nominal {
 pub struct EpochSums {
     /// Time, s.
     pub t_s: f64,
-    /// ∫ R̂ dt (sensor → world), s.
-    pub rot_dt: DMat3,
+    /// Sum of the epoch's attitudes (for ∫ R̂ dt).
+    pub quat_sum: DQuat,
     /// ∫ f_w dt: specific force in the world frame, m/s.
     pub force_dt_m_s: DVec3,
     /// ∫ |ω|² dt, rad²/s.
@@ -167,7 +174,7 @@ impl Default for EpochSums {
     fn default() -> Self {
         Self {
             t_s: 0.0,
-            rot_dt: DMat3::ZERO,
+            quat_sum: DQuat::from_xyzw(0.0, 0.0, 0.0, 0.0),
             force_dt_m_s: DVec3::ZERO,
             rate2_dt: 0.0,
             gyr_dt_rad: DVec3::ZERO,
@@ -255,7 +262,6 @@ impl<const N: usize> Ins<N> {
         let n = &mut self.nominal;
         let rate_rad_s = gyr_rad_s - n.gyr_bias_rad_s;
         n.world_from_sensor = renormalize(n.world_from_sensor * exp_rotation(rate_rad_s * dt_s));
-        let world_from_sensor = rotation_matrix(n.world_from_sensor);
         // The sample stands for the whole period, so its specific force is rotated with the
         // attitude at mid-period: R(q_old)·(I + [Δθ/2]×) = R(q_new)·(I − [Δθ/2]×) to first
         // order, the rotation-compensation term ½ α × υ of the strapdown velocity update
@@ -263,14 +269,17 @@ impl<const N: usize> Ins<N> {
         // velocity and position algorithms", JGCD 21(2), 1998).
         let force_m_s2 = acc_m_s2 - n.acc_bias_m_s2;
         let half_turn_rad = rate_rad_s * (0.5 * dt_s);
-        let force_world_m_s2 = world_from_sensor * (force_m_s2 - half_turn_rad.cross(force_m_s2));
+        let force_world_m_s2 = n.world_from_sensor * (force_m_s2 - half_turn_rad.cross(force_m_s2));
         let acc_world_m_s2 = force_world_m_s2 - DVec3::new(0.0, 0.0, n.gravity_m_s2);
         n.position_m += (n.velocity_m_s + 0.5 * dt_s * acc_world_m_s2) * dt_s;
         n.velocity_m_s += acc_world_m_s2 * dt_s;
 
         let s = &mut self.sums;
         s.t_s += dt_s;
-        s.rot_dt += world_from_sensor * dt_s;
+        // Sum of attitudes (continuous, so never sign-flipped): their normalised mean stands for the epoch's
+        // attitude in ∫R dt ≈ T·R(q̄), exact to second order in the epoch's rotation.
+        let q = n.world_from_sensor;
+        s.quat_sum += q;
         s.force_dt_m_s += force_world_m_s2 * dt_s;
         s.rate2_dt += rate_rad_s.length_squared() * dt_s;
         s.gyr_dt_rad += gyr_rad_s * dt_s;
@@ -286,37 +295,51 @@ impl<const N: usize> Ins<N> {
         self.sums.t_s >= settings.kf_period_s
     }
 
-    /// State transition and process noise over the current epoch.
-    fn transition(&self, settings: &InsSettings) -> (Mat<N>, Mat<N>) {
+    /// State transition `Φ = I + blocks` and the process noise over the current epoch.
+    fn transition(&self, settings: &InsSettings) -> ([Block; 8], usize, Mat<N>) {
         let s = &self.sums;
         let t = s.t_s;
-        let a = s.rot_dt;
+        let world_from_sensor = rotation_matrix(s.quat_sum.normalize());
+        let a = world_from_sensor * t;
         let f = skew(s.force_dt_m_s);
-        let mut phi = linalg::identity::<N>();
         let neg_a = -a;
         // Second-order term: the bias error's attitude error (growing over the epoch) times
-        // the specific force, assuming both change little within 20 ms.
+        // the specific force, assuming both change little within one epoch.
         let f_a = f * a * 0.5;
-        set_block(&mut phi, TH, BG, &neg_a);
-        set_block(&mut phi, V, TH, &-f);
-        set_block(&mut phi, V, BG, &f_a);
+        let mut blocks: [Block; 8] = [(0, 0, [[0.0; 3]; 3]); 8];
+        let mut len = 0;
+        let mut push = |row: usize, col: usize, m: DMat3| {
+            blocks[len] = (row, col, row_major(&m));
+            len += 1;
+        };
+        push(TH, BG, neg_a);
+        push(V, TH, -f);
+        push(V, BG, f_a);
         if N >= 12 {
-            set_block(&mut phi, P, V, &(DMat3::IDENTITY * t));
-            set_block(&mut phi, P, TH, &(-f * (t / 2.0)));
-            set_block(&mut phi, P, BG, &(f_a * (t / 3.0)));
+            push(P, V, DMat3::IDENTITY * t);
+            push(P, TH, -f * (t / 2.0));
+            push(P, BG, f_a * (t / 3.0));
         }
         if N >= 15 {
-            set_block(&mut phi, V, BA, &neg_a);
-            set_block(&mut phi, P, BA, &(neg_a * (t / 2.0)));
+            push(V, BA, neg_a);
+            push(P, BA, neg_a * (t / 2.0));
         }
         let mut q = linalg::zeros::<N>();
         let q_th = settings.gyr_noise_rad_s_sqrt_hz.powi(2) * t
             + settings.gyr_scale_noise_sqrt_s.powi(2) * s.rate2_dt;
         let q_bg = settings.gyr_bias_walk_rad_s_sqrt_s.powi(2) * t;
         let q_v = settings.acc_noise_m_s2_sqrt_hz.powi(2) * t;
+        // World vertical in the sensor frame: Q_b = q_b (I − (1 − ρ²) u uᵀ).
+        let up_in_sensor = world_from_sensor.row(2);
+        let shrink = 1.0 - settings.gyr_bias_walk_vertical_ratio.powi(2);
+        for i in 0..3 {
+            for j in 0..3 {
+                q[BG + i][BG + j] = -q_bg * shrink * up_in_sensor[i] * up_in_sensor[j];
+            }
+        }
         for i in 0..3 {
             q[TH + i][TH + i] = q_th;
-            q[BG + i][BG + i] = q_bg;
+            q[BG + i][BG + i] += q_bg;
             q[V + i][V + i] = q_v;
             if N >= 12 {
                 // Velocity noise integrated once more, and its correlation with velocity.
@@ -328,15 +351,32 @@ impl<const N: usize> Ins<N> {
                 q[BA + i][BA + i] = settings.acc_bias_walk_m_s2_sqrt_s.powi(2) * t;
             }
         }
-        (phi, q)
+        (blocks, len, q)
     }
 
     /// The Kalman step at the end of an epoch: predict the covariance, apply the
     /// zero-velocity update (rest) or the velocity prior (motion), inject the correction into
     /// the nominal state and start a new epoch. `rest` says the whole epoch was at rest.
-    pub fn step(&mut self, settings: &InsSettings, rest: bool) -> StepRecord<N> {
-        let (phi, q) = self.transition(settings);
-        let mut p = linalg::congruence(&phi, &self.cov);
+    #[inline]
+    pub fn step(&mut self, settings: &InsSettings, rest: bool) {
+        self.step_inner(settings, rest, false);
+    }
+
+    /// [`Self::step`], returning what it did for a smoother.
+    pub fn step_recorded(&mut self, settings: &InsSettings, rest: bool) -> StepRecord<N> {
+        self.step_inner(settings, rest, true)
+            .expect("a recorded step returns its record")
+    }
+
+    #[inline]
+    fn step_inner(
+        &mut self,
+        settings: &InsSettings,
+        rest: bool,
+        record: bool,
+    ) -> Option<StepRecord<N>> {
+        let (blocks, n_blocks, q) = self.transition(settings);
+        let mut p = linalg::congruence_sparse(&blocks[..n_blocks], &self.cov);
         for i in 0..N {
             for j in 0..N {
                 p[i][j] += q[i][j];
@@ -375,9 +415,15 @@ impl<const N: usize> Ins<N> {
             }
         } else {
             self.pending_rest = None;
+            // The prior is about the hand, not the sensor's heading: it must not turn the
+            // (unobservable) heading, so heading is a consider state for it.
             let r_v = settings.velocity_prior_m_s_sqrt_s.powi(2) / t;
             for i in 0..3 {
-                update(&mut p, &mut dx, V + i, -v[i], r_v);
+                let d =
+                    linalg::scalar_update_consider(&mut p, V + i, -v[i] - dx[V + i], r_v, TH + 2);
+                for (x, dd) in dx.iter_mut().zip(d) {
+                    *x += dd;
+                }
             }
             if N >= 12 && settings.position_prior_m_sqrt_s > 0.0 {
                 let r_p = settings.position_prior_m_sqrt_s.powi(2) / t;
@@ -391,12 +437,12 @@ impl<const N: usize> Ins<N> {
         self.cov = p;
         self.inject(&dx);
         self.sums = EpochSums::default();
-        StepRecord {
-            phi,
+        record.then(|| StepRecord {
+            phi: linalg::dense_transition(&blocks[..n_blocks]),
             p_pred,
             p_post: p,
             correction: dx,
-        }
+        })
     }
 
     /// Adds an error-state correction to the nominal state.
@@ -419,12 +465,12 @@ pub fn inject_into<const N: usize>(nominal: &mut Nominal, dx: &[f64; N]) {
     }
 }
 
-/// Writes a 3×3 block at (row, col).
-fn set_block<const N: usize>(m: &mut Mat<N>, row: usize, col: usize, b: &DMat3) {
-    let cols = b.to_cols_array_2d();
-    for (c, column) in cols.iter().enumerate() {
-        for (r, v) in column.iter().enumerate() {
-            m[row + r][col + c] = *v;
-        }
-    }
+/// A glam (column-major) matrix as row-major entries.
+fn row_major(m: &DMat3) -> [[f64; 3]; 3] {
+    let c = m.to_cols_array_2d();
+    [
+        [c[0][0], c[1][0], c[2][0]],
+        [c[0][1], c[1][1], c[2][1]],
+        [c[0][2], c[1][2], c[2][2]],
+    ]
 }

@@ -60,6 +60,51 @@ pub fn congruence<const N: usize>(phi: &Mat<N>, p: &Mat<N>) -> Mat<N> {
     out
 }
 
+/// A 3×3 block of a transition matrix `Φ = I + Σ blocks`: row and column of its top-left
+/// element and its entries, row-major.
+pub type Block = (usize, usize, [[f64; 3]; 3]);
+
+/// `Φ P Φᵀ` for `Φ = I + Σ blocks` (blocks must not overlap the diagonal), symmetrised:
+/// the error-state transitions are sparse, so this costs `2·9·N` multiplications per block
+/// instead of `2·N³`.
+pub fn congruence_sparse<const N: usize>(blocks: &[Block], p: &Mat<N>) -> Mat<N> {
+    // M = Φ P, row blocks.
+    let mut m = *p;
+    for &(r0, c0, ref b) in blocks {
+        for i in 0..3 {
+            for j in 0..N {
+                m[r0 + i][j] +=
+                    b[i][0] * p[c0][j] + b[i][1] * p[c0 + 1][j] + b[i][2] * p[c0 + 2][j];
+            }
+        }
+    }
+    // Φ P Φᵀ = M Φᵀ, column blocks.
+    let mut out = m;
+    for &(r0, c0, ref b) in blocks {
+        for row in 0..N {
+            let mr = &m[row];
+            for j in 0..3 {
+                out[row][r0 + j] += mr[c0] * b[j][0] + mr[c0 + 1] * b[j][1] + mr[c0 + 2] * b[j][2];
+            }
+        }
+    }
+    symmetrize(&mut out);
+    out
+}
+
+/// The dense `Φ = I + Σ blocks`.
+pub fn dense_transition<const N: usize>(blocks: &[Block]) -> Mat<N> {
+    let mut phi = identity::<N>();
+    for &(r0, c0, ref b) in blocks {
+        for i in 0..3 {
+            for j in 0..3 {
+                phi[r0 + i][c0 + j] += b[i][j];
+            }
+        }
+    }
+    phi
+}
+
 /// Makes `m` exactly symmetric (the mean of `m` and `mᵀ`).
 pub fn symmetrize<const N: usize>(m: &mut Mat<N>) {
     for i in 0..N {
@@ -147,6 +192,40 @@ pub fn scalar_update<const N: usize>(
     dx
 }
 
+/// [`scalar_update`] that leaves state `consider` alone (a Schmidt "consider" state: its
+/// uncertainty is carried and correlated, but this measurement does not correct it). The
+/// gain has a zero at `consider`, so the covariance takes the Joseph form
+/// `P − k·P[j,:] − P[:,j]·kᵀ + k kᵀ s` (Schmidt, "Application of state-space methods to
+/// navigation problems", Advances in Control Systems 3, 1966).
+pub fn scalar_update_consider<const N: usize>(
+    p: &mut Mat<N>,
+    j: usize,
+    innovation: f64,
+    r: f64,
+    consider: usize,
+) -> [f64; N] {
+    let s = p[j][j] + r;
+    let mut k = [0.0; N];
+    if s <= 0.0 || !s.is_finite() {
+        return k;
+    }
+    for i in 0..N {
+        k[i] = p[i][j] / s;
+    }
+    k[consider] = 0.0;
+    let row_j = p[j];
+    for a in 0..N {
+        for b in 0..N {
+            p[a][b] += -k[a] * row_j[b] - row_j[a] * k[b] + k[a] * k[b] * s;
+        }
+    }
+    let mut dx = [0.0; N];
+    for i in 0..N {
+        dx[i] = k[i] * innovation;
+    }
+    dx
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -163,6 +242,29 @@ mod tests {
             }
         }
         assert!(spd_inverse(&[[1.0, 2.0], [2.0, 1.0]]).is_none());
+    }
+
+    #[test]
+    fn sparse_congruence_matches_the_dense_one() {
+        let mut p = zeros::<6>();
+        for i in 0..6 {
+            for j in 0..6 {
+                p[i][j] =
+                    1.0 / (1.0 + (i as f64 - j as f64).abs()) + if i == j { 2.0 } else { 0.0 };
+            }
+        }
+        let blocks: [Block; 2] = [
+            (0, 3, [[0.1, -0.2, 0.3], [0.0, 0.5, -0.1], [0.2, 0.1, 0.0]]),
+            (3, 0, [[-0.3, 0.0, 0.1], [0.4, 0.2, 0.0], [0.0, -0.1, 0.6]]),
+        ];
+        let phi = dense_transition::<6>(&blocks);
+        let a = congruence(&phi, &p);
+        let b = congruence_sparse(&blocks, &p);
+        for i in 0..6 {
+            for j in 0..6 {
+                assert!((a[i][j] - b[i][j]).abs() < 1e-14);
+            }
+        }
     }
 
     #[test]

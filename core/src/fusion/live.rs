@@ -160,7 +160,7 @@ impl<const N: usize> LiveFilter<N> {
     /// Processes one sample taken `dt_s` after the previous one.
     #[inline]
     pub fn update(&mut self, imu: &ImuSample, dt_s: f64) -> LiveOutput {
-        self.update_with(imu, dt_s, None, |_| {})
+        self.update_with(imu, dt_s, None, None)
     }
 
     /// [`Self::update`] with the rest decision given (`rest`, e.g. by an acausal detector)
@@ -172,7 +172,7 @@ impl<const N: usize> LiveFilter<N> {
         imu: &ImuSample,
         dt_s: f64,
         rest: Option<bool>,
-        on_step: impl FnOnce(StepRecord<N>),
+        on_step: Option<&mut dyn FnMut(StepRecord<N>)>,
     ) -> LiveOutput {
         Self::update_state(&self.settings, &mut self.state, imu, dt_s, rest, on_step)
     }
@@ -185,7 +185,7 @@ impl<const N: usize> LiveFilter<N> {
         imu: &ImuSample,
         dt_s: f64,
         rest: Option<bool>,
-        on_step: impl FnOnce(StepRecord<N>),
+        on_step: Option<&mut dyn FnMut(StepRecord<N>)>,
     ) -> LiveOutput {
         st.elapsed_s += dt_s;
         let nominal = &st.ins.nominal;
@@ -203,7 +203,10 @@ impl<const N: usize> LiveFilter<N> {
         let force_world_m_s2 = st.ins.integrate(imu.gyr_rad_s, imu.acc_m_s2, dt_s, at_rest);
         st.epoch_at_rest &= at_rest;
         if st.ins.step_due(&s.ins) {
-            on_step(st.ins.step(&s.ins, st.epoch_at_rest));
+            match on_step {
+                Some(record) => record(st.ins.step_recorded(&s.ins, st.epoch_at_rest)),
+                None => st.ins.step(&s.ins, st.epoch_at_rest),
+            }
             st.epoch_at_rest = true;
         }
         let nominal = &st.ins.nominal;

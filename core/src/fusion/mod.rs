@@ -1,4 +1,26 @@
-//! Orientation fusion and free-mode position (placeholder doc, completed below).
+//! Orientation fusion and free-mode position: LapTrace's trackers, and the seed's method as a
+//! baseline.
+//!
+//! | module | job |
+//! | --- | --- |
+//! | [`ins`] | the error-state Kalman filter: strapdown integration per sample, a Kalman step every `kf_period_s` |
+//! | [`live`] | the causal tracker: start-up rest, rest detection, the filter, free-mode position |
+//! | [`offline`] | the smoother for recordings: the filter forward, Rauch-Tung-Striebel backward |
+//! | [`position`] | free-mode position for recordings: a second smoother over the rests |
+//! | [`seed`] | the seed report's Appendix B, reproduced on SI inputs |
+//! | [`quat`], [`linalg`] | the exponential map and the small matrices the filters share |
+//!
+//! The one entry point for a whole recording is [`process_batch`] (the `laptrace process`
+//! command line and the replay view); the live view drives [`crate::tracker::Tracker`] one
+//! sample at a time, which runs [`live`] (or [`seed`]).
+//!
+//! Frames and units: `world_from_sensor` takes sensor-frame vectors to the world frame
+//! (`v_world = q ⊗ v_sensor ⊗ q*`), world Z up; the heading (rotation about world Z) is
+//! arbitrary and drifts, since nothing without a magnetometer observes it. Positions are in
+//! metres, in the world frame, from where tracking started.
+//!
+//! Accuracy on the BROAD benchmark (real IMU, optical ground truth) is measured by
+//! `cargo xtask bench`; the numbers are in the closing note of issue 3.
 
 pub mod ins;
 pub mod linalg;
@@ -59,7 +81,20 @@ pub struct Output {
     pub at_rest: bool,
 }
 
-/// Processes a whole recording.
+/// Processes a whole recording sampled every `dt_s` seconds: one [`Output`] per input
+/// sample, in order.
+///
+/// - `Mode::Live` runs the causal tracker exactly as the live view does (same output as
+///   feeding the samples one by one to [`crate::tracker::Tracker`]).
+/// - `Mode::Offline` uses the whole recording: the error-state filter forward, a
+///   Rauch-Tung-Striebel smoother backward, rests detected acausally, and a second smoother
+///   for the free-mode path. More accurate than live; memory grows with the recording
+///   (about 3 kB per Kalman step, i.e. 30 kB per second at the default 0.1 s period).
+/// - `Algorithm::Seed` is the seed report's method in either mode (it has no offline form).
+///
+/// Samples before the tracker has started (its start-up rest) get the first estimate
+/// offline, and the start-up orientation (level from the accelerometer, or identity before
+/// any) live.
 pub fn process_batch(
     samples: &[ImuSample],
     dt_s: f64,

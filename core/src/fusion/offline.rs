@@ -16,7 +16,7 @@
 
 use glam::DVec3;
 
-use super::ins::{self, StepRecord};
+use super::ins::{self, InsSettings, StepRecord};
 use super::linalg::{self, Mat};
 use super::live::{LiveFilter, LiveSettings};
 use super::position::{smooth_positions, PositionSettings};
@@ -44,7 +44,18 @@ pub struct OfflineSettings {
 impl Default for OfflineSettings {
     fn default() -> Self {
         Self {
-            forward: LiveSettings::default(),
+            forward: LiveSettings {
+                ins: InsSettings {
+                    // The smoother interpolates the bias between the rests on both sides of
+                    // a motion; a stiffer bias model (a quarter of VQF's forgetting rate,
+                    // tuned) keeps the interpolation from following unmodelled
+                    // rotation-dependent gyro errors into the heading. The live filter has
+                    // no rest ahead of it and needs its bias to follow them.
+                    gyr_bias_walk_rad_s_sqrt_s: 0.0025f64.to_radians(),
+                    ..InsSettings::default()
+                },
+                ..LiveSettings::default()
+            },
             backdate_rests: true,
             smooth: true,
             position: PositionSettings::default(),
@@ -95,7 +106,12 @@ pub fn smooth(samples: &[ImuSample], dt_s: f64, settings: &OfflineSettings) -> V
     let mut start: Option<(usize, Mat<N>)> = None;
     for (i, s) in samples.iter().enumerate() {
         let mut record = None;
-        let o = filter.update_with(s, dt_s, Some(rest[i]), |r| record = Some(Box::new(r)));
+        let o = filter.update_with(
+            s,
+            dt_s,
+            Some(rest[i]),
+            Some(&mut |r| record = Some(Box::new(r))),
+        );
         let nominal = &filter.state().ins.nominal;
         if o.started && start.is_none() {
             start = Some((i, filter.state().ins.cov));

@@ -55,18 +55,24 @@ pub struct PositionSettings {
     pub acc_scale_initial: f64,
     /// Noise density of the zero-velocity update at rest, m/s·√s.
     pub zupt_m_s_sqrt_s: f64,
+    /// Noise density of the pseudo-measurement p ≈ start in motion, m·√s (0: off; tuned):
+    /// a hand-held instrument stays in its workspace (a box trainer is ~0.3 m across), which
+    /// bounds the drift of a path that nothing else observes between rests. It pulls long
+    /// excursions towards the start, so paths come out somewhat shorter.
+    pub position_prior_m_sqrt_s: f64,
 }
 
 impl Default for PositionSettings {
     fn default() -> Self {
         Self {
-            kf_period_s: 0.02,
+            kf_period_s: 0.1,
             acc_noise_m_s2_sqrt_hz: 0.01,
             tilt_walk_rad_sqrt_s: 0.01f64.to_radians(),
             tilt_initial_rad: 0.1f64.to_radians(),
             acc_bias_initial_m_s2: 0.05,
             acc_scale_initial: 0.005,
             zupt_m_s_sqrt_s: 0.002,
+            position_prior_m_sqrt_s: 0.3,
         }
     }
 }
@@ -191,6 +197,15 @@ pub fn smooth_positions(
                 let r_v = settings.zupt_m_s_sqrt_s.powi(2) / t;
                 for k in 0..3 {
                     let d = linalg::scalar_update(&mut pp, V + k, -v[k] - dx[V + k], r_v);
+                    for (x, dd) in dx.iter_mut().zip(d) {
+                        *x += dd;
+                    }
+                }
+            }
+            if !epoch_rest && settings.position_prior_m_sqrt_s > 0.0 {
+                let r_p = settings.position_prior_m_sqrt_s.powi(2) / t;
+                for k in 0..3 {
+                    let d = linalg::scalar_update(&mut pp, P + k, -p[k] - dx[P + k], r_p);
                     for (x, dd) in dx.iter_mut().zip(d) {
                         *x += dd;
                     }
