@@ -9,12 +9,14 @@
 //! | [`profile`] | sensor profiles: raw counts → SI units in the sensor frame |
 //! | [`rest`] | rest detection (for bias estimation and zero-velocity updates) |
 //! | [`tracker`] | orientation fusion and free-mode position, one sample at a time |
+//! | [`instrument`] | instrument (trocar) mode: pivot-constrained filter, calibration, live and offline smoothing |
 //! | [`stream`] | a decoder plus one tracker per device: what a live view needs |
 //! | [`summary`] | headline numbers of a recording (samples, losses, gaps, duration, path length) |
 //! | [`sim`] | a simulated instrument through a pivot and its sensor errors: ground truth |
 
 pub mod eval;
 pub mod fusion;
+pub mod instrument;
 pub mod profile;
 pub mod protocol;
 pub mod rest;

@@ -1,8 +1,20 @@
-//! A simulated instrument: ground-truth motion through a pivot plus a sensor error model,
-//! producing the same raw sample frames a real board sends. Deterministic from its seed.
+//! A simulated instrument (or two): ground-truth motion through a pivot plus a sensor error
+//! model, producing the same raw sample frames a real board sends. Deterministic from its
+//! seed.
 //!
 //! It is the embedded default source of `laptrace serve --simulate` and the ground truth of
-//! the tests.
+//! the tests and of the instrument-mode bench.
+//!
+//! | file | what |
+//! | --- | --- |
+//! | `motion.rs` | the task: initial rest, pivot calibration, FLS-like peg transfer with holds (tremor), rests, depth and roll changes; one or two hands |
+//! | `sensor.rs` | sensor error models: the seed's analog board (+ ADC, oversampling) and an MPU-6050 |
+//! | `rng.rs` | xoshiro256++, so a seed gives the same samples on every platform |
+//!
+//! With [`Instruments::Two`], [`Simulator::next_sample`] returns the two devices' samples
+//! of a period one after the other (ids `device_id` and `device_id + 1`, left hand first),
+//! as a board with two IMUs sends them: call it [`Simulator::samples_per_period`] times per
+//! period.
 
 mod motion;
 pub mod rng;
@@ -10,8 +22,12 @@ mod sensor;
 
 use glam::{DQuat, DVec3};
 
-pub use motion::{minimum_jerk, InstrumentGeometry, MotionPlan, TipPose};
-pub use sensor::{AnalogErrors, AnalogImu, AnalogNoise};
+pub use motion::{
+    minimum_jerk, Activity, InstrumentGeometry, MotionPlan, TaskSettings, TipPose, TREMOR_FADE_S,
+};
+pub use sensor::{
+    AnalogErrors, AnalogImu, AnalogNoise, AnalogReads, Mpu6050Imu, MpuErrors, MpuNoise,
+};
 
 use crate::profile::seed_analog;
 use crate::protocol::{Info, ProfileId, Sample};
@@ -21,21 +37,58 @@ use rng::Rng;
 /// Firmware version the simulated device reports.
 pub const SIM_FIRMWARE_VERSION: [u8; 3] = [0, 1, 0];
 
+/// Which IMU the simulated board carries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SensorModel {
+    /// The seed report's analog board (ADXL335 + LPR530AL + LY530ALH) on the ATmega328P's
+    /// ADC, read as [`SimConfig::analog_reads`] says.
+    #[default]
+    SeedAnalog,
+    /// An MPU-6050-class I²C IMU at ±4 g, ±500 °/s, DLPF 184/188 Hz.
+    Mpu6050,
+}
+
+/// One instrument or two.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Instruments {
+    /// One instrument; its pivot is the world origin.
+    #[default]
+    One,
+    /// Left and right hands through two ports `pivot_spacing_m` apart along world x
+    /// (world origin midway), performing a bimanual peg transfer.
+    Two {
+        /// Distance between the pivots, metres (~0.1 in a box trainer).
+        pivot_spacing_m: f64,
+    },
+}
+
 /// What to simulate.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimConfig {
     /// Fixes the task's targets and timings and every sensor error.
     pub seed: u64,
-    /// Samples per second.
+    /// Samples per second (per device).
     pub sample_rate_hz: f64,
-    /// Device id in the frames.
+    /// Device id in the frames (of the left instrument, with two; the right one is id + 1).
     pub device_id: u8,
-    /// The instrument.
+    /// The instrument (both, with two).
     pub geometry: InstrumentGeometry,
-    /// Sensor noise.
+    /// The task's phases, length and tremor.
+    pub task: TaskSettings,
+    /// One instrument or two.
+    pub instruments: Instruments,
+    /// Which IMU.
+    pub sensor: SensorModel,
+    /// Analog board: sensor noise.
     pub noise: AnalogNoise,
-    /// Per-device sensor errors.
+    /// Analog board: spread of the per-device sensor errors.
     pub errors: AnalogErrors,
+    /// Analog board: how the firmware reads the ADC.
+    pub analog_reads: AnalogReads,
+    /// MPU-6050: sensor noise.
+    pub mpu_noise: MpuNoise,
+    /// MPU-6050: spread of the per-device sensor errors.
+    pub mpu_errors: MpuErrors,
 }
 
 impl Default for SimConfig {
@@ -45,20 +98,27 @@ impl Default for SimConfig {
             sample_rate_hz: 1000.0,
             device_id: 0,
             geometry: InstrumentGeometry::default(),
+            task: TaskSettings::default(),
+            instruments: Instruments::One,
+            sensor: SensorModel::SeedAnalog,
             noise: AnalogNoise::default(),
             errors: AnalogErrors::default(),
+            analog_reads: AnalogReads::Firmware,
+            mpu_noise: MpuNoise::default(),
+            mpu_errors: MpuErrors::default(),
         }
     }
 }
 
-/// Ground truth at one instant.
+/// Ground truth at one instant, of one instrument.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Truth {
     /// Time since the start, seconds.
     pub t_s: f64,
-    /// The IMU's position (world frame, origin at the pivot, Z up), metres.
+    /// The IMU's position (world frame, Z up; origin at the pivot with one instrument),
+    /// metres.
     pub sensor_position_m: DVec3,
-    /// The instrument tip's position, metres.
+    /// The instrument tip's position, world frame, metres.
     pub tip_position_m: DVec3,
     /// Orientation of the sensor: `v_world = world_from_sensor * v_sensor`.
     pub world_from_sensor: DQuat,
@@ -66,111 +126,269 @@ pub struct Truth {
     pub specific_force_m_s2: DVec3,
     /// True angular velocity in the sensor frame, rad/s.
     pub gyr_rad_s: DVec3,
-    /// Whether the instrument is held still.
+    /// Whether the instrument is truly still (left alone in its port).
     pub at_rest: bool,
+    /// The instrument's pivot, world frame, metres (the origin with one instrument).
+    pub pivot_m: DVec3,
+    /// Length of shaft beyond the pivot (pivot to tip), metres.
+    pub depth_m: f64,
+    /// What the hand is doing.
+    pub activity: Activity,
 }
 
 /// Step for numerical derivatives of the (analytic, smooth) motion. Central differences
 /// with this step are exact to ~1e-6 m/s² on these motions, far below sensor noise.
 const DIFF_STEP_S: f64 = 1e-4;
 
-/// Endless stream of simulated samples of one instrument.
+#[derive(Debug, Clone)]
+enum Imu {
+    Analog(Box<AnalogImu>),
+    Mpu(Box<Mpu6050Imu>),
+}
+
+#[derive(Debug, Clone)]
+struct Device {
+    id: u8,
+    plan: MotionPlan,
+    pivot_m: DVec3,
+    imu: Imu,
+    noise_rng: Rng,
+    /// The true (specific force, angular velocity) at the start of the next period, if
+    /// already computed (the end of the last one).
+    next_truth: Option<(u64, (DVec3, DVec3))>,
+}
+
+/// Endless stream of simulated samples of one instrument or two.
 #[derive(Debug, Clone)]
 pub struct Simulator {
     config: SimConfig,
-    plan: MotionPlan,
-    imu: AnalogImu,
-    noise_rng: Rng,
-    next_index: u64,
+    devices: Vec<Device>,
+    analog_shift: u8,
+    next_period: u64,
+    next_device: usize,
 }
 
 impl Simulator {
     /// A simulator at time zero.
     pub fn new(config: SimConfig) -> Self {
         let mut plan_rng = Rng::new(config.seed);
-        let plan = MotionPlan::peg_transfer(&mut plan_rng, config.geometry);
-        let mut sensor_rng = Rng::new(config.seed ^ 0x5EED_5E05_0000_0001);
-        let imu = AnalogImu::new(
-            &mut sensor_rng,
-            &config.noise,
-            &config.errors,
-            ADC_BITS,
-            seed_analog::ADC_REF_MV,
-        );
+        let (plans, pivots) = match config.instruments {
+            Instruments::One => (
+                vec![MotionPlan::peg_transfer_task(
+                    &mut plan_rng,
+                    config.geometry,
+                    &config.task,
+                )],
+                vec![DVec3::ZERO],
+            ),
+            Instruments::Two { pivot_spacing_m } => {
+                let spacing = if pivot_spacing_m.is_finite() {
+                    pivot_spacing_m
+                } else {
+                    0.1
+                };
+                let plans = MotionPlan::bimanual_peg_transfer(
+                    &mut plan_rng,
+                    [config.geometry; 2],
+                    &config.task,
+                    spacing,
+                );
+                (
+                    plans.to_vec(),
+                    vec![
+                        DVec3::new(-spacing / 2.0, 0.0, 0.0),
+                        DVec3::new(spacing / 2.0, 0.0, 0.0),
+                    ],
+                )
+            }
+        };
+        let devices = plans
+            .into_iter()
+            .zip(pivots)
+            .enumerate()
+            .map(|(i, (plan, pivot_m))| {
+                let k = i as u64;
+                let mut sensor_rng = Rng::new(config.seed ^ 0x5EED_5E05_0000_0001 ^ (k << 40));
+                let imu = match config.sensor {
+                    SensorModel::SeedAnalog => Imu::Analog(Box::new(AnalogImu::new(
+                        &mut sensor_rng,
+                        &config.noise,
+                        &config.errors,
+                        seed_analog::ADC_REF_MV,
+                    ))),
+                    SensorModel::Mpu6050 => Imu::Mpu(Box::new(Mpu6050Imu::new(
+                        &mut sensor_rng,
+                        &config.mpu_noise,
+                        &config.mpu_errors,
+                    ))),
+                };
+                Device {
+                    id: config.device_id.wrapping_add(i as u8),
+                    plan,
+                    pivot_m,
+                    imu,
+                    noise_rng: Rng::new(config.seed ^ 0x0015_E000_0000_0002 ^ (k << 40)),
+                    next_truth: None,
+                }
+            })
+            .collect();
+        let rate_hz = if config.sample_rate_hz.is_finite() && config.sample_rate_hz > 0.0 {
+            config.sample_rate_hz
+        } else {
+            1000.0
+        };
         Self {
-            config,
-            plan,
-            imu,
-            noise_rng: Rng::new(config.seed ^ 0x0015_E000_0000_0002),
-            next_index: 0,
+            config: SimConfig {
+                sample_rate_hz: rate_hz,
+                ..config
+            },
+            devices,
+            analog_shift: config.analog_reads.shift(rate_hz),
+            next_period: 0,
+            next_device: 0,
         }
     }
 
-    /// The Info message the simulated firmware sends at start-up.
+    /// The Info message the simulated firmware sends at start-up (of the first device).
     pub fn info(&self) -> Info {
-        Info {
-            device_id: self.config.device_id,
-            firmware_version: SIM_FIRMWARE_VERSION,
-            profile: ProfileId::SeedAnalog,
-            sample_rate_hz: self.config.sample_rate_hz.round() as u16,
-            adc_ref_mv: seed_analog::ADC_REF_MV,
-            adc_bits: ADC_BITS,
-            oversampling: 1,
+        self.info_of(0)
+    }
+
+    /// The Info messages of every simulated device.
+    pub fn infos(&self) -> Vec<Info> {
+        (0..self.devices.len()).map(|i| self.info_of(i)).collect()
+    }
+
+    fn info_of(&self, index: usize) -> Info {
+        let id = self
+            .devices
+            .get(index)
+            .map_or(self.config.device_id, |d| d.id);
+        let rate = self
+            .config
+            .sample_rate_hz
+            .round()
+            .clamp(1.0, f64::from(u16::MAX)) as u16;
+        match self.config.sensor {
+            SensorModel::SeedAnalog => Info {
+                device_id: id,
+                firmware_version: SIM_FIRMWARE_VERSION,
+                profile: ProfileId::SeedAnalog,
+                sample_rate_hz: rate,
+                adc_ref_mv: seed_analog::ADC_REF_MV,
+                adc_bits: 10 + self.analog_shift,
+                oversampling: 1 << (2 * self.analog_shift),
+            },
+            SensorModel::Mpu6050 => Info {
+                device_id: id,
+                firmware_version: SIM_FIRMWARE_VERSION,
+                profile: ProfileId::Mpu6050,
+                sample_rate_hz: rate,
+                adc_ref_mv: 0,
+                adc_bits: 16,
+                oversampling: 1,
+            },
         }
     }
 
-    /// The task being played.
-    pub fn plan(&self) -> &MotionPlan {
-        &self.plan
+    /// How many samples (one per device) make one sample period.
+    pub fn samples_per_period(&self) -> usize {
+        self.devices.len()
     }
 
-    /// The sample period after the last one returned (its time and raw counts).
+    /// The task being played (by the first instrument).
+    pub fn plan(&self) -> &MotionPlan {
+        &self.devices[0].plan
+    }
+
+    /// The next sample: period by period, each device in turn.
     pub fn next_sample(&mut self) -> Sample {
-        let n = self.next_index;
-        self.next_index += 1;
-        let truth = self.truth_at(n as f64 / self.config.sample_rate_hz);
-        let raw = self.imu.sample(
-            &mut self.noise_rng,
-            truth.specific_force_m_s2,
-            truth.gyr_rad_s,
-        );
+        let n = self.next_period;
+        let index = self.next_device;
+        self.next_device += 1;
+        if self.next_device == self.devices.len() {
+            self.next_device = 0;
+            self.next_period += 1;
+        }
+        let rate_hz = self.config.sample_rate_hz;
+        let period_s = 1.0 / rate_hz;
+        let reads = match self.devices[index].imu {
+            Imu::Analog(_) => 1usize << (2 * self.analog_shift),
+            Imu::Mpu(_) => 1,
+        };
+        // The reads of the period, evenly spread from its start (at most 4³). Between the
+        // truths at the period's ends the signals are interpolated linearly: over a period
+        // of ≤ 1/250 s even the 12 Hz tremor is a straight line to 1e-3 of its amplitude.
+        let signals = |sim: &Self, period: u64| {
+            let truth = sim.truth_of(index, period as f64 / rate_hz);
+            (truth.specific_force_m_s2, truth.gyr_rad_s)
+        };
+        let start = match self.devices[index].next_truth {
+            Some((period, signals)) if period == n => signals,
+            _ => signals(self, n),
+        };
+        let mut truths = [start; 64];
+        if reads > 1 {
+            let end = signals(self, n + 1);
+            self.devices[index].next_truth = Some((n + 1, end));
+            for (j, slot) in truths.iter_mut().take(reads).enumerate() {
+                let k = j as f64 / reads as f64;
+                *slot = (start.0.lerp(end.0, k), start.1.lerp(end.1, k));
+            }
+        }
+        let truths = &truths[..reads];
+        let device = &mut self.devices[index];
+        let raw = match &mut device.imu {
+            Imu::Analog(imu) => imu.sample_period(&mut device.noise_rng, truths, period_s),
+            Imu::Mpu(imu) => imu.sample(&mut device.noise_rng, truths[0].0, truths[0].1, period_s),
+        };
         Sample {
-            device_id: self.config.device_id,
+            device_id: device.id,
             seq: n as u16,
-            t_us: (n as f64 * 1e6 / self.config.sample_rate_hz).round() as u64 as u32,
+            t_us: (n as f64 * 1e6 / rate_hz).round() as u64 as u32,
             raw,
         }
     }
 
-    /// Ground truth at `t_s`.
+    /// Ground truth of the (first) instrument at `t_s`.
     pub fn truth_at(&self, t_s: f64) -> Truth {
-        let pose = self.plan.pose_at(t_s);
-        let world_from_sensor = self.plan.world_from_sensor(&pose);
-        let position = |t: f64| self.plan.sensor_position_m(&self.plan.pose_at(t));
+        self.truth_of(0, t_s)
+    }
+
+    /// Ground truth of instrument `index` (0: the first or left; 1: the right) at `t_s`;
+    /// an index past the last instrument gives the last.
+    pub fn truth_of(&self, index: usize, t_s: f64) -> Truth {
+        let device = &self.devices[index.min(self.devices.len() - 1)];
+        let plan = &device.plan;
+        let pose = plan.pose_at(t_s);
+        let world_from_sensor = plan.world_from_sensor(&pose);
         let h = DIFF_STEP_S;
-        let p0 = position(t_s);
-        let acc_world_m_s2 = (position(t_s + h) - 2.0 * p0 + position(t_s - h)) / (h * h);
+        let (before, after) = (plan.pose_at(t_s - h), plan.pose_at(t_s + h));
+        let p0 = plan.sensor_position_m(&pose);
+        let acc_world_m_s2 =
+            (plan.sensor_position_m(&after) - 2.0 * p0 + plan.sensor_position_m(&before)) / (h * h);
         let gravity_world_m_s2 = DVec3::new(0.0, 0.0, -STANDARD_GRAVITY_M_S2);
         let specific_force_m_s2 =
             world_from_sensor.inverse() * (acc_world_m_s2 - gravity_world_m_s2);
         // q(t+h) = q(t-h) ⊗ exp(ω·2h/2): ω (sensor frame) is the rotation vector over 2h.
-        let q_before = self.plan.world_from_sensor(&self.plan.pose_at(t_s - h));
-        let q_after = self.plan.world_from_sensor(&self.plan.pose_at(t_s + h));
+        let q_before = plan.world_from_sensor(&before);
+        let q_after = plan.world_from_sensor(&after);
         let gyr_rad_s = (q_before.inverse() * q_after).to_scaled_axis() / (2.0 * h);
+        let activity = plan.activity_at(t_s);
         Truth {
             t_s,
-            sensor_position_m: p0,
-            tip_position_m: pose.tip_m,
+            sensor_position_m: device.pivot_m + p0,
+            tip_position_m: device.pivot_m + pose.tip_m,
             world_from_sensor,
             specific_force_m_s2,
             gyr_rad_s,
-            at_rest: self.plan.is_still_at(t_s),
+            at_rest: activity == Activity::Rest,
+            pivot_m: device.pivot_m,
+            depth_m: pose.tip_m.length(),
+            activity,
         }
     }
 }
-
-/// Single 10-bit reads, as the seed's firmware made them.
-const ADC_BITS: u8 = 10;
 
 #[cfg(test)]
 mod tests {
@@ -205,6 +423,29 @@ mod tests {
     }
 
     #[test]
+    fn two_instruments_interleave_their_devices() {
+        let mut sim = Simulator::new(SimConfig {
+            instruments: Instruments::Two {
+                pivot_spacing_m: 0.1,
+            },
+            ..SimConfig::default()
+        });
+        assert_eq!(sim.samples_per_period(), 2);
+        let infos = sim.infos();
+        assert_eq!((infos[0].device_id, infos[1].device_id), (0, 1));
+        for n in 0..100u32 {
+            let (a, b) = (sim.next_sample(), sim.next_sample());
+            assert_eq!(
+                (a.device_id, b.device_id, a.seq, b.seq),
+                (0, 1, n as u16, n as u16)
+            );
+        }
+        let (l, r) = (sim.truth_of(0, 20.0), sim.truth_of(1, 20.0));
+        assert!((l.pivot_m.x + 0.05).abs() < 1e-12 && (r.pivot_m.x - 0.05).abs() < 1e-12);
+        assert!(((l.tip_position_m - l.pivot_m).length() - l.depth_m).abs() < 1e-12);
+    }
+
+    #[test]
     fn truth_is_consistent_with_itself() {
         let sim = Simulator::new(SimConfig::default());
         // At rest the accelerometer reads gravity only; in motion, integrating the gyro
@@ -214,33 +455,40 @@ mod tests {
         assert!((rest.specific_force_m_s2.length() - STANDARD_GRAVITY_M_S2).abs() < 1e-6);
         assert!(rest.gyr_rad_s.length() < 1e-9);
         let dt = 1e-3;
-        let mut q = sim.truth_at(3.0).world_from_sensor;
-        for i in 0..8000 {
-            let t = 3.0 + i as f64 * dt;
-            let w = sim.truth_at(t + dt / 2.0).gyr_rad_s;
-            q = (q * DQuat::from_scaled_axis(w * dt)).normalize();
+        for start_s in [3.0, 15.0] {
+            let mut q = sim.truth_at(start_s).world_from_sensor;
+            for i in 0..8000 {
+                let t = start_s + i as f64 * dt;
+                let w = sim.truth_at(t + dt / 2.0).gyr_rad_s;
+                q = (q * DQuat::from_scaled_axis(w * dt)).normalize();
+            }
+            let q_true = sim.truth_at(start_s + 8000.0 * dt).world_from_sensor;
+            assert!(q.angle_between(q_true).to_degrees() < 0.05);
         }
-        let q_true = sim.truth_at(3.0 + 8000.0 * dt).world_from_sensor;
-        assert!(q.angle_between(q_true).to_degrees() < 0.05);
     }
 
     #[test]
     fn counts_convert_back_to_truth_within_sensor_error() {
-        let mut sim = Simulator::new(SimConfig::default());
-        let profile = SensorProfile::from_info(&sim.info());
-        let mut acc_err = 0.0f64;
-        let mut gyr_err = 0.0f64;
-        let n = 20_000;
-        for i in 0..n {
-            let s = sim.next_sample();
-            let truth = sim.truth_at(f64::from(i) / 1000.0);
-            let si = profile.to_si(&s.raw);
-            acc_err = acc_err.max((si.acc_m_s2 - truth.specific_force_m_s2).length());
-            gyr_err = gyr_err.max((si.gyr_rad_s - truth.gyr_rad_s).length());
+        for sensor in [SensorModel::SeedAnalog, SensorModel::Mpu6050] {
+            let mut sim = Simulator::new(SimConfig {
+                sensor,
+                ..SimConfig::default()
+            });
+            let profile = SensorProfile::from_info(&sim.info());
+            let mut acc_err = 0.0f64;
+            let mut gyr_err = 0.0f64;
+            let n = 20_000;
+            for i in 0..n {
+                let s = sim.next_sample();
+                let truth = sim.truth_at(f64::from(i) / 1000.0);
+                let si = profile.to_si(&s.raw);
+                acc_err = acc_err.max((si.acc_m_s2 - truth.specific_force_m_s2).length());
+                gyr_err = gyr_err.max((si.gyr_rad_s - truth.gyr_rad_s).length());
+            }
+            // Bias (≈0.15-0.3 m/s², ≈2-5 °/s), 1 % scale, noise and quantisation.
+            assert!(acc_err < 1.5, "{sensor:?}: acc error {acc_err} m/s²");
+            assert!(gyr_err < 0.3, "{sensor:?}: gyro error {gyr_err} rad/s");
+            assert!(acc_err > 0.05 && gyr_err > 0.01, "errors are modelled");
         }
-        // Bias (≈0.15 m/s², ≈2 °/s), 1 % scale, noise and one count of quantisation.
-        assert!(acc_err < 1.0, "acc error {acc_err} m/s²");
-        assert!(gyr_err < 0.2, "gyro error {gyr_err} rad/s");
-        assert!(acc_err > 0.05 && gyr_err > 0.01, "errors are modelled");
     }
 }

@@ -1,14 +1,25 @@
-//! Error model of the seed's analog IMU read by the ATmega328P's ADC: true specific force
-//! and angular velocity in, raw ADC counts out.
+//! Sensor error models: true specific force and angular velocity in, raw counts out, for
+//! the seed's analog IMU read by the ATmega328P's ADC ([`AnalogImu`]) and for an
+//! MPU-6050-class digital IMU ([`Mpu6050Imu`]).
 //!
-//! Per axis: `V = V_zero + ΔV_zero + S·(1 + ε)·x + n`, then `counts = ⌊V·2^bits/V_ref⌋`
-//! clamped to the ADC's range. `ΔV_zero` (a fixed offset, i.e. a bias), `ε` (scale error)
-//! are drawn once per device; `n` is white noise at the datasheet density over the
-//! board's output bandwidth.
+//! Both follow the usual inertial sensor error model (Groves, "Principles of GNSS, Inertial,
+//! and Multisensor Integrated Navigation Systems", 2nd ed. 2013, §4.4.6, eq. 4.17):
+//! `x̃ = b + (I + M)·x + w`, with `b` a fixed offset drawn once per device plus a bias
+//! instability, `M` the scale factors (diagonal) and cross-coupling/misalignment
+//! (off-diagonal) errors drawn once per device, and `w` white noise at the datasheet's
+//! density over the sensor's bandwidth. The bias instability is a first-order Gauss-Markov
+//! process (Groves §14.2.7; exact discretisation `b ← e^(−Δt/τ)·b + σ·√(1 − e^(−2Δt/τ))·n`),
+//! which for times well under `τ` is a random walk.
+//!
+//! The analog board's outputs go through its single-pole filters (signal and noise alike),
+//! then the ADC: `counts = ⌊V·2¹⁰/V_ref⌋` per read, with the ADC's own noise, and, as the
+//! firmware oversamples (Atmel AVR121), `4ⁿ` reads spread evenly over the period summed
+//! and shifted right by `n` for `10 + n` bits.
 
-use glam::DVec3;
+use glam::{DMat3, DVec3};
 
 use super::rng::Rng;
+use crate::profile::mpu6050::{ACC_LSB_PER_G, GYR_LSB_PER_DEG_S};
 use crate::profile::seed_analog::*;
 use crate::STANDARD_GRAVITY_M_S2;
 
@@ -23,6 +34,11 @@ pub struct AnalogNoise {
     pub acc_bandwidth_hz: f64,
     /// Gyro output low-pass bandwidth, Hz (LPR530AL/LY530ALH application circuit: 140 Hz).
     pub gyr_bandwidth_hz: f64,
+    /// The ADC's own noise per read (transition noise, supply and reference ripple on an
+    /// Arduino board), RMS in 10-bit LSB. The ATmega328P datasheet (§28.8) gives only the
+    /// ±2 LSB absolute accuracy; 0.5 LSB is a typical measured figure and the dither that
+    /// oversampling needs (AVR121 §3.1).
+    pub adc_noise_lsb: f64,
 }
 
 impl Default for AnalogNoise {
@@ -32,6 +48,7 @@ impl Default for AnalogNoise {
             gyr_density_deg_s_sqrt_hz: 0.035,
             acc_bandwidth_hz: 50.0,
             gyr_bandwidth_hz: 140.0,
+            adc_noise_lsb: 0.5,
         }
     }
 }
@@ -39,12 +56,23 @@ impl Default for AnalogNoise {
 /// Spread of the per-device errors (standard deviations).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AnalogErrors {
-    /// Accelerometer zero-g offset, volts (15 mV ≈ 0.045 g: within the ADXL335's spec).
+    /// Accelerometer zero-g offset, volts (5 mV ≈ 0.015 g, within the ADXL335's spec).
     pub acc_zero_v: f64,
     /// Gyro zero-rate offset, volts (6 mV ≈ 1.8 °/s).
     pub gyr_zero_v: f64,
     /// Scale error, as a fraction, all axes.
     pub scale: f64,
+    /// Cross-axis sensitivity (misalignment), as a fraction, each off-diagonal term
+    /// (ADXL335: ±1 %; LPR530AL: ±1 %).
+    pub cross_axis: f64,
+    /// Accelerometer zero-g drift (bias instability), stationary RMS, volts
+    /// (0.33 mV = 1 mg: the ADXL335's ±1 mg/°C over a degree of warm-up).
+    pub acc_drift_v: f64,
+    /// Gyro zero-rate drift, stationary RMS, volts (0.17 mV = 0.05 °/s: the LPR530AL's
+    /// 0.05 °/s/°C over a degree).
+    pub gyr_drift_v: f64,
+    /// Correlation time of the drifts, seconds.
+    pub drift_tau_s: f64,
 }
 
 impl Default for AnalogErrors {
@@ -53,21 +81,90 @@ impl Default for AnalogErrors {
             acc_zero_v: 0.005,
             gyr_zero_v: 0.006,
             scale: 0.01,
+            cross_axis: 0.005,
+            acc_drift_v: 0.33e-3,
+            gyr_drift_v: 0.05 * GYR_V_PER_DEG_S,
+            drift_tau_s: 300.0,
         }
     }
 }
 
-/// One simulated analog IMU with its errors drawn.
-#[derive(Debug, Clone)]
-pub struct AnalogImu {
-    acc_zero_v: [f64; 3],
-    acc_v_per_m_s2: [f64; 3],
-    gyr_zero_v: [f64; 3],
-    gyr_v_per_rad_s: [f64; 3],
-    acc_noise_v: [f64; 3],
-    gyr_noise_v: f64,
-    counts_per_v: f64,
-    max_count: f64,
+/// How the firmware reads the analog board's ADC.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AnalogReads {
+    /// One 10-bit read per channel and period (the seed report's firmware).
+    Single,
+    /// `4ⁿ` reads per channel spread over the period, summed and shifted right by `n`:
+    /// `10 + n` bits (Atmel AVR121). `n` at most 3.
+    Oversampled {
+        /// `n`: extra bits.
+        shift: u8,
+    },
+    /// As LapTrace's analog firmware does at the sample rate: the largest `n ≤ 2` with
+    /// `4ⁿ · rate ≤ 4000` bursts/s, so 1000 and 500 Hz give 11 bits, 250 Hz and below
+    /// 12 bits (`firmware/laptrace_analog/laptrace_analog.ino`, `shiftForRate`).
+    Firmware,
+}
+
+impl AnalogReads {
+    /// `n` at `sample_rate_hz`.
+    pub fn shift(self, sample_rate_hz: f64) -> u8 {
+        match self {
+            AnalogReads::Single => 0,
+            AnalogReads::Oversampled { shift } => shift.min(3),
+            AnalogReads::Firmware => {
+                let mut n = 2u8;
+                while n > 0 && sample_rate_hz * f64::from(1u32 << (2 * n)) > 4000.0 {
+                    n -= 1;
+                }
+                n
+            }
+        }
+    }
+}
+
+/// A first-order Gauss-Markov process per axis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct GaussMarkov {
+    value: [f64; 3],
+    sigma: f64,
+    tau_s: f64,
+}
+
+impl GaussMarkov {
+    fn new(rng: &mut Rng, sigma: f64, tau_s: f64) -> Self {
+        Self {
+            value: std::array::from_fn(|_| sigma * rng.normal()),
+            sigma,
+            tau_s,
+        }
+    }
+
+    fn step(&mut self, rng: &mut Rng, dt_s: f64) {
+        if self.sigma <= 0.0 || self.tau_s <= 0.0 {
+            return;
+        }
+        let a = (-dt_s / self.tau_s).exp();
+        let b = self.sigma * (1.0 - a * a).sqrt();
+        for v in &mut self.value {
+            *v = a * *v + b * rng.normal();
+        }
+    }
+}
+
+/// `I + M`: scale errors on the diagonal, cross-axis terms off it.
+fn sensitivity_errors(rng: &mut Rng, scale: f64, cross_axis: f64) -> DMat3 {
+    let mut cols = [[0.0; 3]; 3];
+    for (c, col) in cols.iter_mut().enumerate() {
+        for (r, v) in col.iter_mut().enumerate() {
+            *v = if r == c {
+                1.0 + scale * rng.normal()
+            } else {
+                cross_axis * rng.normal()
+            };
+        }
+    }
+    DMat3::from_cols_array_2d(&cols)
 }
 
 /// RMS of white noise of density `d` through a single-pole low-pass of bandwidth `f`:
@@ -76,66 +173,364 @@ fn rms_through_single_pole(density: f64, bandwidth_hz: f64) -> f64 {
     density * (bandwidth_hz * std::f64::consts::FRAC_PI_2).sqrt()
 }
 
+/// One simulated analog IMU with its errors drawn, and its filters' state.
+#[derive(Debug, Clone)]
+pub struct AnalogImu {
+    acc_zero_v: [f64; 3],
+    acc_v_per_m_s2: f64,
+    acc_sensitivity: DMat3,
+    gyr_zero_v: [f64; 3],
+    gyr_v_per_rad_s: f64,
+    gyr_sensitivity: DMat3,
+    acc_drift: GaussMarkov,
+    gyr_drift: GaussMarkov,
+    /// Stationary RMS of the filtered noise, volts, per ADC channel.
+    noise_rms_v: [f64; 6],
+    /// Output filter bandwidth per ADC channel, Hz.
+    bandwidth_hz: [f64; 6],
+    /// The board filters' outputs now (signal + noise), volts, per ADC channel.
+    filtered_v: Option<[f64; 6]>,
+    noise_v: [f64; 6],
+    /// Per channel the filters' coefficients `(e^(−2πf·Δt), √(1 − e^(−4πf·Δt)))` at the
+    /// read interval `Δt` they were computed for.
+    filter_coefficients: Option<(f64, [(f64, f64); 6])>,
+    adc_noise_v: f64,
+    counts_per_v: f64,
+    max_count: f64,
+}
+
 impl AnalogImu {
-    /// Draws one device's errors; `adc_bits` and `adc_ref_mv` describe the ADC reading it.
-    pub fn new(
-        rng: &mut Rng,
-        noise: &AnalogNoise,
-        errors: &AnalogErrors,
-        adc_bits: u8,
-        adc_ref_mv: u16,
-    ) -> Self {
-        let acc_v_per_m_s2_nominal = ACC_V_PER_G / STANDARD_GRAVITY_M_S2;
-        let gyr_v_per_rad_s_nominal = GYR_V_PER_DEG_S.to_degrees();
+    /// Draws one device's errors; `adc_ref_mv` is the ADC's reference.
+    pub fn new(rng: &mut Rng, noise: &AnalogNoise, errors: &AnalogErrors, adc_ref_mv: u16) -> Self {
         let acc_zero_v = std::array::from_fn(|i| ACC_ZERO_V[i] + errors.acc_zero_v * rng.normal());
-        let acc_v_per_m_s2 =
-            std::array::from_fn(|_| acc_v_per_m_s2_nominal * (1.0 + errors.scale * rng.normal()));
         let gyr_zero_v = std::array::from_fn(|_| GYR_ZERO_V + errors.gyr_zero_v * rng.normal());
-        let gyr_v_per_rad_s =
-            std::array::from_fn(|_| gyr_v_per_rad_s_nominal * (1.0 + errors.scale * rng.normal()));
-        let acc_noise_v = std::array::from_fn(|i| {
-            let density_v = noise.acc_density_ug_sqrt_hz[i] * 1e-6 * ACC_V_PER_G;
-            rms_through_single_pole(density_v, noise.acc_bandwidth_hz)
-        });
-        let gyr_density_v = noise.gyr_density_deg_s_sqrt_hz * GYR_V_PER_DEG_S;
-        let full_scale = f64::from(1u32 << adc_bits);
+        let acc_sensitivity = sensitivity_errors(rng, errors.scale, errors.cross_axis);
+        let gyr_sensitivity = sensitivity_errors(rng, errors.scale, errors.cross_axis);
+        let acc_drift = GaussMarkov::new(rng, errors.acc_drift_v, errors.drift_tau_s);
+        let gyr_drift = GaussMarkov::new(rng, errors.gyr_drift_v, errors.drift_tau_s);
+        let gyr_rms_v = rms_through_single_pole(
+            noise.gyr_density_deg_s_sqrt_hz * GYR_V_PER_DEG_S,
+            noise.gyr_bandwidth_hz,
+        );
+        let mut noise_rms_v = [gyr_rms_v; 6];
+        let mut bandwidth_hz = [noise.gyr_bandwidth_hz; 6];
+        for axis in 0..3 {
+            let density_v = noise.acc_density_ug_sqrt_hz[axis] * 1e-6 * ACC_V_PER_G;
+            noise_rms_v[ACC_CHANNELS[axis]] =
+                rms_through_single_pole(density_v, noise.acc_bandwidth_hz);
+            bandwidth_hz[ACC_CHANNELS[axis]] = noise.acc_bandwidth_hz;
+        }
+        let noise_v = std::array::from_fn(|ch| noise_rms_v[ch] * rng.normal());
+        let volts_per_lsb = f64::from(adc_ref_mv) / 1000.0 / 1024.0;
         Self {
             acc_zero_v,
-            acc_v_per_m_s2,
+            acc_v_per_m_s2: ACC_V_PER_G / STANDARD_GRAVITY_M_S2,
+            acc_sensitivity,
             gyr_zero_v,
-            gyr_v_per_rad_s,
-            acc_noise_v,
-            gyr_noise_v: rms_through_single_pole(gyr_density_v, noise.gyr_bandwidth_hz),
-            counts_per_v: full_scale / (f64::from(adc_ref_mv) / 1000.0),
-            max_count: full_scale - 1.0,
+            gyr_v_per_rad_s: GYR_V_PER_DEG_S.to_degrees(),
+            gyr_sensitivity,
+            acc_drift,
+            gyr_drift,
+            noise_rms_v,
+            bandwidth_hz,
+            filtered_v: None,
+            noise_v,
+            filter_coefficients: None,
+            adc_noise_v: noise.adc_noise_lsb * volts_per_lsb,
+            counts_per_v: 1.0 / volts_per_lsb,
+            max_count: 1023.0,
         }
     }
 
-    /// Raw channels (ADC inputs A0..A5) for true specific force and angular velocity,
-    /// both in the sensor frame.
-    pub fn sample(&self, rng: &mut Rng, specific_force_m_s2: DVec3, gyr_rad_s: DVec3) -> [i16; 6] {
-        let mut raw = [0i16; 6];
-        let f = specific_force_m_s2.to_array();
+    /// The board's six output voltages (ADC inputs A0..A5) for the truth, before its
+    /// output filters, with the device's offsets, drifts and sensitivity errors.
+    fn unfiltered_volts(&self, specific_force_m_s2: DVec3, gyr_rad_s: DVec3) -> [f64; 6] {
+        let mut v = [0.0; 6];
+        let f = (self.acc_sensitivity * specific_force_m_s2).to_array();
         for axis in 0..3 {
-            let v = self.acc_zero_v[axis]
-                + self.acc_v_per_m_s2[axis] * f[axis]
-                + self.acc_noise_v[axis] * rng.normal();
-            raw[ACC_CHANNELS[axis]] = self.to_counts(v);
+            v[ACC_CHANNELS[axis]] =
+                self.acc_zero_v[axis] + self.acc_drift.value[axis] + self.acc_v_per_m_s2 * f[axis];
         }
-        let w = gyr_rad_s.to_array();
+        let w = (self.gyr_sensitivity * gyr_rad_s).to_array();
         for (axis, &(channel, sign)) in GYR_AXES.iter().enumerate() {
-            let v = self.gyr_zero_v[axis]
-                + sign * self.gyr_v_per_rad_s[axis] * w[axis]
-                + self.gyr_noise_v * rng.normal();
-            raw[channel] = self.to_counts(v);
+            v[channel] = self.gyr_zero_v[axis]
+                + self.gyr_drift.value[axis]
+                + sign * self.gyr_v_per_rad_s * w[axis];
         }
-        raw
+        v
+    }
+
+    /// One sample period: `truths` holds the true (specific force, angular velocity) at
+    /// each of the `4ⁿ` evenly spaced reads of the period (`n = log₄ truths.len()`), which
+    /// lasts `period_s`. Returns the raw values the firmware sends: per channel the sum of
+    /// the reads shifted right by `n`.
+    pub fn sample_period(
+        &mut self,
+        rng: &mut Rng,
+        truths: &[(DVec3, DVec3)],
+        period_s: f64,
+    ) -> [i16; 6] {
+        let reads = truths.len().max(1);
+        let shift = (reads.trailing_zeros() / 2).min(3);
+        let read_dt_s = period_s / reads as f64;
+        self.acc_drift.step(rng, period_s);
+        self.gyr_drift.step(rng, period_s);
+        let coefficients = match self.filter_coefficients {
+            Some((dt, c)) if dt == read_dt_s => c,
+            _ => {
+                let c = std::array::from_fn(|ch| {
+                    let a = (-std::f64::consts::TAU * self.bandwidth_hz[ch] * read_dt_s).exp();
+                    (a, (1.0 - a * a).sqrt())
+                });
+                self.filter_coefficients = Some((read_dt_s, c));
+                c
+            }
+        };
+        let mut sum = [0u32; 6];
+        for &(f, w) in truths {
+            let input = self.unfiltered_volts(f, w);
+            // Single-pole output filters, exactly discretised at the read interval; the
+            // noise is the same filter's response to white noise (first-order
+            // autoregressive, stationary RMS kept).
+            let filtered = self.filtered_v.get_or_insert(input);
+            for ch in 0..6 {
+                let (a, b) = coefficients[ch];
+                filtered[ch] = a * filtered[ch] + (1.0 - a) * input[ch];
+                self.noise_v[ch] = a * self.noise_v[ch] + b * self.noise_rms_v[ch] * rng.normal();
+            }
+            let filtered = *filtered;
+            for ch in 0..6 {
+                let v = filtered[ch] + self.noise_v[ch] + self.adc_noise_v * rng.normal();
+                sum[ch] += self.to_counts(v);
+            }
+        }
+        sum.map(|s| (s >> shift) as i16)
     }
 
     /// The ADC: truncating conversion, clamped at 0 and full scale (ATmega328P §24.7).
-    fn to_counts(&self, volts: f64) -> i16 {
+    fn to_counts(&self, volts: f64) -> u32 {
         (volts * self.counts_per_v)
             .floor()
-            .clamp(0.0, self.max_count) as i16
+            .clamp(0.0, self.max_count) as u32
+    }
+}
+
+/// Datasheet noise of an MPU-6050 (InvenSense MPU-6000/6050 Product Specification rev 3.4,
+/// Tables 6.1-6.2) at the firmware's DLPF_CFG = 1.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MpuNoise {
+    /// Accelerometer power spectral density, µg/√Hz (datasheet: 400).
+    pub acc_density_ug_sqrt_hz: f64,
+    /// Gyro rate noise spectral density, °/s/√Hz (datasheet: 0.005).
+    pub gyr_density_deg_s_sqrt_hz: f64,
+    /// Accelerometer DLPF bandwidth, Hz (DLPF_CFG = 1: 184 Hz).
+    pub acc_bandwidth_hz: f64,
+    /// Gyro DLPF bandwidth, Hz (DLPF_CFG = 1: 188 Hz).
+    pub gyr_bandwidth_hz: f64,
+}
+
+impl Default for MpuNoise {
+    fn default() -> Self {
+        Self {
+            acc_density_ug_sqrt_hz: 400.0,
+            gyr_density_deg_s_sqrt_hz: 0.005,
+            acc_bandwidth_hz: 184.0,
+            gyr_bandwidth_hz: 188.0,
+        }
+    }
+}
+
+/// Spread of an MPU-6050's per-device errors (standard deviations).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MpuErrors {
+    /// Accelerometer zero-g offset, m/s² (datasheet: ±50 mg x/y, ±80 mg z initial).
+    pub acc_offset_m_s2: f64,
+    /// Gyro zero-rate offset, rad/s (datasheet: ±20 °/s initial; typically a few °/s).
+    pub gyr_offset_rad_s: f64,
+    /// Accelerometer scale error, as a fraction (datasheet: ±3 % initial tolerance).
+    pub acc_scale: f64,
+    /// Accelerometer cross-axis sensitivity, as a fraction (datasheet: ±2 %).
+    pub acc_cross_axis: f64,
+    /// Gyro scale error, as a fraction (datasheet: ±3 % initial tolerance).
+    pub gyr_scale: f64,
+    /// Gyro cross-axis sensitivity, as a fraction (datasheet: ±2 %).
+    pub gyr_cross_axis: f64,
+    /// Accelerometer bias instability, stationary RMS, m/s² (0.5 mg).
+    pub acc_drift_m_s2: f64,
+    /// Gyro bias instability, stationary RMS, rad/s (0.02 °/s).
+    pub gyr_drift_rad_s: f64,
+    /// Correlation time of the drifts, seconds.
+    pub drift_tau_s: f64,
+}
+
+impl Default for MpuErrors {
+    fn default() -> Self {
+        Self {
+            acc_offset_m_s2: 0.02 * STANDARD_GRAVITY_M_S2,
+            gyr_offset_rad_s: 3f64.to_radians(),
+            acc_scale: 0.01,
+            acc_cross_axis: 0.01,
+            gyr_scale: 0.01,
+            gyr_cross_axis: 0.01,
+            acc_drift_m_s2: 0.5e-3 * STANDARD_GRAVITY_M_S2,
+            gyr_drift_rad_s: 0.02f64.to_radians(),
+            drift_tau_s: 300.0,
+        }
+    }
+}
+
+/// One simulated MPU-6050 with its errors drawn.
+#[derive(Debug, Clone)]
+pub struct Mpu6050Imu {
+    acc_offset_m_s2: DVec3,
+    gyr_offset_rad_s: DVec3,
+    acc_sensitivity: DMat3,
+    gyr_sensitivity: DMat3,
+    acc_drift: GaussMarkov,
+    gyr_drift: GaussMarkov,
+    acc_noise_m_s2: f64,
+    gyr_noise_rad_s: f64,
+}
+
+impl Mpu6050Imu {
+    /// Draws one device's errors.
+    pub fn new(rng: &mut Rng, noise: &MpuNoise, errors: &MpuErrors) -> Self {
+        let mut vec = |sigma: f64| DVec3::new(rng.normal(), rng.normal(), rng.normal()) * sigma;
+        let acc_offset_m_s2 = vec(errors.acc_offset_m_s2);
+        let gyr_offset_rad_s = vec(errors.gyr_offset_rad_s);
+        let acc_sensitivity = sensitivity_errors(rng, errors.acc_scale, errors.acc_cross_axis);
+        let gyr_sensitivity = sensitivity_errors(rng, errors.gyr_scale, errors.gyr_cross_axis);
+        // The registers are sampled from the DLPF's output: white at the register rate
+        // with the RMS of the datasheet density over the filter's noise bandwidth.
+        let acc_noise_m_s2 = rms_through_single_pole(
+            noise.acc_density_ug_sqrt_hz * 1e-6 * STANDARD_GRAVITY_M_S2,
+            noise.acc_bandwidth_hz,
+        );
+        let gyr_noise_rad_s = rms_through_single_pole(
+            noise.gyr_density_deg_s_sqrt_hz.to_radians(),
+            noise.gyr_bandwidth_hz,
+        );
+        Self {
+            acc_offset_m_s2,
+            gyr_offset_rad_s,
+            acc_sensitivity,
+            gyr_sensitivity,
+            acc_drift: GaussMarkov::new(rng, errors.acc_drift_m_s2, errors.drift_tau_s),
+            gyr_drift: GaussMarkov::new(rng, errors.gyr_drift_rad_s, errors.drift_tau_s),
+            acc_noise_m_s2,
+            gyr_noise_rad_s,
+        }
+    }
+
+    /// Raw registers (accelerometer x, y, z, gyro x, y, z at ±4 g and ±500 °/s) for the true
+    /// specific force and angular velocity, `period_s` after the last sample.
+    pub fn sample(
+        &mut self,
+        rng: &mut Rng,
+        specific_force_m_s2: DVec3,
+        gyr_rad_s: DVec3,
+        period_s: f64,
+    ) -> [i16; 6] {
+        self.acc_drift.step(rng, period_s);
+        self.gyr_drift.step(rng, period_s);
+        let mut noise = |sigma: f64| DVec3::new(rng.normal(), rng.normal(), rng.normal()) * sigma;
+        let acc = self.acc_sensitivity * specific_force_m_s2
+            + self.acc_offset_m_s2
+            + DVec3::from_array(self.acc_drift.value)
+            + noise(self.acc_noise_m_s2);
+        let gyr = self.gyr_sensitivity * gyr_rad_s
+            + self.gyr_offset_rad_s
+            + DVec3::from_array(self.gyr_drift.value)
+            + noise(self.gyr_noise_rad_s);
+        let acc_lsb = acc * (ACC_LSB_PER_G / STANDARD_GRAVITY_M_S2);
+        let gyr_lsb = gyr * GYR_LSB_PER_DEG_S.to_degrees();
+        let to_i16 = |x: f64| x.round().clamp(f64::from(i16::MIN), f64::from(i16::MAX)) as i16;
+        [
+            to_i16(acc_lsb.x),
+            to_i16(acc_lsb.y),
+            to_i16(acc_lsb.z),
+            to_i16(gyr_lsb.x),
+            to_i16(gyr_lsb.y),
+            to_i16(gyr_lsb.z),
+        ]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn firmware_oversampling_follows_the_sketch() {
+        let f = AnalogReads::Firmware;
+        assert_eq!(
+            [
+                f.shift(1000.0),
+                f.shift(500.0),
+                f.shift(250.0),
+                f.shift(100.0)
+            ],
+            [1, 1, 2, 2]
+        );
+        assert_eq!(f.shift(2000.0), 0);
+        assert_eq!(AnalogReads::Oversampled { shift: 2 }.shift(1000.0), 2);
+    }
+
+    #[test]
+    fn oversampled_reads_resolve_below_one_count() {
+        // A constant input between two 10-bit codes: single reads see one code or the
+        // next; 16 dithered reads average to the fraction.
+        let mut rng = Rng::new(9);
+        let noise = AnalogNoise::default();
+        let errors = AnalogErrors {
+            acc_zero_v: 0.0,
+            gyr_zero_v: 0.0,
+            scale: 0.0,
+            cross_axis: 0.0,
+            acc_drift_v: 0.0,
+            gyr_drift_v: 0.0,
+            ..AnalogErrors::default()
+        };
+        let mut imu = AnalogImu::new(&mut rng, &noise, &errors, 3300);
+        let f = DVec3::new(0.0, 0.0, STANDARD_GRAVITY_M_S2);
+        let truths = [(f, DVec3::ZERO); 16];
+        let n = 2000;
+        let mut mean = 0.0;
+        for _ in 0..n {
+            mean +=
+                f64::from(imu.sample_period(&mut rng, &truths, 1e-2)[CHANNEL_ACC_Z]) / f64::from(n);
+        }
+        // 12-bit code of 1.80 + 0.33 V, minus the truncations: half a count of each 10-bit
+        // read (2 counts at 12 bits) and 3/8 of a count on average from the shift.
+        let expected = (1.80 + 0.33) / 3.3 * 4096.0 - 2.375;
+        assert!((mean - expected).abs() < 0.3, "{mean} vs {expected}");
+    }
+
+    #[test]
+    fn mpu_noise_matches_the_datasheet_density() {
+        let mut rng = Rng::new(2);
+        let errors = MpuErrors {
+            acc_offset_m_s2: 0.0,
+            gyr_offset_rad_s: 0.0,
+            acc_scale: 0.0,
+            acc_cross_axis: 0.0,
+            gyr_scale: 0.0,
+            gyr_cross_axis: 0.0,
+            acc_drift_m_s2: 0.0,
+            gyr_drift_rad_s: 0.0,
+            ..MpuErrors::default()
+        };
+        let mut imu = Mpu6050Imu::new(&mut rng, &MpuNoise::default(), &errors);
+        let n = 20_000;
+        let (mut acc_sq, mut gyr_sq) = (0.0, 0.0);
+        for _ in 0..n {
+            let raw = imu.sample(&mut rng, DVec3::ZERO, DVec3::ZERO, 1e-3);
+            acc_sq += f64::from(raw[0]).powi(2) / f64::from(n);
+            gyr_sq += f64::from(raw[3]).powi(2) / f64::from(n);
+        }
+        // 400 µg/√Hz over 184·π/2 Hz: 6.8 mg = 56 LSB; 0.005 °/s/√Hz over 188·π/2 Hz:
+        // 0.086 °/s = 5.6 LSB.
+        assert!((acc_sq.sqrt() - 55.7).abs() < 2.0, "{}", acc_sq.sqrt());
+        assert!((gyr_sq.sqrt() - 5.63).abs() < 0.3, "{}", gyr_sq.sqrt());
     }
 }

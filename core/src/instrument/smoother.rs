@@ -1,0 +1,226 @@
+//! Rauch-Tung-Striebel smoothing of the instrument filter (Rauch, Tung & Striebel,
+//! "Maximum likelihood estimates of linear dynamic systems", AIAA J. 3(8), 1965; in the
+//! error-state form of Särkkä, "Bayesian Filtering and Smoothing", 2013, §8.2 eqs.
+//! 8.6-8.7, with the nominal trajectory as the linearisation point).
+//!
+//! Per filter step `k` the filter hands over a [`StepRecord`]: the nominal pose of every
+//! sample of the interval ending at `k` (propagated from the posterior at `k − 1`), the
+//! gain `Gₖ₋₁ = P⁺ₖ₋₁·Φₖᵀ·(P⁻ₖ)⁻¹` and the correction `Δₖ` applied at `k`. With `eₖ` the
+//! smoothed error relative to the posterior at `k` (zero at the newest step), the smoothed
+//! error relative to the prior at `k` is `eₖ + Δₖ`, and one step back
+//!
+//! ```text
+//! eₖ₋₁ = Gₖ₋₁ · (eₖ + Δₖ)
+//! ```
+//!
+//! (the RTS mean recursion; the prior's own error is zero by the error-state reset).
+//! Inside an interval the error is interpolated linearly from `eₖ₋₁` (its start) to
+//! `eₖ + Δₖ` (its end), so the output has no steps at the updates.
+//!
+//! - **Fixed lag** ([`FixedLag`], live): the recursion over the last `lag` seconds of
+//!   records at every step, emitting the oldest (Moore, "Discrete-time fixed-lag
+//!   smoothing algorithms", Automatica 9(2), 1973, computed here by re-running the RTS
+//!   mean recursion over the window, which with the stored gains costs one matrix-vector
+//!   product per record).
+//! - **Fixed interval** (offline): the recursion over the whole recording, the records
+//!   regenerated chunk by chunk from checkpoints of the filter (see `batch.rs`), so memory
+//!   stays bounded for recordings of any length.
+
+use std::collections::VecDeque;
+
+use glam::{DQuat, DVec3};
+
+use super::filter::{
+    exp_rotation, Cov, ErrVec, Shaft, ShaftLine, SmootherFactors, DIR, N, OFF, P, TH,
+};
+use super::linalg;
+use super::tracker::InstrumentPose;
+
+/// The nominal pose of one sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SampleRecord {
+    /// Index of the sample in the input.
+    pub index: u64,
+    /// `world_from_sensor`.
+    pub world_from_sensor: DQuat,
+    /// Sensor position, world frame, metres.
+    pub position_m: DVec3,
+    /// Whether it was judged at rest.
+    pub at_rest: bool,
+}
+
+/// One filter step, as the smoother needs it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepRecord {
+    /// The samples of the interval.
+    pub samples: Vec<SampleRecord>,
+    /// How the smoothed error passes back through this step.
+    pub gain: Gain,
+    /// `Δₖ`.
+    pub correction: ErrVec,
+    /// The shaft line the samples were computed with.
+    pub shaft: ShaftLine,
+    /// Whether the filter was running (false: the samples before an initial rest was
+    /// found; their pose is meaningless).
+    pub tracking: bool,
+    /// The interval's length, seconds.
+    pub duration_s: f64,
+}
+
+/// `Gₖ₋₁` of a step, in the form at hand.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Gain {
+    /// Nothing before this step is smoothed through it (samples before the filter
+    /// started, or a covariance that was not positive definite).
+    None,
+    /// `G = I`: the step is the same pose as the one before (the initial rest's block).
+    Identity,
+    /// The factors, applied on demand (one solve per use: the offline smoother uses each
+    /// step once).
+    Factors(Box<SmootherFactors>),
+    /// The matrix itself (the fixed-lag smoother uses each step many times).
+    Matrix(Box<Cov>),
+}
+
+impl Gain {
+    /// `G · e`.
+    pub fn apply(&self, e: &ErrVec) -> ErrVec {
+        match self {
+            Gain::None => [0.0; N],
+            Gain::Identity => *e,
+            Gain::Factors(f) => {
+                linalg::mul_vec(&f.posterior_phi_t, &linalg::solve(&f.prior_cholesky, e))
+            }
+            Gain::Matrix(g) => linalg::mul_vec(g, e),
+        }
+    }
+
+    /// The matrix form (for repeated use).
+    pub fn into_matrix(self) -> Self {
+        match self {
+            Gain::Factors(f) => Gain::Matrix(Box::new(linalg::mul_inverse(
+                &f.posterior_phi_t,
+                &f.prior_cholesky,
+            ))),
+            other => other,
+        }
+    }
+}
+
+/// Adds `b` to `a`.
+fn add(a: &ErrVec, b: &ErrVec) -> ErrVec {
+    std::array::from_fn(|i| a[i] + b[i])
+}
+
+impl StepRecord {
+    /// One step of the backward recursion: from `e` (smoothed error relative to this
+    /// step's posterior) to the previous step's, and the error at this interval's end.
+    pub fn back(&self, e: &ErrVec) -> (ErrVec, ErrVec) {
+        let at_end = add(e, &self.correction);
+        let previous = self.gain.apply(&at_end);
+        (previous, at_end)
+    }
+
+    /// Emits the samples with the smoothed error interpolated from `start` to `end`.
+    pub fn emit(
+        &self,
+        shaft: &Shaft,
+        start: &ErrVec,
+        end: &ErrVec,
+        out: &mut impl FnMut(InstrumentPose),
+    ) {
+        let (start, end) = if self.tracking {
+            (start, end)
+        } else {
+            (&[0.0; N], &[0.0; N])
+        };
+        let n = self.samples.len() as f64;
+        for (j, s) in self.samples.iter().enumerate() {
+            let tau = (j + 1) as f64 / n;
+            let e = |i: usize| (1.0 - tau) * start[i] + tau * end[i];
+            let dth = DVec3::new(e(TH), e(TH + 1), e(TH + 2));
+            let dp = DVec3::new(e(P), e(P + 1), e(P + 2));
+            let q = (exp_rotation(dth) * s.world_from_sensor).normalize();
+            let p = s.position_m + dp;
+            let line = self
+                .shaft
+                .corrected([e(OFF), e(OFF + 1)], [e(DIR), e(DIR + 1)]);
+            out(InstrumentPose {
+                index: s.index,
+                world_from_sensor: q,
+                tip_m: shaft.tip_m(q, p, &line),
+                depth_m: shaft.depth_m(q, p, &line),
+                sensor_position_m: p,
+                at_rest: s.at_rest,
+                tracking: self.tracking,
+            });
+        }
+    }
+}
+
+/// The live output: a fixed-lag smoother over the last `lag_s` seconds of filter steps.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FixedLag {
+    records: VecDeque<StepRecord>,
+    buffered_s: f64,
+    lag_s: f64,
+}
+
+impl FixedLag {
+    /// A smoother that delays its output by `lag_s` (0: the filter's estimate itself).
+    pub fn new(lag_s: f64) -> Self {
+        Self {
+            records: VecDeque::new(),
+            buffered_s: 0.0,
+            lag_s: lag_s.max(0.0),
+        }
+    }
+
+    /// Adds a step; emits the records that are now `lag_s` old.
+    pub fn push(
+        &mut self,
+        mut record: StepRecord,
+        shaft: &Shaft,
+        out: &mut impl FnMut(InstrumentPose),
+    ) {
+        if self.lag_s > 0.0 {
+            record.gain = std::mem::replace(&mut record.gain, Gain::None).into_matrix();
+        }
+        self.buffered_s += record.duration_s;
+        self.records.push_back(record);
+        while let Some(oldest) = self.records.front() {
+            if self.buffered_s - oldest.duration_s < self.lag_s - 1e-9 {
+                break;
+            }
+            self.emit_oldest(shaft, out);
+        }
+    }
+
+    fn emit_oldest(&mut self, shaft: &Shaft, out: &mut impl FnMut(InstrumentPose)) {
+        let mut e = [0.0; N];
+        for r in self.records.iter().skip(1).rev() {
+            e = r.back(&e).0;
+        }
+        if let Some(oldest) = self.records.pop_front() {
+            let (start, end) = oldest.back(&e);
+            oldest.emit(shaft, &start, &end, out);
+            self.buffered_s -= oldest.duration_s;
+        }
+    }
+
+    /// Emits everything (the end of a recording).
+    pub fn finish(&mut self, shaft: &Shaft, out: &mut impl FnMut(InstrumentPose)) {
+        let mut errors = Vec::with_capacity(self.records.len());
+        let mut e = [0.0; N];
+        for r in self.records.iter().rev() {
+            let (start, end) = r.back(&e);
+            errors.push((start, end));
+            e = start;
+        }
+        for (r, (start, end)) in self.records.iter().zip(errors.iter().rev()) {
+            r.emit(shaft, start, end, out);
+        }
+        self.records.clear();
+        self.buffered_s = 0.0;
+    }
+}

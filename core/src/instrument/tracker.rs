@@ -1,0 +1,595 @@
+//! The live instrument tracker, one sample at a time: initial rest → filter (with the
+//! pivot calibration at its start) → fixed-lag smoother → poses.
+//!
+//! ```text
+//! samples ─▶ [search for the initial rest] ─▶ rest detector (½ window delay)
+//!        ─▶ filter (strapdown every sample, covariance + constraints every 1/update_rate_hz)
+//!        ─▶ step records ─▶ fixed-lag smoother (live_lag_s) ─▶ InstrumentPose
+//! ```
+//!
+//! Poses come out late (half the rest window plus the lag) and in input order; each
+//! carries its input index. [`InstrumentTracker::finish`] flushes the rest at the end of
+//! a recording. The whole pipeline's state is one value ([`InstrumentState`]): clone it
+//! to save, give it back to [`InstrumentTracker::from_state`] to continue exactly where it
+//! stopped.
+
+use glam::{DQuat, DVec3};
+
+use super::calibration::{Calibration, CalibrationErrorKind, CalibrationStatus};
+use super::filter::{Filter, SampleNoise, Shaft, ShaftLine, N};
+use super::rest::{Moments, RestDetector};
+use super::smoother::{FixedLag, Gain, SampleRecord, StepRecord};
+use super::{CalibrationError, InstrumentSettings};
+use crate::profile::ImuSample;
+use crate::STANDARD_GRAVITY_M_S2;
+
+/// The tracker's estimate for one input sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InstrumentPose {
+    /// Index of the input sample (0 for the first one pushed).
+    pub index: u64,
+    /// `v_world = world_from_sensor * v_sensor`; world Z up, origin at the pivot.
+    pub world_from_sensor: DQuat,
+    /// The instrument's tip, world frame, metres.
+    pub tip_m: DVec3,
+    /// Length of shaft beyond the pivot, metres.
+    pub depth_m: f64,
+    /// The IMU's position, world frame, metres.
+    pub sensor_position_m: DVec3,
+    /// Whether the sample was judged at rest.
+    pub at_rest: bool,
+    /// False for samples before the initial rest was found (their pose is meaningless).
+    pub tracking: bool,
+}
+
+/// Phase of a running filter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Phase {
+    /// The rest of the initial rest.
+    InitialRest,
+    /// From the first motion to the calibration's end.
+    Calibrating {
+        started_s: f64,
+        motion_s: f64,
+        pivoting_rad: f64,
+    },
+    /// After the calibration.
+    Tracking,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+struct Running {
+    rest: RestDetector,
+    filter: Filter,
+    phase: Phase,
+    interval: Vec<SampleRecord>,
+    samples_per_update: usize,
+    /// Index of the next sample out of the rest detector's delay line.
+    next_out: u64,
+    /// Time of the last sample out of the delay line, seconds since the first input.
+    filter_time_s: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum Stage {
+    /// Looking for the initial rest; the samples of the current block and the index of
+    /// its first.
+    Searching {
+        block: Vec<(ImuSample, f64)>,
+        first: u64,
+    },
+    Running(Box<Running>),
+}
+
+/// The pipeline before the smoother: what the offline smoother replays from checkpoints.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Core {
+    nominal_dt_s: f64,
+    next_in: u64,
+    elapsed_s: f64,
+    stage: Stage,
+    status: CalibrationStatus,
+    last_good: Option<ImuSample>,
+    /// Non-finite input samples replaced by the previous one.
+    pub(crate) replaced: u64,
+    shaft: Shaft,
+}
+
+fn finite(s: &ImuSample) -> bool {
+    s.acc_m_s2.is_finite() && s.gyr_rad_s.is_finite()
+}
+
+impl Core {
+    pub(crate) fn new(settings: &InstrumentSettings, nominal_dt_s: f64) -> Self {
+        Self {
+            nominal_dt_s,
+            next_in: 0,
+            elapsed_s: 0.0,
+            stage: Stage::Searching {
+                block: Vec::new(),
+                first: 0,
+            },
+            status: CalibrationStatus::Pending,
+            last_good: None,
+            replaced: 0,
+            shaft: Shaft::new(&settings.geometry),
+        }
+    }
+
+    pub(crate) fn shaft(&self) -> &Shaft {
+        &self.shaft
+    }
+
+    pub(crate) fn status(&self) -> CalibrationStatus {
+        self.status
+    }
+
+    /// Where the recording stands, for an incomplete calibration's message.
+    pub(crate) fn phase_name(&self) -> &'static str {
+        match &self.stage {
+            Stage::Searching { .. } => "before an initial rest was found",
+            Stage::Running(r) => match r.phase {
+                Phase::InitialRest => "during the initial rest",
+                Phase::Calibrating { .. } => "during the pivot calibration",
+                Phase::Tracking => "after the calibration",
+            },
+        }
+    }
+
+    pub(crate) fn push(
+        &mut self,
+        settings: &InstrumentSettings,
+        sample: &ImuSample,
+        dt_s: f64,
+        out: &mut impl FnMut(StepRecord),
+    ) {
+        let sample = if finite(sample) {
+            self.last_good = Some(*sample);
+            *sample
+        } else if let Some(good) = self.last_good {
+            self.replaced += 1;
+            good
+        } else {
+            // Nothing to hold yet: the sample is lost, but keeps its place in the output.
+            self.replaced += 1;
+            let index = self.next_in;
+            self.next_in += 1;
+            out(StepRecord {
+                samples: vec![SampleRecord {
+                    index,
+                    world_from_sensor: DQuat::IDENTITY,
+                    position_m: DVec3::ZERO,
+                    at_rest: false,
+                }],
+                gain: Gain::None,
+                correction: [0.0; N],
+                shaft: ShaftLine::of_axis(settings.geometry.shaft_axis),
+                tracking: false,
+                duration_s: 0.0,
+            });
+            return;
+        };
+        let dt_s = if dt_s.is_finite() && dt_s > 0.0 {
+            dt_s
+        } else {
+            self.nominal_dt_s
+        };
+        self.next_in += 1;
+        self.elapsed_s += dt_s;
+        if let Stage::Running(r) = &mut self.stage {
+            if let Some((s, dt, rest)) = r.rest.push(sample, dt_s, r.filter.nominal.gyr_bias_rad_s)
+            {
+                r.advance(settings, &s, dt, rest, &mut self.status, out);
+            }
+            return;
+        }
+        if let Stage::Searching { block, .. } = &mut self.stage {
+            block.push((sample, dt_s));
+        }
+        self.search(settings, out);
+    }
+
+    /// The end of the recording: everything still in the pipeline comes out.
+    pub(crate) fn finish(
+        &mut self,
+        settings: &InstrumentSettings,
+        out: &mut impl FnMut(StepRecord),
+    ) {
+        match &mut self.stage {
+            Stage::Searching { block, first } => {
+                emit_untracked(std::mem::take(block), *first, out);
+                if self.status == CalibrationStatus::Pending {
+                    self.status = CalibrationStatus::Failed(CalibrationErrorKind::NoInitialRest {
+                        needed_s: settings.rest.initial_rest_s,
+                        searched_s: self.elapsed_s,
+                    });
+                }
+            }
+            Stage::Running(r) => {
+                while let Some((s, dt, rest)) = r.rest.finish_next(r.filter.nominal.gyr_bias_rad_s)
+                {
+                    r.advance(settings, &s, dt, rest, &mut self.status, out);
+                }
+                if !r.interval.is_empty() {
+                    r.step(settings, &mut self.status, out);
+                }
+                if let Phase::Calibrating { .. } = r.phase {
+                    r.judge(settings, &mut self.status);
+                }
+            }
+        }
+    }
+
+    fn search(&mut self, settings: &InstrumentSettings, out: &mut impl FnMut(StepRecord)) {
+        let Stage::Searching { block, first } = &mut self.stage else {
+            return;
+        };
+        let duration_s: f64 = block.iter().map(|&(_, dt)| dt).sum();
+        if duration_s < settings.rest.initial_rest_s {
+            return;
+        }
+        let samples: Vec<ImuSample> = block.iter().map(|&(s, _)| s).collect();
+        let m = Moments::of(&samples);
+        let rs = &settings.rest;
+        let still = m.acc_var_m2_s4.sqrt() <= rs.initial_max_acc_std_m_s2
+            && m.gyr_var_rad2_s2.sqrt() <= rs.initial_max_gyr_std_rad_s
+            && (m.acc_mean_m_s2.length() - STANDARD_GRAVITY_M_S2).abs()
+                <= rs.initial_max_gravity_error_m_s2;
+        if !still {
+            // Slide by half a block.
+            let keep = block.split_off(block.len() / 2);
+            let dropped = std::mem::replace(block, keep);
+            let n = dropped.len() as u64;
+            emit_untracked(dropped, *first, out);
+            *first += n;
+            if self.status == CalibrationStatus::Pending
+                && self.elapsed_s > rs.initial_rest_timeout_s
+            {
+                self.status = CalibrationStatus::Failed(CalibrationErrorKind::NoInitialRest {
+                    needed_s: rs.initial_rest_s,
+                    searched_s: self.elapsed_s,
+                });
+            }
+            return;
+        }
+        // Found: start the filter at the block's end, every block sample at its pose.
+        if let CalibrationStatus::Failed(CalibrationErrorKind::NoInitialRest { .. }) = self.status {
+            self.status = CalibrationStatus::Pending;
+        }
+        let noise = SampleNoise {
+            gyr_rad_s: (m.gyr_var_rad2_s2 / 3.0)
+                .sqrt()
+                .max(settings.rest.gyr_noise_floor_rad_s / 3f64.sqrt()),
+        };
+        let last = samples[samples.len() - 1];
+        let filter = Filter::new(
+            &settings.filter,
+            &settings.geometry,
+            m.acc_mean_m_s2,
+            m.gyr_mean_rad_s,
+            samples.len(),
+            noise,
+            last,
+        );
+        let rest = RestDetector::new(&settings.rest, self.nominal_dt_s, &m, &samples);
+        let samples_per_update =
+            ((1.0 / (settings.filter.update_rate_hz * self.nominal_dt_s)).round() as usize).max(1);
+        let q = filter.nominal.world_from_sensor;
+        let p = filter.nominal.position_m;
+        let first_index = *first;
+        let record = StepRecord {
+            samples: (0..samples.len() as u64)
+                .map(|i| SampleRecord {
+                    index: first_index + i,
+                    world_from_sensor: q,
+                    position_m: p,
+                    at_rest: true,
+                })
+                .collect(),
+            // The identity carries the first step's smoothed error unchanged over the
+            // whole block: it is one pose.
+            gain: Gain::Identity,
+            correction: [0.0; N],
+            shaft: filter.nominal.shaft,
+            tracking: true,
+            duration_s,
+        };
+        out(record);
+        self.stage = Stage::Running(Box::new(Running {
+            rest,
+            filter,
+            phase: Phase::InitialRest,
+            interval: Vec::with_capacity(samples_per_update),
+            samples_per_update,
+            next_out: first_index + samples.len() as u64,
+            filter_time_s: self.elapsed_s,
+        }));
+    }
+}
+
+fn emit_untracked(block: Vec<(ImuSample, f64)>, first: u64, out: &mut impl FnMut(StepRecord)) {
+    if block.is_empty() {
+        return;
+    }
+    let duration_s = block.iter().map(|&(_, dt)| dt).sum();
+    out(StepRecord {
+        samples: (0..block.len() as u64)
+            .map(|i| SampleRecord {
+                index: first + i,
+                world_from_sensor: DQuat::IDENTITY,
+                position_m: DVec3::ZERO,
+                at_rest: false,
+            })
+            .collect(),
+        gain: Gain::None,
+        correction: [0.0; N],
+        shaft: ShaftLine::of_axis(crate::instrument::ShaftAxis::PosX),
+        tracking: false,
+        duration_s,
+    });
+}
+
+impl Running {
+    fn advance(
+        &mut self,
+        settings: &InstrumentSettings,
+        s: &ImuSample,
+        dt_s: f64,
+        rest: bool,
+        status: &mut CalibrationStatus,
+        out: &mut impl FnMut(StepRecord),
+    ) {
+        self.filter.propagate(s, dt_s, rest);
+        self.filter_time_s += dt_s;
+        self.interval.push(SampleRecord {
+            index: self.next_out,
+            world_from_sensor: self.filter.nominal.world_from_sensor,
+            position_m: self.filter.nominal.position_m,
+            at_rest: rest,
+        });
+        self.next_out += 1;
+        if self.filter.interval_samples() >= self.samples_per_update {
+            self.step(settings, status, out);
+        }
+    }
+
+    fn step(
+        &mut self,
+        settings: &InstrumentSettings,
+        status: &mut CalibrationStatus,
+        out: &mut impl FnMut(StepRecord),
+    ) {
+        let line = self.filter.nominal.shaft;
+        // The angular rate for the pivot constraint's Jacobian, from the samples around
+        // the interval rather than in it (see `Filter::step`).
+        let n = self.interval.len();
+        let gyr_around = self.rest.gyr_around(n, n.max(2));
+        let step = self.filter.step(gyr_around);
+        match &mut self.phase {
+            Phase::InitialRest => {
+                if !step.rest {
+                    self.phase = Phase::Calibrating {
+                        started_s: self.filter_time_s - step.duration_s,
+                        motion_s: step.duration_s,
+                        pivoting_rad: step.lateral_rotation_rad,
+                    };
+                    self.filter.pivot_nis = (0.0, 0);
+                }
+            }
+            Phase::Calibrating {
+                started_s,
+                motion_s,
+                pivoting_rad,
+            } => {
+                if !step.rest {
+                    *motion_s += step.duration_s;
+                }
+                *pivoting_rad += step.lateral_rotation_rad;
+                let c = &settings.calibration;
+                if (step.rest && *motion_s >= c.min_motion_s)
+                    || self.filter_time_s - *started_s >= c.max_s
+                {
+                    self.judge(settings, status);
+                }
+            }
+            Phase::Tracking => {}
+        }
+        out(StepRecord {
+            samples: std::mem::take(&mut self.interval),
+            gain: step.smoothing.map_or(Gain::None, Gain::Factors),
+            correction: step.correction,
+            shaft: line,
+            tracking: true,
+            duration_s: step.duration_s,
+        });
+    }
+
+    /// Ends the calibration: judges the filter's estimate, then tracks with the depth
+    /// range enforced.
+    fn judge(&mut self, settings: &InstrumentSettings, status: &mut CalibrationStatus) {
+        let Phase::Calibrating {
+            started_s,
+            pivoting_rad,
+            ..
+        } = self.phase
+        else {
+            return;
+        };
+        self.phase = Phase::Tracking;
+        self.filter.enforce_depth_range = true;
+        let (d, sigma) = self.filter.sensor_to_pivot_m();
+        let (nis_sum, nis_count) = self.filter.pivot_nis;
+        let mean_nis = if nis_count > 0 {
+            nis_sum / nis_count as f64
+        } else {
+            f64::INFINITY
+        };
+        let shaft = self.filter.shaft();
+        let depth_m = shaft.sensor_to_tip_m - d;
+        let (min_m, max_m) = shaft.depth_range_m;
+        let c = &settings.calibration;
+        let sigma_m = sigma * mean_nis.max(1.0).sqrt();
+        let axis = settings.geometry.shaft_axis;
+        let result = if mean_nis.is_nan() || mean_nis > c.max_mean_nis {
+            Err(CalibrationErrorKind::ShaftAxisMismatch {
+                configured: axis,
+                suggested: None,
+                mean_nis,
+            })
+        } else if d < 0.0 && depth_m > max_m {
+            Err(CalibrationErrorKind::ShaftAxisMismatch {
+                configured: axis,
+                suggested: Some(axis.reversed()),
+                mean_nis,
+            })
+        } else if sigma_m > c.max_sigma_m {
+            Err(CalibrationErrorKind::NotEnoughMotion {
+                sigma_m,
+                max_sigma_m: c.max_sigma_m,
+                pivoting_rad,
+            })
+        } else if depth_m < min_m || depth_m > max_m {
+            Err(CalibrationErrorKind::DepthOutOfRange {
+                depth_m,
+                min_m,
+                max_m,
+            })
+        } else {
+            Ok(Calibration {
+                shaft_axis: axis,
+                sensor_to_pivot_m: d,
+                sensor_to_pivot_sigma_m: sigma_m,
+                depth_m,
+                shaft_offset_m: self.filter.nominal.shaft.offset_m,
+                shaft_misalignment_rad: self.filter.nominal.shaft.angle_from(shaft.axis),
+                mean_nis,
+                pivoting_rad,
+                duration_s: self.filter_time_s - started_s,
+                ended_at_s: self.filter_time_s,
+                gyr_bias_rad_s: self.filter.nominal.gyr_bias_rad_s,
+                gravity_m_s2: self.filter.gravity_m_s2,
+            })
+        };
+        *status = match result {
+            Ok(c) => CalibrationStatus::Calibrated(c),
+            Err(e) => CalibrationStatus::Failed(e),
+        };
+    }
+}
+
+/// Everything the live tracker carries from one sample to the next.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InstrumentState {
+    core: Core,
+    lag: FixedLag,
+}
+
+/// The live instrument tracker of one IMU.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InstrumentTracker {
+    settings: InstrumentSettings,
+    state: InstrumentState,
+}
+
+/// Checks the settings' ranges.
+pub(crate) fn validate(settings: &InstrumentSettings, dt_s: f64) -> Result<(), CalibrationError> {
+    let bad = |what: &str| Err(CalibrationError::InvalidSettings(what.to_owned()));
+    let g = &settings.geometry;
+    let (lo, hi) = g.depth_range_m();
+    if !(dt_s.is_finite() && dt_s > 0.0) {
+        return bad("the sample period must be a positive number of seconds");
+    }
+    if !(g.sensor_to_tip_m.is_finite() && g.sensor_to_tip_m > 0.0 && g.sensor_to_tip_m < 5.0) {
+        return bad("sensor_to_tip_m must be between 0 and 5 m");
+    }
+    if !(lo.is_finite() && hi.is_finite() && lo >= 0.0 && lo < hi && hi <= g.sensor_to_tip_m) {
+        return bad("the depth range must satisfy 0 ≤ min_depth_m < max_depth_m ≤ sensor_to_tip_m");
+    }
+    let f = &settings.filter;
+    if !(f.update_rate_hz.is_finite() && f.update_rate_hz > 0.0) {
+        return bad("update_rate_hz must be positive");
+    }
+    let positive = [
+        f.pivot_position_sigma_m,
+        f.pivot_velocity_sigma_m_s,
+        f.zero_velocity_sigma_m_s,
+        f.prior_depth_sigma_m,
+        f.noise.acc_m_s2_sqrt_hz,
+        f.noise.gyr_rad_s_sqrt_hz,
+        settings.rest.window_s,
+        settings.rest.initial_rest_s,
+    ];
+    if positive.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
+        return bad("noise levels, sigmas and the rest windows must be positive");
+    }
+    let non_negative = [
+        f.shaft_offset_sigma_m,
+        f.initial_tilt_sigma_rad,
+        f.noise.acc_bias_walk_m_s2_sqrt_s,
+        f.noise.gyr_bias_walk_rad_s_sqrt_s,
+        f.noise.acc_bias_sigma_m_s2,
+        settings.live_lag_s,
+        settings.calibration.min_motion_s,
+        settings.calibration.max_s,
+        settings.calibration.max_sigma_m,
+    ];
+    if non_negative.iter().any(|x| !(x.is_finite() && *x >= 0.0)) {
+        return bad("offsets, walks, the live lag and the calibration limits must not be negative");
+    }
+    Ok(())
+}
+
+impl InstrumentTracker {
+    /// A tracker that has seen nothing; samples are nominally `nominal_dt_s` apart.
+    pub fn new(settings: InstrumentSettings, nominal_dt_s: f64) -> Result<Self, CalibrationError> {
+        validate(&settings, nominal_dt_s)?;
+        Ok(Self {
+            state: InstrumentState {
+                core: Core::new(&settings, nominal_dt_s),
+                lag: super::smoother::FixedLag::new(settings.live_lag_s),
+            },
+            settings,
+        })
+    }
+
+    /// A tracker continuing from a saved state, with the settings it was made with.
+    pub fn from_state(settings: InstrumentSettings, state: InstrumentState) -> Self {
+        Self { settings, state }
+    }
+
+    /// The state to save.
+    pub fn state(&self) -> &InstrumentState {
+        &self.state
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &InstrumentSettings {
+        &self.settings
+    }
+
+    /// Where the pivot calibration stands.
+    pub fn calibration(&self) -> CalibrationStatus {
+        self.state.core.status()
+    }
+
+    /// Processes one sample, taken `dt_s` after the previous one (a non-finite or
+    /// non-positive `dt_s` means the nominal period); the poses that are now ready go to
+    /// `on_pose`, in input order.
+    pub fn push(&mut self, sample: &ImuSample, dt_s: f64, mut on_pose: impl FnMut(InstrumentPose)) {
+        let InstrumentState { core, lag } = &mut self.state;
+        let shaft = *core.shaft();
+        core.push(&self.settings, sample, dt_s, &mut |record| {
+            lag.push(record, &shaft, &mut on_pose)
+        });
+    }
+
+    /// The end of a recording: the poses of every sample still in the pipeline.
+    pub fn finish(&mut self, mut on_pose: impl FnMut(InstrumentPose)) {
+        let InstrumentState { core, lag } = &mut self.state;
+        let shaft = *core.shaft();
+        core.finish(&self.settings, &mut |record| {
+            lag.push(record, &shaft, &mut on_pose)
+        });
+        lag.finish(&shaft, &mut on_pose);
+    }
+}
