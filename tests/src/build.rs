@@ -16,7 +16,10 @@ const FIRMWARE_TOOLS: &[(&str, &str)] = &[
     ("avr-gcc", "gcc-avr"),
     ("avr-size", "binutils-avr"),
     ("/usr/lib/avr/include/util/crc16.h", "avr-libc"),
-    ("/usr/share/arduino/hardware/arduino/avr/cores/arduino/Arduino.h", "arduino-core-avr"),
+    (
+        "/usr/share/arduino/hardware/arduino/avr/cores/arduino/Arduino.h",
+        "arduino-core-avr",
+    ),
     ("/usr/share/arduino/Arduino.mk", "arduino-mk"),
     ("gcc", "gcc"),
     ("g++", "g++"),
@@ -101,7 +104,11 @@ pub fn sketch(name: &str, settings: &[(&str, &str)]) -> Sketch {
     }
     run(&mut make, &format!("building firmware/{name} ({objdir})"));
     let elf = dir.join(&objdir).join(format!("{name}_.elf"));
-    assert!(elf.is_file(), "make succeeded but {} is missing", elf.display());
+    assert!(
+        elf.is_file(),
+        "make succeeded but {} is missing",
+        elf.display()
+    );
     let (flash_bytes, ram_bytes) = avr_size(&elf);
     let sketch = Sketch {
         elf,
@@ -196,9 +203,16 @@ pub fn bridge() -> PathBuf {
             if profile == "release" {
                 cargo.arg("--release");
             }
-            run(&mut cargo, "building the bridge (cargo build -p laptrace-bridge)");
+            run(
+                &mut cargo,
+                "building the bridge (cargo build -p laptrace-bridge)",
+            );
             let exe = target_dir().join(profile).join("laptrace");
-            assert!(exe.is_file(), "cargo built the bridge but {} is missing", exe.display());
+            assert!(
+                exe.is_file(),
+                "cargo built the bridge but {} is missing",
+                exe.display()
+            );
             exe
         })
         .clone()
