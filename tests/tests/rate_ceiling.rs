@@ -22,7 +22,7 @@ const WINDOW_S: f64 = 2.0;
 
 /// The documented ceilings (firmware/README.md): the highest rate of the sweep with zero
 /// overruns, and the next rate of the sweep, which has some.
-const CEILINGS: &[(u32, u16, u16)] = &[(500_000, 1700, 1800), (1_000_000, 3200, 3400)];
+const CEILINGS: &[(u32, u16, u16)] = &[(500_000, 1800, 2000), (1_000_000, 2800, 3200)];
 
 /// Wire bytes of a message, as core encodes it.
 fn wire_len(m: &Message) -> usize {
