@@ -1,5 +1,7 @@
 // Sessions and replay, end to end: the real `laptrace serve --simulate --data-dir <tmp>`
-// records a session started and stopped through its API; a share link to it opens in
+// records a session started and stopped through its API (6 s: the live tracker integrates
+// no position before the instrument's first rest, ~2 s into the simulated task); a share
+// link to it opens in
 // headless Chromium (WebGL2, then WebGPU) straight into the read-only replay.
 //
 // Asserts that the replay loads and names the session on the status line, that the path is
@@ -8,11 +10,11 @@
 // says so (the API's 404), and that the sessions panel records, lists and shares.
 //
 // Also measures the time from opening the share link of a 10-minute session to its fully
-// drawn path: the recording's bytes are a synthetic 10-minute `.ltraw` from core's simulator
-// (web/examples/simulated_recording.rs), served in place of that link's real recording.
+// drawn path: a short session's recording file is replaced by a synthetic 10-minute `.ltraw`
+// of core's simulator (web/examples/simulated_recording.rs), which the bridge then serves.
 // Screenshots go to $SCREENSHOT_DIR.
 import { execFileSync } from 'node:child_process';
-import { existsSync, mkdirSync, mkdtempSync, readFileSync, rmSync } from 'node:fs';
+import { existsSync, mkdirSync, mkdtempSync, readFileSync, rmSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { dirname, join, resolve } from 'node:path';
 import { launch } from './chromium.mjs';
@@ -63,17 +65,17 @@ try {
   let session;
   let share;
 
-  await check('a session recorded through the API (start, ~3 s, stop) gets a share link', async () => {
+  await check('a session recorded through the API (start, ~6 s, stop) gets a share link', async () => {
     const started = await api(base, 'POST', '/api/sessions', {
       trainee: TRAINEE, task: TASK, notes: 'browser test', expert: false,
       devices: [{ device_id: 0, instrument: 'grasper', hand: 'right', mode: 'free', geometry: { sensor_to_tip_m: 0.4 } }],
     });
     assert(started.status === 201, `start: ${started.status} ${JSON.stringify(started.json)}`);
-    await new Promise((r) => setTimeout(r, 3000));
+    await new Promise((r) => setTimeout(r, 6000));
     const stopped = await api(base, 'POST', `/api/sessions/${started.json.id}/stop`);
     assert(stopped.status === 200, `stop: ${stopped.status} ${JSON.stringify(stopped.json)}`);
     session = stopped.json;
-    assert(session.duration_s > 2.5 && session.duration_s < 5, `duration ${session.duration_s}`);
+    assert(session.duration_s > 5.5 && session.duration_s < 8, `duration ${session.duration_s}`);
     const made = await api(base, 'POST', `/api/sessions/${session.id}/shares`);
     assert(made.status === 201 && made.json.url === `/s/${made.json.token}`, `share: ${JSON.stringify(made.json)}`);
     share = made.json;
@@ -149,10 +151,11 @@ try {
       await page.getByRole('button', { name: '2×', exact: true }).click();
       await waitForStatus(page, (s) => s.speed === '2', 'speed 2×', 3000);
       await page.locator('#rp-play').click();
-      await page.waitForTimeout(500);
+      await page.waitForTimeout(1500);
       s = await status(page);
+      // Software rendering draws a few frames a second: allow for the last one's age.
       const advanced = Number(s.t) - 1.5;
-      assert(advanced > 0.6 && s.speed === '2', `at 2× half a second moved the cursor ${advanced.toFixed(3)} s`);
+      assert(advanced > 1.8 && s.speed === '2', `at 2×, 1.5 s moved the cursor ${advanced.toFixed(3)} s`);
       assert(/t = \d+\.\d s/.test(s.text), `status: ${s.text}`);
       await page.screenshot({ path: join(SCREENSHOT_DIR, `replay-playing-${backend}.png`) });
     });
@@ -240,17 +243,23 @@ try {
   });
 
   await check(`time from opening the share link of a ${LONG_MINUTES}-minute session to its fully drawn path`, async () => {
+    // A short session whose recording file (DIR/sessions/<id>.ltraw, docs/SESSIONS-API.md)
+    // is then replaced by a synthetic long one: the bridge serves it like any recording.
+    const started = await api(base, 'POST', '/api/sessions', { trainee: 'Long Session', task: TASK });
+    assert(started.status === 201, `start: ${started.status}`);
+    await new Promise((r) => setTimeout(r, 500));
+    const stopped = await api(base, 'POST', `/api/sessions/${started.json.id}/stop`);
+    assert(stopped.status === 200, `stop: ${stopped.status}`);
     const bytes = longRecording(LONG_MINUTES);
-    const made = await api(base, 'POST', `/api/sessions/${session.id}/shares`);
+    const file = join(dataDir, 'sessions', `${started.json.id}.ltraw`);
+    assert(existsSync(file), `no recording at ${file}`);
+    writeFileSync(file, bytes);
+    const made = await api(base, 'POST', `/api/sessions/${started.json.id}/shares`);
     assert(made.status === 201, `share: ${made.status}`);
     for (const backend of ['webgl2', 'webgpu']) {
       context = await launch(backend);
       const page = await context.newPage();
       page.on('console', (m) => consoleLines.push(`[long ${backend} ${m.type()}] ${m.text()}`));
-      // The session's details come from the bridge; its recording is the long one.
-      await page.route(`**/api/shared/${made.json.token}/raw`, (route) => route.fulfill({
-        status: 200, contentType: 'application/octet-stream', body: bytes,
-      }));
       const t0 = Date.now();
       await page.goto(`${base}${made.json.url}?backend=${backend}`);
       await page.waitForFunction(() => document.getElementById('view').dataset.replayDrawnMs, null, { timeout: 120000 });
@@ -261,10 +270,11 @@ try {
       });
       const s = await status(page);
       console.log(`  ${backend}: ${LONG_MINUTES} min (${(bytes.length / 1e6).toFixed(1)} MB, ${t.samples} samples, ${t.points} path points): `
-        + `fully drawn ${t.drawn} ms after navigation (fetched ${t.fetched} ms, tracked ${t.tracked} ms); ${wallMs} ms wall clock from goto`);
+        + `fully drawn ${t.drawn} ms after navigation (fetched at ${t.fetched} ms, tracked at ${t.tracked} ms); ${wallMs} ms wall clock from goto`);
       assert(Number(t.samples) === LONG_MINUTES * 60000, `samples ${t.samples}`);
       assert(Math.abs(Number(s.duration) - LONG_MINUTES * 60) < 1, `duration ${s.duration}`);
-      await page.screenshot({ path: join(SCREENSHOT_DIR, `replay-long-${backend}.png`) });
+      assert(/^replay · Long Session · peg transfer · t = /.test(s.text), `status: ${s.text}`);
+      await page.screenshot({ path: join(SCREENSHOT_DIR, `replay-long-${backend}.png`), timeout: 90000 });
       await context.close();
       context = undefined;
     }

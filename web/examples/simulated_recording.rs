@@ -72,6 +72,8 @@ fn main() -> ExitCode {
 }
 
 fn usage(problem: &str) -> ExitCode {
-    eprintln!("simulated_recording: {problem}\nusage: simulated_recording [--minutes M] --out FILE");
+    eprintln!(
+        "simulated_recording: {problem}\nusage: simulated_recording [--minutes M] --out FILE"
+    );
     ExitCode::from(2)
 }

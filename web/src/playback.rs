@@ -8,9 +8,10 @@ pub const SPEEDS: [f64; 6] = [0.25, 0.5, 1.0, 2.0, 5.0, 10.0];
 const NORMAL_SPEED: usize = 2;
 /// One "short step" of the controls and the arrow keys (s).
 pub const SHORT_STEP_S: f64 = 0.1;
-/// A frame longer than this (a hidden tab, a slow first frame) advances the clock by this
-/// much only, so the cursor never leaps.
-const MAX_WALL_STEP_S: f64 = 0.25;
+/// A frame longer than this (the first after a hidden tab) advances the clock by this much
+/// only, so the cursor never leaps; slow frames (a software renderer draws a few a second)
+/// still play in real time.
+const MAX_WALL_STEP_S: f64 = 1.0;
 
 /// The time cursor of a recording `0..=duration_s` long.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -210,11 +211,13 @@ mod tests {
     fn a_long_frame_does_not_make_the_cursor_leap() {
         let mut p = Playback::new(100.0, 0.001);
         p.play();
+        p.advance(0.4);
+        assert!(close(p.position_s(), 0.4), "a slow frame is played in full");
         p.advance(30.0);
-        assert!(close(p.position_s(), 0.25));
+        assert!(close(p.position_s(), 1.4));
         p.advance(f64::NAN);
         p.advance(-1.0);
-        assert!(close(p.position_s(), 0.25));
+        assert!(close(p.position_s(), 1.4));
     }
 
     #[test]

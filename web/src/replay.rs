@@ -17,6 +17,12 @@ use crate::path::PathPoint;
 /// points. The live view keeps the same step.
 pub const REPLAY_MIN_STEP_M: f64 = 0.0005;
 
+/// Most points kept per device. A long session (or a long drift) would otherwise be
+/// hundreds of thousands of points, drawn every frame; past this the step doubles until the
+/// path fits, so the cost of a frame stays bounded whatever the recording's length. 60 000
+/// points is 30 m of tip travel at the finest step.
+pub const REPLAY_MAX_POINTS: usize = 60_000;
+
 /// How a recording is tracked.
 ///
 /// A recording is complete before it is replayed, so a batch (offline, smoothed) tracker
@@ -71,6 +77,7 @@ pub struct Track {
     /// The newest pose, kept apart until [`Track::close`] so decimation can compare with it.
     latest: Option<PathPoint>,
     samples: u64,
+    step_m: f64,
 }
 
 impl Track {
@@ -89,13 +96,36 @@ impl Track {
         self.latest = Some(point);
     }
 
-    /// Appends the last pose so the path ends where the recording does.
-    fn close(&mut self) {
+    /// Appends the last pose so the path ends where the recording does, and thins the path
+    /// to at most `max_points` (doubling the step each round; first and last point stay).
+    fn close(&mut self, max_points: usize) {
         if let Some(latest) = self.latest.take() {
             if self.points.last() != Some(&latest) {
                 self.points.push(latest);
             }
         }
+        let mut step_m = REPLAY_MIN_STEP_M;
+        while self.points.len() > max_points.max(2) {
+            step_m *= 2.0;
+            let last = self.points.pop();
+            let mut kept: Option<DVec3> = None;
+            self.points.retain(|p| {
+                let keep = kept.is_none_or(|k| k.distance_squared(p.position_m) >= step_m * step_m);
+                if keep {
+                    kept = Some(p.position_m);
+                }
+                keep
+            });
+            self.points.extend(last);
+        }
+        self.step_m = step_m;
+    }
+
+    /// The distance between kept points this path was thinned to (m): at least
+    /// [`REPLAY_MIN_STEP_M`], more for a path that would have had more than
+    /// [`REPLAY_MAX_POINTS`].
+    pub fn step_m(&self) -> f64 {
+        self.step_m
     }
 
     /// The kept points, oldest first.
@@ -123,7 +153,7 @@ impl Track {
     }
 
     /// The position at `t_s`, interpolated between the kept points (they are at most one
-    /// step apart, so the error is below [`REPLAY_MIN_STEP_M`]); `None` before the first
+    /// step apart, so the error is below [`Track::step_m`]); `None` before the first
     /// point. After the last one the tip stays where it ended.
     pub fn position_at(&self, t_s: f64) -> Option<DVec3> {
         let n = self.count_until(t_s);
@@ -202,6 +232,8 @@ impl Recording {
 /// stay responsive while a long one is tracked.
 #[derive(Debug)]
 pub struct RecordingBuilder {
+    /// Most points per device ([`REPLAY_MAX_POINTS`]).
+    pub max_points: usize,
     tracker: ReplayTracker,
     tracks: BTreeMap<u8, Track>,
     /// Smallest positive step of each device's clock: its sample period.
@@ -221,6 +253,7 @@ impl RecordingBuilder {
             tracker: ReplayTracker::for_recordings(),
             tracks: BTreeMap::new(),
             min_dt_s: f64::INFINITY,
+            max_points: REPLAY_MAX_POINTS,
             last_t_s: BTreeMap::new(),
         }
     }
@@ -232,6 +265,7 @@ impl RecordingBuilder {
             tracks,
             min_dt_s,
             last_t_s,
+            ..
         } = self;
         tracker.push_bytes(bytes, |pose| {
             Self::take(tracks, min_dt_s, last_t_s, pose);
@@ -268,10 +302,11 @@ impl RecordingBuilder {
             tracks,
             min_dt_s,
             last_t_s,
+            ..
         } = &mut self;
         tracker.finish(|pose| Self::take(tracks, min_dt_s, last_t_s, pose));
         for track in self.tracks.values_mut() {
-            track.close();
+            track.close(self.max_points);
         }
         Recording {
             stats: self.tracker.stats(),
@@ -397,7 +432,7 @@ mod tests {
         for &(t, x) in points {
             track.push(t, DVec3::new(x, 0.0, 0.0));
         }
-        track.close();
+        track.close(usize::MAX);
         track
     }
 
@@ -429,11 +464,37 @@ mod tests {
     }
 
     #[test]
+    fn a_long_path_is_thinned_to_the_most_points() {
+        // 20 000 samples 0.6 mm apart: 20 000 points at the finest step.
+        let mut t = Track::default();
+        for i in 0..20_000 {
+            t.push(i as f64 * 1e-3, DVec3::new(i as f64 * 6e-4, 0.0, 0.0));
+        }
+        t.close(5_000);
+        let points = t.points();
+        assert!(points.len() <= 5_000, "{}", points.len());
+        assert!(
+            points.len() > 2_500,
+            "thinned no more than needed: {}",
+            points.len()
+        );
+        assert_eq!(t.step_m(), 8.0 * REPLAY_MIN_STEP_M);
+        assert_eq!(points[0].t_s, 0.0);
+        assert!(
+            (points.last().unwrap().t_s - 19.999).abs() < 1e-9,
+            "the last pose stays"
+        );
+        // The cursor is still within a step of the truth.
+        let x = t.position_at(12.3456).unwrap().x;
+        assert!((x - 12.3456 * 0.6).abs() < t.step_m(), "{x}");
+    }
+
+    #[test]
     fn non_finite_poses_are_counted_but_not_drawn() {
         let mut t = Track::default();
         t.push(0.0, DVec3::ZERO);
         t.push(0.001, DVec3::splat(f64::NAN));
-        t.close();
+        t.close(usize::MAX);
         assert_eq!(t.samples(), 2);
         assert_eq!(t.points().len(), 1);
     }

@@ -370,8 +370,8 @@ pub fn format_start(unix_us: i64, utc_offset_min: i32) -> String {
     )
 }
 
-/// The list's headline numbers for a session: `path 2.41 m · 1 device · 0 frames dropped`,
-/// or what is known while it records.
+/// The list's headline numbers for a session: `path 2.41 m · 0 frames dropped` (and the
+/// number of devices when it is not one), or what is known while it records.
 pub fn headline(session: &Session) -> String {
     let Some(summary) = session.summary else {
         return if session.is_open() {
@@ -392,11 +392,16 @@ pub fn headline(session: &Session) -> String {
     } else {
         "path —".to_owned()
     };
-    let mut parts = vec![
-        path,
-        plural(summary.devices, "device", "devices"),
-        plural(summary.frames_dropped, "frame dropped", "frames dropped"),
-    ];
+    let mut parts = vec![path];
+    // One instrument is the usual case; say how many only when it is not.
+    if summary.devices != 1 {
+        parts.push(plural(summary.devices, "device", "devices"));
+    }
+    parts.push(plural(
+        summary.frames_dropped,
+        "frame dropped",
+        "frames dropped",
+    ));
     if summary.gaps > 0 {
         parts.push(plural(summary.gaps, "gap", "gaps"));
     }
@@ -435,10 +440,7 @@ mod tests {
         assert_eq!(s.notes.as_deref(), Some("first try"));
         assert_eq!(s.summary.unwrap().frames_dropped, 2);
         assert_eq!(s.duration_s(0), 95.0);
-        assert_eq!(
-            headline(&s),
-            "path 2.41 m · 1 device · 2 frames dropped · 1 gap"
-        );
+        assert_eq!(headline(&s), "path 2.41 m · 2 frames dropped · 1 gap");
         // A shared session has no notes; an open one has no end or summary.
         let open: Session = serde_json::from_str(
             r#"{"id":"a","started_at_us":1000000,"ended_at_us":null,"summary":null,"expert":true}"#,

@@ -40,9 +40,8 @@ use crate::geometry::{
 use crate::path::PathBuffer;
 use crate::rate::RateMeter;
 use crate::render::{FixedScene, FrameInput, RenderError, Renderer};
-use crate::replay::Recording;
 use crate::route::{live_page_url, route, Route};
-use crate::status::{path_legend_text, replay_legend_text, Link, StatusLine};
+use crate::status::{path_legend_text, Link, StatusLine};
 
 /// Length of the drawn X/Y/Z axes: half a major grid square, so the axis names sit clear
 /// of the first cm figure.
@@ -113,14 +112,21 @@ async fn run() -> Result<(), StartError> {
     let mut status_view = StatusView::new(dom::element_by_id(&document, "status")?);
     let mut mode = match &page_route {
         Route::Live => Mode::Live(Box::new(Live::new())),
-        Route::Replay(_) | Route::BadLink => {
-            Mode::Replay(Box::new(ReplayView::new(&document, canvas.clone().into())?))
-        }
+        // The recording starts downloading (and is tracked) while the GPU starts.
+        Route::Replay(source) => Mode::Replay(Box::new(ReplayView::new(
+            &document,
+            canvas.clone().into(),
+            Some(replay_view::start_loading(source.clone())),
+            source.read_only(),
+        )?)),
+        Route::BadLink => Mode::Replay(Box::new(ReplayView::new(
+            &document,
+            canvas.clone().into(),
+            None,
+            true,
+        )?)),
     };
     mode.show_status(&mut status_view);
-    if let (Route::BadLink, Mode::Replay(view)) = (&page_route, &mut mode) {
-        view.set_not_found(true);
-    }
 
     let size_px = drawing_size_px(&window, &canvas, u32::MAX);
     canvas.set_width(size_px.0);
@@ -205,7 +211,6 @@ async fn run() -> Result<(), StartError> {
                 panel::attach(&document, &search, false, Vec::new)?;
             }
             replay_view::attach_controls(&app, &document)?;
-            wasm_bindgen_futures::spawn_local(replay_view::load(Rc::clone(&app), source));
         }
         Route::BadLink => {
             dom::element_by_id(&document, "home")?.remove_attribute("href")?;
@@ -341,21 +346,6 @@ impl App {
         }
     }
 
-    /// Takes a tracked recording: uploads its paths and frames the camera on them at once.
-    fn load_recording(&mut self, recording: Recording) {
-        let Mode::Replay(view) = &mut self.mode else {
-            return;
-        };
-        view.set_recording_into(recording, &mut self.path_vertices);
-        self.path_ranges.clear();
-        self.renderer.set_paths(&self.path_vertices, &[]);
-        let aspect = self.canvas.width() as f32 / self.canvas.height().max(1) as f32;
-        // A long step lands the auto-framing on the whole path at once.
-        self.camera
-            .borrow_mut()
-            .follow(view.bounds_m(), aspect, 60.0);
-    }
-
     fn frame(&mut self, now_ms: f64) {
         let dt_s = self
             .last_frame_ms
@@ -393,6 +383,13 @@ impl App {
                 (live.paths_bounds_m, path_legend_text(live.path_span_s))
             }
             Mode::Replay(view) => {
+                if view.take_inbox(&mut self.path_vertices) {
+                    self.renderer.set_paths(&self.path_vertices, &[]);
+                    // A long step lands the auto-framing on the whole path at once.
+                    self.camera
+                        .borrow_mut()
+                        .follow(view.bounds_m(), aspect, 60.0);
+                }
                 view.frame(
                     f64::from(dt_s),
                     &self.path_vertices,
@@ -402,7 +399,7 @@ impl App {
                 );
                 self.renderer.set_path_ranges(&self.path_ranges);
                 view.sync_controls();
-                (view.bounds_m(), replay_legend_text(view.duration_s()))
+                (view.bounds_m(), view.legend_text())
             }
         };
 

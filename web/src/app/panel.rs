@@ -733,12 +733,6 @@ impl Panel {
                 .set_title("closed at its last intact frame after the bridge stopped unexpectedly");
             top.append_child(&badge)?;
         }
-        if s.is_open() {
-            add(
-                &top,
-                dom::create(d, "span", "badge rec", Some("recording"))?,
-            )?;
-        }
         let duration = format_clock(s.duration_s(now_us));
         add(
             &top,

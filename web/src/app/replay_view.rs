@@ -22,7 +22,7 @@ use crate::playback::{speed_label, Playback, SHORT_STEP_S, SPEEDS};
 use crate::replay::{Recording, RecordingBuilder};
 use crate::route::ReplaySource;
 use crate::sessions::{task_label, Session};
-use crate::status::{ReplayState, ReplayStatus};
+use crate::status::{path_legend_text, replay_legend_text, ReplayState, ReplayStatus};
 
 /// Bytes fed to the tracker between checks of the time budget.
 const PIECE_BYTES: usize = 64 * 1024;
@@ -54,10 +54,21 @@ struct Layout {
     len: u32,
 }
 
+/// What the loading task has for the view: it runs from the page's first moment, while the
+/// GPU starts, and the view takes its results on the next frame.
+#[derive(Debug, Default)]
+pub struct Inbox {
+    session: Option<Session>,
+    progress: Option<u8>,
+    outcome: Option<Result<Recording, ApiError>>,
+}
+
 /// The replay's state and its part of the page.
 #[derive(Debug)]
 pub struct ReplayView {
     pub status: ReplayStatus,
+    inbox: Option<Rc<RefCell<Inbox>>>,
+    read_only: bool,
     recording: Option<Recording>,
     playback: Playback,
     t0_s: f64,
@@ -87,7 +98,13 @@ struct Controls {
 }
 
 impl ReplayView {
-    pub fn new(document: &Document, canvas: Element) -> Result<Self, JsValue> {
+    /// The view of the replay `inbox` is loading (`None`: a link that cannot exist).
+    pub fn new(
+        document: &Document,
+        canvas: Element,
+        inbox: Option<Rc<RefCell<Inbox>>>,
+        read_only: bool,
+    ) -> Result<Self, JsValue> {
         let speeds_box = dom::element_by_id(document, "rp-speeds")?;
         let speeds = SPEEDS
             .iter()
@@ -115,8 +132,10 @@ impl ReplayView {
             notice_progress: dom::typed_by_id(document, "notice-progress")?,
             shown: None,
         };
-        let view = Self {
+        let mut view = Self {
             status: ReplayStatus::new(),
+            inbox,
+            read_only,
             recording: None,
             playback: Playback::new(0.0, 1e-3),
             t0_s: 0.0,
@@ -126,8 +145,54 @@ impl ReplayView {
             drawn_reported: false,
             ui,
         };
-        view.notice("Loading the recording…", "", Some(0));
+        if view.inbox.is_some() {
+            view.notice("Loading the recording…", "", Some(0));
+        } else {
+            view.set_not_found();
+        }
         Ok(view)
+    }
+
+    /// Takes what the loading task has brought since the last frame. True when the
+    /// recording arrived: its vertices are then in `vertices`, to upload.
+    pub fn take_inbox(&mut self, vertices: &mut Vec<LineVertex>) -> bool {
+        let Some(inbox) = &self.inbox else {
+            return false;
+        };
+        let (session, progress, outcome) = {
+            let mut inbox = inbox.borrow_mut();
+            (
+                inbox.session.take(),
+                inbox.progress.take(),
+                inbox.outcome.take(),
+            )
+        };
+        if let Some(session) = session {
+            self.set_session(&session);
+        }
+        if let Some(percent) = progress {
+            self.set_progress(percent);
+        }
+        match outcome {
+            None => false,
+            Some(outcome) => {
+                self.inbox = None;
+                match outcome {
+                    Ok(recording) => {
+                        self.set_recording_into(recording, vertices);
+                        true
+                    }
+                    Err(error) if error.not_found() => {
+                        self.set_not_found();
+                        false
+                    }
+                    Err(error) => {
+                        self.set_failed(&error);
+                        false
+                    }
+                }
+            }
+        }
     }
 
     fn notice(&self, title: &str, text: &str, progress_percent: Option<u8>) {
@@ -161,9 +226,9 @@ impl ReplayView {
         );
     }
 
-    pub fn set_not_found(&mut self, read_only: bool) {
+    fn set_not_found(&mut self) {
         self.status.state = ReplayState::NotFound;
-        let advice = if read_only {
+        let advice = if self.read_only {
             "Ask whoever sent it for a new link."
         } else {
             "It may have been deleted. Pick another from the sessions list."
@@ -178,7 +243,7 @@ impl ReplayView {
 
     /// Takes the tracked recording and lays out the vertices to upload into `vertices`: per
     /// device, the path coloured by time, then the same path dimmed.
-    pub fn set_recording_into(&mut self, recording: Recording, vertices: &mut Vec<LineVertex>) {
+    fn set_recording_into(&mut self, recording: Recording, vertices: &mut Vec<LineVertex>) {
         self.t_range_s = recording.time_range_s().unwrap_or((0.0, 0.0));
         self.t0_s = self.t_range_s.0;
         self.playback = Playback::new(recording.duration_s(), recording.frame_s);
@@ -226,8 +291,13 @@ impl ReplayView {
             .map(|(lo, hi)| (lo.as_vec3(), hi.as_vec3()))
     }
 
-    pub fn duration_s(&self) -> f64 {
-        self.playback.duration_s()
+    /// The colour legend's caption.
+    pub fn legend_text(&self) -> String {
+        if self.recording.is_some() {
+            replay_legend_text(self.playback.duration_s())
+        } else {
+            path_legend_text(0.0)
+        }
     }
 
     pub fn control(&mut self, control: Control) {
@@ -364,34 +434,28 @@ fn dim_from(vertices: &mut [LineVertex], start: usize) {
     }
 }
 
-/// Runs `f` on the replay, if the page is one.
-fn with_view(app: &Rc<RefCell<App>>, f: impl FnOnce(&mut ReplayView)) {
-    if let Mode::Replay(view) = &mut app.borrow_mut().mode {
-        f(view);
-    }
+/// Starts fetching and tracking the replay of `source` now; the view takes the results
+/// from the returned inbox.
+pub fn start_loading(source: ReplaySource) -> Rc<RefCell<Inbox>> {
+    let inbox = Rc::new(RefCell::new(Inbox::default()));
+    wasm_bindgen_futures::spawn_local({
+        let inbox = Rc::clone(&inbox);
+        async move {
+            let outcome = load(&inbox, &source).await;
+            inbox.borrow_mut().outcome = Some(outcome);
+        }
+    });
+    inbox
 }
 
-/// Fetches the session and its recording, tracks it and hands it to the app.
-pub async fn load(app: Rc<RefCell<App>>, source: ReplaySource) {
-    let started_ms = dom::now_ms();
+async fn load(inbox: &Rc<RefCell<Inbox>>, source: &ReplaySource) -> Result<Recording, ApiError> {
     // Both requests start now; the recording downloads while the details are read.
     let meta = api::start("GET", &source.meta_url(), None);
     let raw = api::start("GET", &source.raw_url(), None);
-    let fetched = async {
-        let meta = api::response(meta?).await?;
-        let session: Session = api::json_of(&meta).await?;
-        with_view(&app, |view| view.set_session(&session));
-        let raw = api::response(raw?).await?;
-        api::bytes_of(&raw).await
-    }
-    .await;
-    let bytes = match fetched {
-        Ok(bytes) => bytes,
-        Err(error) if error.not_found() => {
-            return with_view(&app, |view| view.set_not_found(source.read_only()));
-        }
-        Err(error) => return with_view(&app, |view| view.set_failed(&error)),
-    };
+    let meta = api::response(meta?).await?;
+    inbox.borrow_mut().session = Some(api::json_of(&meta).await?);
+    let raw = api::response(raw?).await?;
+    let bytes = api::bytes_of(&raw).await?;
     let fetched_ms = dom::now_ms();
 
     let mut builder = RecordingBuilder::new();
@@ -401,8 +465,7 @@ pub async fn load(app: Rc<RefCell<App>>, source: ReplaySource) {
         builder.push(piece);
         done += piece.len();
         if dom::now_ms() - slice_start_ms > TRACKING_BUDGET_MS {
-            let percent = (done * 100 / bytes.len().max(1)) as u8;
-            with_view(&app, |view| view.set_progress(percent));
+            inbox.borrow_mut().progress = Some((done * 100 / bytes.len().max(1)) as u8);
             dom::next_task().await;
             slice_start_ms = dom::now_ms();
         }
@@ -411,10 +474,9 @@ pub async fn load(app: Rc<RefCell<App>>, source: ReplaySource) {
     let tracked_ms = dom::now_ms();
     web_sys::console::info_1(
         &format!(
-            "LapTrace replay: {} bytes fetched in {:.0} ms; {} samples tracked ({} tracker) \
-             in {:.0} ms; {} path points",
+            "LapTrace replay: {} bytes fetched {fetched_ms:.0} ms after the page opened; {} \
+             samples tracked ({} tracker) in {:.0} ms; {} path points",
             bytes.len(),
-            fetched_ms - started_ms,
             recording.stats.samples,
             recording.tracker,
             tracked_ms - fetched_ms,
@@ -422,14 +484,11 @@ pub async fn load(app: Rc<RefCell<App>>, source: ReplaySource) {
         )
         .into(),
     );
-    let mut app = app.borrow_mut();
-    let _ = app
-        .canvas
-        .set_attribute("data-replay-fetched-ms", &format!("{fetched_ms:.0}"));
-    let _ = app
-        .canvas
-        .set_attribute("data-replay-tracked-ms", &format!("{tracked_ms:.0}"));
-    app.load_recording(recording);
+    if let Some(canvas) = dom::document().and_then(|d| d.get_element_by_id("view")) {
+        let _ = canvas.set_attribute("data-replay-fetched-ms", &format!("{fetched_ms:.0}"));
+        let _ = canvas.set_attribute("data-replay-tracked-ms", &format!("{tracked_ms:.0}"));
+    }
+    Ok(recording)
 }
 
 /// Wires the replay controls and keys to the app.
