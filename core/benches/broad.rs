@@ -146,6 +146,7 @@ fn apply_setting(settings: &mut Settings, key: &str, value: f64) -> Result<(), S
         "rest.acc_dev" => settings.live.rest.acc_deviation_m_s2 = value,
         "rest.gyr_max" => settings.live.rest.gyr_max_rad_s = value,
         "rest.min_s" => settings.live.rest.min_duration_s = value,
+        "rest.onset" => settings.live.rest.onset_factor = value,
         _ => return Err(format!("unknown setting {key}")),
     }
     Ok(())

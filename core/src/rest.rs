@@ -4,25 +4,27 @@
 //! (zero-velocity updates), so a false "rest" during motion corrupts everything after it.
 //! The test follows VQF's (Laidig & Seel, "VQF: Highly accurate IMU orientation estimation
 //! with bias estimation and magnetic disturbance rejection", Information Fusion 91, 2023,
-//! §4.3 and `VQF::updateGyr`/`updateAcc`): every sample of both signals must stay close to
-//! the signal's own low-pass, and the low-passed gyro must be small, for a minimum time.
-//! Comparing with the signal's own low-pass (not with zero) makes the test blind to an
-//! unknown gyro bias; testing each sample's deviation (not a smoothed deviation) ends a rest
-//! at the first sample of a motion, before it can leak into a bias estimate.
+//! §4.3): both signals must stay close to their own low-pass filtered values, measured as
+//! a low-passed squared deviation, and the low-passed gyro must be small, for a minimum
+//! time. Comparing with the signal's own low-pass (not with zero) makes the test blind to
+//! an unknown gyro bias. Smoothing the squared deviation keeps single noisy samples of a
+//! 10-bit analog board from breaking a rest; a single sample deviating by
+//! `onset_factor` times the threshold ends it at once (VQF tests every sample), so the first
+//! samples of a motion do not count as rest while the smoothed deviation catches up.
 
 use glam::DVec3;
 
 /// Thresholds of the rest detector.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RestSettings {
-    /// Time constant of the signals' low-pass, seconds.
+    /// Time constant of the signal low-pass and of the deviation filter, seconds.
     pub filter_tau_s: f64,
-    /// Largest deviation of one gyro sample from the low-passed gyro at rest, rad/s
-    /// (VQF's `restThGyr`, 2 °/s).
+    /// RMS deviation of the gyro from its low-pass below which it is still, rad/s.
     pub gyr_deviation_rad_s: f64,
-    /// Largest deviation of one accelerometer sample from its low-pass, m/s²
-    /// (VQF's `restThAcc`, 0.5 m/s²).
+    /// RMS deviation of the accelerometer from its low-pass, m/s².
     pub acc_deviation_m_s2: f64,
+    /// A single sample deviating by this many times the threshold ends a rest at once.
+    pub onset_factor: f64,
     /// Largest low-passed magnitude of the bias-corrected gyro that can still be a rest,
     /// rad/s. Stops a slow steady rotation (which has no deviation) from passing as rest.
     pub gyr_max_rad_s: f64,
@@ -36,9 +38,10 @@ pub struct RestSettings {
 impl Default for RestSettings {
     fn default() -> Self {
         Self {
-            filter_tau_s: 0.5,
+            filter_tau_s: 0.1,
             gyr_deviation_rad_s: 2.0f64.to_radians(),
-            acc_deviation_m_s2: 0.5,
+            acc_deviation_m_s2: 0.2,
+            onset_factor: 1.5,
             gyr_max_rad_s: 1.5f64.to_radians(),
             gyr_max_unknown_bias_rad_s: 8.0f64.to_radians(),
             min_duration_s: 0.3,
@@ -53,6 +56,10 @@ pub struct RestDetector {
     pub gyr_lp_rad_s: DVec3,
     /// Low-passed accelerometer, m/s².
     pub acc_lp_m_s2: DVec3,
+    /// Low-passed squared gyro deviation, (rad/s)².
+    pub gyr_dev2: f64,
+    /// Low-passed squared accelerometer deviation, (m/s²)².
+    pub acc_dev2: f64,
     /// How long the rest conditions have held, seconds.
     pub still_for_s: f64,
     /// Whether any sample has been seen (the filters start at the first one).
@@ -81,6 +88,9 @@ impl RestDetector {
                 gyr_lp_rad_s: gyr_rad_s,
                 acc_lp_m_s2: acc_m_s2,
                 primed: true,
+                // Unknown until shown otherwise: start "moving".
+                gyr_dev2: settings.gyr_deviation_rad_s.powi(2) * 4.0,
+                acc_dev2: settings.acc_deviation_m_s2.powi(2) * 4.0,
                 still_for_s: 0.0,
                 gain_for_s: (0.0, 0.0),
                 gain: 0.0,
@@ -93,15 +103,22 @@ impl RestDetector {
         let k = self.gain;
         self.gyr_lp_rad_s += k * (gyr_rad_s - self.gyr_lp_rad_s);
         self.acc_lp_m_s2 += k * (acc_m_s2 - self.acc_lp_m_s2);
+        let gyr_d2 = (gyr_rad_s - self.gyr_lp_rad_s).length_squared();
+        let acc_d2 = (acc_m_s2 - self.acc_lp_m_s2).length_squared();
+        self.gyr_dev2 += k * (gyr_d2 - self.gyr_dev2);
+        self.acc_dev2 += k * (acc_d2 - self.acc_dev2);
         let gyr_max_rad_s = if bias_known {
             settings.gyr_max_rad_s
         } else {
             settings.gyr_max_unknown_bias_rad_s
         };
-        let still = (gyr_rad_s - self.gyr_lp_rad_s).length_squared()
-            < settings.gyr_deviation_rad_s * settings.gyr_deviation_rad_s
-            && (acc_m_s2 - self.acc_lp_m_s2).length_squared()
-                < settings.acc_deviation_m_s2 * settings.acc_deviation_m_s2
+        let gyr_th2 = settings.gyr_deviation_rad_s * settings.gyr_deviation_rad_s;
+        let acc_th2 = settings.acc_deviation_m_s2 * settings.acc_deviation_m_s2;
+        let onset2 = settings.onset_factor * settings.onset_factor;
+        let still = self.gyr_dev2 < gyr_th2
+            && self.acc_dev2 < acc_th2
+            && gyr_d2 < onset2 * gyr_th2
+            && acc_d2 < onset2 * acc_th2
             && self.gyr_lp_rad_s.length_squared() < gyr_max_rad_s * gyr_max_rad_s;
         self.still_for_s = if still { self.still_for_s + dt_s } else { 0.0 };
         self.is_rest(settings)

@@ -198,9 +198,9 @@ mod tests {
     use crate::sim::{SimConfig, Simulator};
 
     /// Runs the tracker over `seconds` of simulated task; returns the worst tilt error (°)
-    /// and the RMS error of the displacement over the first `window_s` of each motion that
-    /// starts from a rest.
-    fn run_sim(seed: u64, seconds: f64, window_s: f64) -> (f64, f64) {
+    /// and, for each of `windows_s`, the RMS error of the displacement over the first
+    /// `window_s` of each motion that starts from a rest (one pass for all windows).
+    fn run_sim(seed: u64, seconds: f64, windows_s: &[f64]) -> (f64, Vec<f64>) {
         let mut sim = Simulator::new(SimConfig {
             seed,
             ..SimConfig::default()
@@ -210,8 +210,8 @@ mod tests {
         let dt = 1e-3;
         let n = (seconds / dt) as usize;
         let mut worst_tilt_deg = 0.0f64;
-        let mut sq_sum = 0.0;
-        let mut count = 0usize;
+        let mut sq_sum = vec![0.0; windows_s.len()];
+        let mut count = vec![0usize; windows_s.len()];
         let mut anchor: Option<(DVec3, DVec3, f64)> = None;
         for i in 0..n {
             let s = sim.next_sample();
@@ -226,23 +226,32 @@ mod tests {
             let t = i as f64 * dt;
             if pose.at_rest {
                 anchor = Some((pose.position_m, truth.sensor_position_m, t));
-            } else if let Some((p_est0, p_true0, _)) = anchor.filter(|a| t - a.2 <= window_s) {
+            } else if let Some((p_est0, p_true0, t0)) = anchor {
                 // Compare displacements since the last rest, heading-free (horizontal norm
                 // and vertical component), since heading is unobservable.
                 let d_est = pose.position_m - p_est0;
                 let d_true = truth.sensor_position_m - p_true0;
                 let e_h = d_est.truncate().length() - d_true.truncate().length();
                 let e_v = d_est.z - d_true.z;
-                sq_sum += e_h * e_h + e_v * e_v;
-                count += 1;
+                for (k, window_s) in windows_s.iter().enumerate() {
+                    if t - t0 <= *window_s {
+                        sq_sum[k] += e_h * e_h + e_v * e_v;
+                        count[k] += 1;
+                    }
+                }
             }
         }
-        (worst_tilt_deg, (sq_sum / count.max(1) as f64).sqrt())
+        let rms = sq_sum
+            .iter()
+            .zip(&count)
+            .map(|(s, c)| (s / (*c).max(1) as f64).sqrt())
+            .collect();
+        (worst_tilt_deg, rms)
     }
 
     #[test]
     fn tilt_stays_within_a_few_degrees_on_the_simulated_task() {
-        let (worst_tilt_deg, _) = run_sim(11, 60.0, 1.0);
+        let (worst_tilt_deg, _) = run_sim(11, 60.0, &[]);
         assert!(
             worst_tilt_deg < 3.0,
             "worst tilt error {worst_tilt_deg:.2}°"
@@ -254,11 +263,12 @@ mod tests {
         // Free mode is good for a second or two, not for minutes: within the first second
         // after a rest the sensor's displacement is right to a few centimetres. (Without
         // gravity removal a 1° tilt error alone would give 9 cm in that second.)
-        for window_s in [0.5, 1.0, 2.0, 4.0] {
-            let (_, rms_m) = run_sim(12, 60.0, window_s);
+        let windows_s = [0.5, 1.0, 2.0, 4.0];
+        let (_, rms_m) = run_sim(12, 60.0, &windows_s);
+        for (window_s, rms_m) in windows_s.iter().zip(&rms_m) {
             eprintln!("displacement RMS over the first {window_s} s of a move: {rms_m:.3} m");
         }
-        let (_, displacement_rms_m) = run_sim(12, 60.0, 1.0);
+        let displacement_rms_m = rms_m[1];
         assert!(
             displacement_rms_m < 0.03,
             "displacement RMS {displacement_rms_m:.3} m"

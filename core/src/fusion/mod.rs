@@ -124,3 +124,202 @@ pub fn process_batch(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use std::sync::OnceLock;
+
+    use super::*;
+    use crate::profile::SensorProfile;
+    use crate::sim::{SimConfig, Simulator, Truth};
+    use crate::tracker::{Tracker, TrackerSettings};
+
+    const DT_S: f64 = 1e-3;
+
+    /// 40 s of the simulated peg transfer (the seed's analog board at 1 kHz) with its truth,
+    /// made once for all tests.
+    fn simulated() -> &'static (Vec<ImuSample>, Vec<Truth>) {
+        static DATA: OnceLock<(Vec<ImuSample>, Vec<Truth>)> = OnceLock::new();
+        DATA.get_or_init(|| {
+            let mut sim = Simulator::new(SimConfig {
+                seed: 7,
+                ..SimConfig::default()
+            });
+            let profile = SensorProfile::from_info(&sim.info());
+            (0..40_000)
+                .map(|i| {
+                    let raw = sim.next_sample().raw;
+                    (profile.to_si(&raw), sim.truth_at(i as f64 * DT_S))
+                })
+                .unzip()
+        })
+    }
+
+    /// Mean tilt error (degrees) over the samples in motion after the first 2 s.
+    fn mean_tilt_deg(out: &[Output], truth: &[Truth]) -> f64 {
+        let (mut sum, mut n) = (0.0, 0);
+        for (o, t) in out.iter().zip(truth).skip(2000) {
+            if t.at_rest {
+                continue;
+            }
+            let e = crate::eval::error_in_world(o.world_from_sensor, t.world_from_sensor);
+            sum += crate::eval::tilt_rad(e).to_degrees();
+            n += 1;
+        }
+        sum / n.max(1) as f64
+    }
+
+    #[test]
+    fn batch_live_is_the_tracker_sample_by_sample() {
+        let (samples, _) = simulated();
+        let batch = process_batch(
+            samples,
+            DT_S,
+            Mode::Live,
+            Algorithm::LapTrace,
+            &Settings::default(),
+        );
+        let mut tracker = Tracker::new(TrackerSettings::default());
+        for (s, b) in samples.iter().zip(&batch) {
+            let p = tracker.update(s, DT_S);
+            assert_eq!(p.world_from_sensor, b.world_from_sensor);
+            assert_eq!(p.position_m, b.position_m);
+            assert_eq!(p.at_rest, b.at_rest);
+        }
+    }
+
+    #[test]
+    fn live_and_offline_track_the_simulated_tilt() {
+        let (samples, truth) = simulated();
+        let settings = Settings::default();
+        let live = process_batch(samples, DT_S, Mode::Live, Algorithm::LapTrace, &settings);
+        let offline = process_batch(samples, DT_S, Mode::Offline, Algorithm::LapTrace, &settings);
+        let seed = process_batch(samples, DT_S, Mode::Live, Algorithm::Seed, &settings);
+        let (l, o, s) = (
+            mean_tilt_deg(&live, truth),
+            mean_tilt_deg(&offline, truth),
+            mean_tilt_deg(&seed, truth),
+        );
+        eprintln!("mean tilt error in motion: live {l:.3}°, offline {o:.3}°, seed {s:.2}°");
+        // The simulated analog board's own errors (1 % scale factors, its output filter's
+        // lag, 10-bit steps) set the floor here; on real data (tests/broad.rs) the smoother
+        // is clearly better than the filter.
+        assert!(l < 1.0, "live {l:.3}°");
+        assert!(o < 1.0, "offline {o:.3}°");
+        assert!(s > 3.0 * l, "seed {s:.2}° vs live {l:.3}°");
+        assert_eq!(offline.len(), samples.len());
+    }
+
+    #[test]
+    fn rests_are_found_and_nothing_fast_is_taken_for_rest() {
+        // What a false rest costs is its zero-velocity update: the true speed there.
+        let (samples, truth) = simulated();
+        let flags = offline::rest_flags(samples, DT_S, &live::LiveSettings::default(), false);
+        let (mut rest, mut rest_found, mut detected) = (0, 0, 0);
+        let (mut worst_speed_m_s, mut sum_speed_m_s) = (0.0f64, 0.0);
+        for i in 2000..flags.len() - 1 {
+            let t = &truth[i];
+            if t.at_rest {
+                rest += 1;
+                rest_found += usize::from(flags[i]);
+            }
+            if flags[i] {
+                let speed_m_s =
+                    (truth[i + 1].sensor_position_m - t.sensor_position_m).length() / DT_S;
+                worst_speed_m_s = worst_speed_m_s.max(speed_m_s);
+                sum_speed_m_s += speed_m_s;
+                detected += 1;
+            }
+        }
+        let found = rest_found as f64 / rest.max(1) as f64;
+        let mean_speed_m_s = sum_speed_m_s / detected.max(1) as f64;
+        eprintln!(
+            "rests found {:.1} %; true speed at detected rests: mean {:.1} mm/s, worst {:.1} mm/s",
+            100.0 * found,
+            1e3 * mean_speed_m_s,
+            1e3 * worst_speed_m_s
+        );
+        assert!(rest > 1000, "the simulated task has rests");
+        assert!(
+            found > 0.6,
+            "only {:.1} % of the rest samples found",
+            100.0 * found
+        );
+        assert!(mean_speed_m_s < 0.002, "mean speed {mean_speed_m_s:.4} m/s");
+        assert!(
+            worst_speed_m_s < 0.05,
+            "worst speed {worst_speed_m_s:.4} m/s"
+        );
+    }
+
+    #[test]
+    fn gravity_magnitude_is_what_the_accelerometer_reads_at_rest() {
+        // An accelerometer that reads 1.2 % high (BROAD's reads 9.82-9.95 m/s²).
+        let (samples, truth) = simulated();
+        let scaled: Vec<ImuSample> = samples
+            .iter()
+            .map(|s| ImuSample {
+                acc_m_s2: s.acc_m_s2 * 1.012,
+                ..*s
+            })
+            .collect();
+        let mut f = live::LiveFilter::<9>::new(live::LiveSettings::default());
+        let (mut sum, mut n) = (0.0, 0usize);
+        for (s, t) in scaled.iter().zip(truth) {
+            f.update(s, DT_S);
+            if t.at_rest {
+                sum += s.acc_m_s2.length();
+                n += 1;
+            }
+        }
+        let read_m_s2 = sum / n as f64;
+        let g = f.state().ins.nominal.gravity_m_s2;
+        assert!(
+            (g - read_m_s2).abs() < 0.02,
+            "estimate {g:.3} vs reading {read_m_s2:.3}"
+        );
+        assert!(
+            (g - crate::STANDARD_GRAVITY_M_S2).abs() > 0.05,
+            "follows the reading"
+        );
+    }
+
+    #[test]
+    fn seed_saved_state_continues_identically() {
+        let (samples, _) = simulated();
+        let samples = &samples[..5000];
+        let settings = TrackerSettings {
+            algorithm: Algorithm::Seed,
+            ..TrackerSettings::default()
+        };
+        let mut whole = Tracker::new(settings);
+        let a: Vec<_> = samples.iter().map(|s| whole.update(s, DT_S)).collect();
+        let mut first = Tracker::new(settings);
+        let mut b: Vec<_> = samples[..2345]
+            .iter()
+            .map(|s| first.update(s, DT_S))
+            .collect();
+        let mut second = Tracker::from_state(settings, *first.state());
+        b.extend(samples[2345..].iter().map(|s| second.update(s, DT_S)));
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    fn live_filter_split_across_kalman_steps_and_start_up_continues_identically() {
+        let (samples, _) = simulated();
+        let settings = live::LiveSettings::default();
+        let mut whole = live::LiveFilter::<9>::new(settings);
+        let a: Vec<_> = samples.iter().map(|s| whole.update(s, DT_S)).collect();
+        // Split during the start-up rest, mid-epoch and on an epoch boundary.
+        for split in [200, 12_345, 20_000] {
+            let mut first = live::LiveFilter::<9>::new(settings);
+            let mut b: Vec<_> = samples[..split]
+                .iter()
+                .map(|s| first.update(s, DT_S))
+                .collect();
+            let mut second = live::LiveFilter::from_state(settings, *first.state());
+            b.extend(samples[split..].iter().map(|s| second.update(s, DT_S)));
+            assert_eq!(a, b, "split at {split}");
+        }
+    }
+}

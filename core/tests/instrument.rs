@@ -1,0 +1,228 @@
+//! Instrument mode: the batch API's contract (split batches, typed calibration failures,
+//! input checks) and the accuracy targets of issue 4 on simulated 5-minute tasks.
+//!
+//! The accuracy tests use simulator seeds that were not used for tuning (the tuning and the
+//! bench use seed 1). They run in debug builds too: the simulator and the filter are sized
+//! to take tens of seconds there.
+
+use glam::{DQuat, DVec3};
+use laptrace_core::instrument::eval::{self, BenchCase, Recording};
+use laptrace_core::instrument::{
+    process_batch, CalibrationError, InstrumentPose, InstrumentSettings, InstrumentTracker, Mode,
+    ShaftAxis,
+};
+use laptrace_core::profile::ImuSample;
+use laptrace_core::sim::{AnalogReads, SensorModel};
+use laptrace_core::STANDARD_GRAVITY_M_S2;
+
+fn recording(
+    sensor: SensorModel,
+    rate_hz: f64,
+    task_s: f64,
+    seed: u64,
+) -> (Recording, InstrumentSettings) {
+    let case = BenchCase {
+        sensor,
+        analog_reads: AnalogReads::Firmware,
+        rate_hz,
+        task_s,
+        seed,
+    };
+    let rec = eval::simulate(&eval::sim_config(&case));
+    let settings = eval::settings_for(&case, rec.sensor_to_tip_m);
+    (rec, settings)
+}
+
+#[test]
+fn splitting_a_stream_in_two_gives_identical_output() {
+    let (rec, settings) = recording(SensorModel::Mpu6050, 200.0, 10.0, 21);
+    let samples = &rec.samples[..rec.samples.len().min(200 * 25)];
+    let run = |split: usize| {
+        let mut out: Vec<InstrumentPose> = Vec::new();
+        let mut t = InstrumentTracker::new(settings, rec.dt_s).unwrap();
+        for s in &samples[..split] {
+            t.push(s, rec.dt_s, |p| out.push(p));
+        }
+        // Save, restore into a new tracker, continue.
+        let saved = t.state().clone();
+        drop(t);
+        let mut t = InstrumentTracker::from_state(settings, saved);
+        for s in &samples[split..] {
+            t.push(s, rec.dt_s, |p| out.push(p));
+        }
+        t.finish(|p| out.push(p));
+        out
+    };
+    let whole = run(samples.len());
+    assert_eq!(whole.len(), samples.len());
+    for (i, p) in whole.iter().enumerate() {
+        assert_eq!(p.index, i as u64);
+    }
+    for split in [1, 1234, 3001] {
+        assert_eq!(run(split), whole, "split at {split}");
+    }
+    // The batch API's live mode is the same pipeline.
+    let batch = process_batch(samples, rec.dt_s, &settings, Mode::Live).unwrap();
+    assert_eq!(batch.samples, whole);
+}
+
+#[test]
+fn calibration_finds_the_sensor_to_pivot_distance_and_says_how_well() {
+    let (rec, settings) = recording(SensorModel::Mpu6050, 200.0, 10.0, 22);
+    let out = process_batch(&rec.samples, rec.dt_s, &settings, Mode::Offline).unwrap();
+    let c = out.calibration;
+    let i = (c.ended_at_s / rec.dt_s).round() as usize;
+    let truth_m = rec.sensor_to_tip_m - rec.truth[i].depth_m;
+    let error_m = c.sensor_to_pivot_m - truth_m;
+    assert!(c.sensor_to_pivot_sigma_m < 6e-3, "{c:?}");
+    assert!(
+        error_m.abs() < 3.0 * c.sensor_to_pivot_sigma_m + 1e-3,
+        "error {error_m} vs {c:?}"
+    );
+    assert_eq!(c.shaft_axis, ShaftAxis::PosX);
+    assert!(c.mean_nis < 5.0 && c.pivoting_rad > 0.5, "{c:?}");
+}
+
+#[test]
+fn a_wrong_shaft_axis_is_reported_with_the_one_that_fits() {
+    let (rec, mut settings) = recording(SensorModel::Mpu6050, 200.0, 10.0, 23);
+    let end = (20.0 / rec.dt_s) as usize;
+    for (axis, reason) in [
+        (ShaftAxis::PosY, "another axis"),
+        (ShaftAxis::NegX, "reversed"),
+    ] {
+        settings.geometry.shaft_axis = axis;
+        match process_batch(&rec.samples[..end], rec.dt_s, &settings, Mode::Live) {
+            Err(CalibrationError::ShaftAxisMismatch {
+                configured,
+                suggested,
+                ..
+            }) => {
+                assert_eq!(configured, axis);
+                assert_eq!(suggested, Some(ShaftAxis::PosX), "{reason}");
+            }
+            other => panic!("{reason}: {:?}", other.map(|o| o.calibration)),
+        }
+    }
+}
+
+/// `seconds` of samples at rest, then of `motion(t)` = (specific force, angular rate).
+fn synthetic(
+    rest_s: f64,
+    seconds: f64,
+    dt_s: f64,
+    motion: impl Fn(f64) -> (DVec3, DVec3),
+) -> Vec<ImuSample> {
+    let up = DVec3::new(0.5, 0.0, 0.866) * STANDARD_GRAVITY_M_S2;
+    let n = ((rest_s + seconds) / dt_s) as usize;
+    (0..n)
+        .map(|i| {
+            let t = i as f64 * dt_s;
+            let (acc, gyr) = if t < rest_s {
+                (up, DVec3::ZERO)
+            } else {
+                motion(t - rest_s)
+            };
+            // A little deterministic noise so variances are not zero.
+            let wobble = ((i * 7919) % 13) as f64 / 13.0 - 0.5;
+            ImuSample {
+                acc_m_s2: acc + DVec3::splat(0.01 * wobble),
+                gyr_rad_s: gyr + DVec3::splat(0.001 * wobble),
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn rolling_about_the_shaft_is_not_enough_to_calibrate() {
+    // Roll about the shaft (sensor x) moves a sensor on the axis nowhere: the distance to
+    // the pivot stays unknown.
+    let dt = 1.0 / 200.0;
+    let samples = synthetic(2.0, 6.0, dt, |t| {
+        let roll = 0.4 * (std::f64::consts::TAU * 0.5 * t).sin();
+        let rate = 0.4 * std::f64::consts::TAU * 0.5 * (std::f64::consts::TAU * 0.5 * t).cos();
+        let up =
+            DQuat::from_rotation_x(-roll) * (DVec3::new(0.5, 0.0, 0.866) * STANDARD_GRAVITY_M_S2);
+        (up, DVec3::new(rate, 0.0, 0.0))
+    });
+    let mut samples = samples;
+    samples.extend(synthetic(2.0, 0.0, dt, |_| (DVec3::ZERO, DVec3::ZERO)));
+    let settings = InstrumentSettings::default();
+    match process_batch(&samples, dt, &settings, Mode::Offline) {
+        Err(CalibrationError::NotEnoughMotion { sigma_m, .. }) => assert!(sigma_m > 6e-3),
+        other => panic!("{:?}", other.map(|o| o.calibration)),
+    }
+}
+
+#[test]
+fn bad_input_is_a_typed_error_not_a_panic() {
+    let dt = 1.0 / 200.0;
+    let spinning = synthetic(0.0, 15.0, dt, |t| {
+        (
+            DVec3::new(0.0, 3.0 * t.sin(), STANDARD_GRAVITY_M_S2),
+            DVec3::new(0.0, 0.0, 1.0),
+        )
+    });
+    let settings = InstrumentSettings::default();
+    assert!(matches!(
+        process_batch(&spinning, dt, &settings, Mode::Offline),
+        Err(CalibrationError::NoInitialRest { .. })
+    ));
+    let still = synthetic(3.0, 0.0, dt, |_| (DVec3::ZERO, DVec3::ZERO));
+    assert!(matches!(
+        process_batch(&still, dt, &settings, Mode::Live),
+        Err(CalibrationError::Incomplete { .. })
+    ));
+    assert!(matches!(
+        process_batch(&[], dt, &settings, Mode::Offline),
+        Err(CalibrationError::NoInitialRest { .. })
+    ));
+    let mut nan = still.clone();
+    nan[17].gyr_rad_s.y = f64::NAN;
+    assert_eq!(
+        process_batch(&nan, dt, &settings, Mode::Offline),
+        Err(CalibrationError::NonFiniteSample { index: 17 })
+    );
+    for bad_dt in [0.0, -1.0, f64::NAN] {
+        assert!(matches!(
+            process_batch(&still, bad_dt, &settings, Mode::Offline),
+            Err(CalibrationError::InvalidSettings(_))
+        ));
+    }
+    let mut s = settings;
+    s.geometry.sensor_to_tip_m = -0.4;
+    assert!(matches!(
+        process_batch(&still, dt, &s, Mode::Offline),
+        Err(CalibrationError::InvalidSettings(_))
+    ));
+    // The streaming tracker replaces a non-finite sample by the previous one.
+    let mut t = InstrumentTracker::new(settings, dt).unwrap();
+    let mut n = 0;
+    for s in &nan {
+        t.push(s, dt, |_| n += 1);
+    }
+    t.finish(|_| n += 1);
+    assert_eq!(n, nan.len());
+}
+
+/// The 5-minute targets of issue 4, offline and live.
+fn check_five_minutes(sensor: SensorModel, rate_hz: f64, seed: u64, tip_max_m: f64) {
+    let (rec, settings) = recording(sensor, rate_hz, 300.0, seed);
+    let out = process_batch(&rec.samples, rec.dt_s, &settings, Mode::Offline).unwrap();
+    let e = eval::score(&out.samples, &rec);
+    eprintln!("{sensor:?} {rate_hz} Hz seed {seed} offline: {e:?}");
+    assert!(e.tip_rmse_m <= tip_max_m, "tip {e:?}");
+    assert!(e.depth_rmse_m <= 3e-3, "depth {e:?}");
+    assert!(e.path_length_error.abs() <= 0.03, "path {e:?}");
+    assert!(e.true_path_length_m > 5.0, "a 5-minute task: {e:?}");
+}
+
+#[test]
+fn five_minutes_with_the_mpu6050_offline_within_3_mm() {
+    check_five_minutes(SensorModel::Mpu6050, 1000.0, 11, 3e-3);
+}
+
+#[test]
+fn five_minutes_with_the_analog_board_offline_within_5_mm() {
+    check_five_minutes(SensorModel::SeedAnalog, 1000.0, 12, 5e-3);
+}
