@@ -7,7 +7,8 @@
 // Asserts that the replay loads and names the session on the status line, that the path is
 // drawn (the canvas differs from the empty scene under one fixed camera), that playback,
 // stepping, seeking and speed work from the keyboard and the controls, that a revoked link
-// says so (the API's 404), and that the sessions panel records, lists and shares.
+// says so (the API's 404), that the sessions panel records, lists and shares, and that the
+// page writes with the lab token when the bridge listens beyond loopback.
 //
 // Also measures the time from opening the share link of a 10-minute session to its fully
 // drawn path: a short session's recording file is replaced by a synthetic 10-minute `.ltraw`
@@ -240,6 +241,40 @@ try {
     await page.screenshot({ path: join(SCREENSHOT_DIR, 'replay-from-list.png') });
     await context.close();
     context = undefined;
+  });
+
+  await check('beyond loopback, the page keeps the ?token= lab token, strips it from the address bar and writes with it', async () => {
+    const labDir = mkdtempSync(join(tmpdir(), 'laptrace-lab-'));
+    const lab = startBridge(['--simulate', '--data-dir', labDir], '0.0.0.0:0');
+    try {
+      const labBase = `http://127.0.0.1:${new URL(await lab.url).port}`;
+      const token = readFileSync(join(labDir, 'lab-token'), 'utf8').trim();
+      const refused = await api(labBase, 'POST', '/api/sessions', { trainee: 'no token' });
+      assert(refused.status === 401, `a write without the token: ${refused.status}`);
+      context = await launch('webgl2');
+      const page = await context.newPage();
+      await page.goto(`${labBase}/?token=${encodeURIComponent(token)}&backend=webgl2`);
+      await page.waitForFunction(() => document.title === 'LapTrace');
+      assert(page.url() === `${labBase}/?backend=webgl2`, `address bar: ${page.url()}`);
+      const stored = await page.evaluate(() => localStorage.getItem('laptrace.labToken'));
+      assert(stored === token, 'the token is kept for later visits');
+      // A later visit without it in the URL still writes.
+      await page.goto(`${labBase}/?backend=webgl2`);
+      if (await page.locator('#panel').isHidden()) await page.locator('#panel-toggle').click();
+      await page.locator('#rec-start:not([disabled])').waitFor({ timeout: 10000 });
+      await page.locator('#rec-trainee').fill('Lab Trainee');
+      await page.locator('#rec-start').click();
+      await page.locator('#rec-indicator').waitFor({ state: 'visible', timeout: 5000 });
+      await page.locator('#rec-stop').click();
+      await page.locator('#rec-indicator').waitFor({ state: 'hidden', timeout: 5000 });
+      const message = await page.locator('#rec-message').textContent();
+      assert(!/token/.test(message), `message: ${message}`);
+      await context.close();
+      context = undefined;
+    } finally {
+      await stopBridge(lab.child);
+      rmSync(labDir, { recursive: true, force: true });
+    }
   });
 
   await check(`time from opening the share link of a ${LONG_MINUTES}-minute session to its fully drawn path`, async () => {

@@ -522,6 +522,11 @@ pub fn attach_controls(app: &Rc<RefCell<App>>, document: &Document) -> Result<()
             } else if let Some(i) = attribute("data-speed").and_then(|v| v.parse().ok()) {
                 send(Control::Speed(i));
             }
+            // Focus goes back to the page, so the space bar plays and pauses rather than
+            // pressing this button again.
+            if let Some(button) = button.dyn_ref::<HtmlElement>() {
+                let _ = button.blur();
+            }
         }
     })?;
     let seek: HtmlInputElement = dom::typed_by_id(document, "rp-seek")?;
@@ -562,7 +567,11 @@ pub fn attach_controls(app: &Rc<RefCell<App>>, document: &Document) -> Result<()
         if typing {
             return;
         }
+        // Space on a focused button or link is that control's own (keyboard users press
+        // them so); everywhere else it plays and pauses.
+        let on_control = matches!(tag.as_deref(), Some("button" | "a"));
         let control = match (event.key().as_str(), event.shift_key()) {
+            (" ", _) if on_control => return,
             (" ", _) => Control::Toggle,
             ("ArrowLeft", false) => Control::StepSeconds(-SHORT_STEP_S),
             ("ArrowRight", false) => Control::StepSeconds(SHORT_STEP_S),
