@@ -50,8 +50,8 @@ const uint8_t kDeviceId = 0;
 // A0 gyro Y out, A1 gyro X out, A2 yaw gyro, A3 acc Z, A4 acc Y, A5 acc X.
 const uint8_t kChannels = 6;
 
-// Rates the PC may ask for. Timer1 at clk/8 counts 0.5 us ticks, and OCR1A must fit in
-// 16 bits: 2 MHz / 50 Hz = 40000 ticks.
+// Rates the PC may ask for. Timer1 at clk/8 counts 0.5 us ticks; its period,
+// 2 MHz / (rate * 4^n), fits OCR1A's 16 bits across the range (2500 at 50 Hz, 200 at 10 kHz).
 const uint16_t kMinRateHz = 50;
 const uint16_t kMaxRateHz = 10000;
 const uint8_t kTimer1TicksPerUs = 2;
@@ -92,7 +92,7 @@ volatile Slot gRing[kRingSlots];
 volatile uint8_t gRingHead = 0;  // next slot the ADC fills (interrupts only)
 volatile uint8_t gRingTail = 0;  // next slot loop() sends (loop only)
 volatile bool gConverting = false;  // a burst is running
-volatile bool gPeriodLost = false;  // this period's sample is abandoned (an overrun)
+volatile bool gPeriodLost = false;  // this period's sample is abandoned (overrun or stop)
 volatile uint8_t gTick = 0;         // Timer1 ticks into the period
 volatile uint8_t gBursts = 0;       // bursts finished in the period
 volatile uint8_t gChannel = 0;

@@ -96,7 +96,6 @@ bool gStatusPending = false;
 uint32_t gReportedOverruns = 0;
 uint32_t gLastStatusMs = 0;
 uint32_t gLastProbeMs = 0;
-uint16_t gReadErrors = 0;  // failed I2C reads (each one a sample missing at the PC)
 laptrace::CommandParser gParser;
 
 // ---- Period timing (interrupt) ----
@@ -297,8 +296,8 @@ void readAndSendPeriod() {
   int16_t raw[kMaxImus][6];
   bool ok[kMaxImus];
   for (uint8_t d = 0; d < kMaxImus; d++) {
+    // A failed read sends nothing for that device: the PC sees the gap in its sequence.
     ok[d] = gPresent[d] && readImu(kImuAddress[d], raw[d]);
-    if (gPresent[d] && !ok[d]) gReadErrors++;
   }
   // The next period may start now: the registers are read, only the sending remains.
   gPeriodPending = false;

@@ -306,3 +306,48 @@ impl PtyLink {
         self.decoder.stats()
     }
 }
+
+/// `laptrace serve --port <pty> --listen 127.0.0.1:0`, the real bridge; dropping it kills it.
+#[derive(Debug)]
+pub struct Bridge {
+    child: Child,
+    /// Where it serves, `IP:PORT`.
+    pub addr: String,
+}
+
+impl Bridge {
+    /// Starts the bridge on `pty` and waits until it says where it serves.
+    pub fn start(exe: &Path, pty: &Path) -> Self {
+        let mut child = Command::new(exe)
+            .arg("serve")
+            .arg("--port")
+            .arg(pty)
+            .args(["--listen", "127.0.0.1:0"])
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .unwrap_or_else(|e| panic!("cannot start {}: {e}", exe.display()));
+        let stdout = child.stdout.take().expect("piped stdout");
+        let (tx, addr) = mpsc::channel();
+        // Keeps reading its log after the address, so a full pipe never blocks it.
+        std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+                if let Some(rest) = line.strip_prefix("LapTrace is serving on http://") {
+                    let _ = tx.send(rest.trim_end_matches('/').to_owned());
+                }
+            }
+        });
+        let addr = addr
+            .recv_timeout(Duration::from_secs(30))
+            .unwrap_or_else(|_| panic!("laptrace serve did not say where it serves within 30 s"));
+        Self { child, addr }
+    }
+}
+
+impl Drop for Bridge {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}

@@ -16,7 +16,10 @@ const FIRMWARE_TOOLS: &[(&str, &str)] = &[
     ("avr-gcc", "gcc-avr"),
     ("avr-size", "binutils-avr"),
     ("/usr/lib/avr/include/util/crc16.h", "avr-libc"),
-    ("/usr/share/arduino/hardware/arduino/avr/cores/arduino/Arduino.h", "arduino-core-avr"),
+    (
+        "/usr/share/arduino/hardware/arduino/avr/cores/arduino/Arduino.h",
+        "arduino-core-avr",
+    ),
     ("/usr/share/arduino/Arduino.mk", "arduino-mk"),
     ("gcc", "gcc"),
     ("g++", "g++"),
@@ -101,7 +104,11 @@ pub fn sketch(name: &str, settings: &[(&str, &str)]) -> Sketch {
     }
     run(&mut make, &format!("building firmware/{name} ({objdir})"));
     let elf = dir.join(&objdir).join(format!("{name}_.elf"));
-    assert!(elf.is_file(), "make succeeded but {} is missing", elf.display());
+    assert!(
+        elf.is_file(),
+        "make succeeded but {} is missing",
+        elf.display()
+    );
     let (flash_bytes, ram_bytes) = avr_size(&elf);
     let sketch = Sketch {
         elf,
@@ -181,8 +188,15 @@ pub fn frame_vectors() -> PathBuf {
         .clone()
 }
 
-/// Builds the `laptrace` binary of the bridge crate (once per process) with the cargo that
+/// The `laptrace` binary of the bridge crate (built once per process), by the cargo that
 /// runs these tests, into the same target directory and profile.
+///
+/// It runs `cargo test --workspace --no-run` rather than `cargo build -p laptrace-bridge`:
+/// the bridge alone resolves its dependencies' features differently from the whole
+/// workspace, so under `cargo test --workspace` (CI, `cargo xtask test`) a `-p` build
+/// rebuilt 27 crates (3.7 min here) and replaced the binary the other tests use, only for
+/// the next workspace build to rebuild them again. The same command as the surrounding
+/// run is a no-op there; run alone, it builds what CI builds.
 pub fn bridge() -> PathBuf {
     static BUILT: OnceLock<PathBuf> = OnceLock::new();
     BUILT
@@ -192,13 +206,20 @@ pub fn bridge() -> PathBuf {
             cargo
                 .current_dir(workspace_root())
                 .env("CARGO_TARGET_DIR", target_dir())
-                .args(["build", "-p", "laptrace-bridge", "--bin", "laptrace"]);
+                .args(["test", "--workspace", "--no-run"]);
             if profile == "release" {
                 cargo.arg("--release");
             }
-            run(&mut cargo, "building the bridge (cargo build -p laptrace-bridge)");
+            run(
+                &mut cargo,
+                "building the bridge (cargo test --workspace --no-run)",
+            );
             let exe = target_dir().join(profile).join("laptrace");
-            assert!(exe.is_file(), "cargo built the bridge but {} is missing", exe.display());
+            assert!(
+                exe.is_file(),
+                "cargo built the workspace but {} is missing",
+                exe.display()
+            );
             exe
         })
         .clone()

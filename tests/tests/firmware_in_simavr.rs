@@ -14,9 +14,8 @@ use laptrace_core::profile::SensorProfile;
 use laptrace_core::protocol::{Command, Event, Info, Message, ProfileId, Sample};
 use laptrace_core::tracker::{Tracker, TrackerSettings};
 use laptrace_system_tests::analog::{expected_raw, expected_raw_constant, Session};
-use laptrace_system_tests::board::{Harness, HarnessOptions, PtyLink};
+use laptrace_system_tests::board::{Bridge, Harness, HarnessOptions, PtyLink};
 use laptrace_system_tests::{build, out_dir, wire};
-use tokio::io::{AsyncBufReadExt, BufReader};
 use tokio_tungstenite::tungstenite::Message as WsMessage;
 
 const RATE_HZ: f64 = 1000.0;
@@ -95,28 +94,8 @@ async fn analog_firmware_streams_60_s_at_1_khz_through_the_bridge() {
     );
 
     // The real bridge on the harness's pty.
-    let mut bridge = tokio::process::Command::new(&bridge_exe)
-        .arg("serve")
-        .arg("--port")
-        .arg(harness.pty())
-        .args(["--listen", "127.0.0.1:0"])
-        .stdout(std::process::Stdio::piped())
-        .kill_on_drop(true)
-        .spawn()
-        .expect("starting laptrace serve");
-    let mut bridge_out = BufReader::new(bridge.stdout.take().unwrap()).lines();
-    let addr = tokio::time::timeout(Duration::from_secs(30), async {
-        while let Ok(Some(line)) = bridge_out.next_line().await {
-            if let Some(rest) = line.strip_prefix("LapTrace is serving on http://") {
-                return rest.trim_end_matches('/').to_owned();
-            }
-        }
-        panic!("laptrace serve ended without saying where it serves");
-    })
-    .await
-    .expect("laptrace serve did not start within 30 s");
-    // Keep reading its log so a full pipe never blocks it.
-    tokio::spawn(async move { while let Ok(Some(_)) = bridge_out.next_line().await {} });
+    let bridge = Bridge::start(&bridge_exe, harness.pty());
+    let addr = bridge.addr.clone();
 
     let (mut ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}/ws"))
         .await
@@ -180,7 +159,7 @@ async fn analog_firmware_streams_60_s_at_1_khz_through_the_bridge() {
     // WebSocket-side one).
     let health = http_get(&addr, "/api/health").await;
     tokio::task::block_in_place(move || harness.finish());
-    let _ = bridge.kill().await;
+    drop(bridge);
 
     // ---- The stream itself ----
     let (events, stats) = wire::decode(&bytes);
@@ -188,7 +167,10 @@ async fn analog_firmware_streams_60_s_at_1_khz_through_the_bridge() {
     assert_eq!(stats.crc_errors, 0, "{stats:?}");
     assert_eq!(stats.malformed, 0, "{stats:?}");
     assert_eq!(stats.bytes_discarded, 0, "{stats:?}");
-    assert_eq!((stats.gaps, stats.samples_missing, stats.seq_resets), (0, 0, 0));
+    assert_eq!(
+        (stats.gaps, stats.samples_missing, stats.seq_resets),
+        (0, 0, 0)
+    );
     assert_eq!(
         wire::reencode(&events),
         whole,
@@ -217,7 +199,10 @@ async fn analog_firmware_streams_60_s_at_1_khz_through_the_bridge() {
     let seqs = wire::unwrapped_seqs(&samples);
     assert!(samples.len() >= 60_000, "{} samples", samples.len());
     for (i, &seq) in seqs.iter().enumerate() {
-        assert_eq!(seq, i as u64, "sequence numbers must run 0, 1, 2, ... without a gap");
+        assert_eq!(
+            seq, i as u64,
+            "sequence numbers must run 0, 1, 2, ... without a gap"
+        );
     }
 
     // ---- Timing, from the frames' own timestamps ----
@@ -232,7 +217,10 @@ async fn analog_firmware_streams_60_s_at_1_khz_through_the_bridge() {
         (990..=1010).contains(&dt_min) && (990..=1010).contains(&dt_max),
         "every period within 1000 µs ± 1 %: min {dt_min}, max {dt_max}"
     );
-    assert!((mean_period_us - 1000.0).abs() < 1.0, "mean period {mean_period_us} µs");
+    assert!(
+        (mean_period_us - 1000.0).abs() < 1.0,
+        "mean period {mean_period_us} µs"
+    );
 
     // ---- Counts against the injected voltages ----
     let shift = info.adc_bits - 10;
@@ -261,7 +249,8 @@ async fn analog_firmware_streams_60_s_at_1_khz_through_the_bridge() {
     // ---- The tracker on what came through, against the truth ----
     let profile = SensorProfile::from_info(&info);
     let numbered: Vec<(u64, Sample)> = seqs.iter().copied().zip(samples.iter().copied()).collect();
-    let (tilt_worst_deg, tilt_rms_deg) = tilt_errors(&numbered, &session, |s, _| profile.to_si(&s.raw));
+    let (tilt_worst_deg, tilt_rms_deg) =
+        tilt_errors(&numbered, &session, |s, _| profile.to_si(&s.raw));
     // Reference: the same tracker fed the mean of the same injected millivolts through an
     // ideal 14-bit ADC, to tell what the firmware and its 11-bit values add.
     let ideal = SensorProfile::seed_analog(AREF_MV, 14);
@@ -275,7 +264,11 @@ async fn analog_firmware_streams_60_s_at_1_khz_through_the_bridge() {
 
     let mut report = String::new();
     let duration_s = span_us as f64 * 1e-6;
-    writeln!(report, "analog firmware in simavr, end to end through laptrace serve").unwrap();
+    writeln!(
+        report,
+        "analog firmware in simavr, end to end through laptrace serve"
+    )
+    .unwrap();
     writeln!(
         report,
         "  flash {} B of {} ({:.1} %), static RAM {} B of {} ({:.1} %)",
@@ -340,7 +333,10 @@ async fn analog_firmware_streams_60_s_at_1_khz_through_the_bridge() {
     .unwrap();
     eprintln!("{report}");
     std::fs::write(dir.join("summary.txt"), &report).unwrap();
-    assert!(tilt_worst_deg < 3.0, "worst tilt error {tilt_worst_deg:.2}°");
+    assert!(
+        tilt_worst_deg < 3.0,
+        "worst tilt error {tilt_worst_deg:.2}°"
+    );
 }
 
 /// A plain HTTP/1.0 GET; returns the body (or what went wrong, as text).
@@ -387,9 +383,11 @@ fn wait_info(link: &mut PtyLink, from: usize) -> (usize, Info) {
 }
 
 fn wait_status(link: &mut PtyLink, from: usize, streaming: bool) -> usize {
-    link.wait_for(from, Duration::from_secs(20), |e| {
-        matches!(e, Event::Message(Message::Status(s)) if s.streaming == streaming)
-    })
+    link.wait_for(
+        from,
+        Duration::from_secs(20),
+        |e| matches!(e, Event::Message(Message::Status(s)) if s.streaming == streaming),
+    )
     .unwrap_or_else(|| panic!("a Status with streaming = {streaming}"))
 }
 
@@ -429,8 +427,15 @@ fn analog_firmware_obeys_commands() {
     let settled = link.events.len();
     std::thread::sleep(Duration::from_millis(500)); // about 1.5 simulated seconds
     link.drain(Duration::from_millis(100), Duration::from_secs(2));
-    assert!(samples_after(&link, stopped).len() <= 8, "at most the ring's samples");
-    assert_eq!(samples_after(&link, settled).len(), 0, "no samples while stopped");
+    assert!(
+        samples_after(&link, stopped).len() <= 8,
+        "at most the ring's samples"
+    );
+    assert_eq!(
+        samples_after(&link, settled).len(),
+        0,
+        "no samples while stopped"
+    );
 
     // Info on request.
     link.send(Command::RequestInfo);
@@ -450,12 +455,20 @@ fn analog_firmware_obeys_commands() {
     link.send(Command::Start);
     let started = wait_status(&mut link, i, true);
     let (_, s) = next_sample(&mut link, started);
-    assert_eq!(s.seq, last_seq_before.wrapping_add(1), "no seq gap across stop/start");
+    assert_eq!(
+        s.seq,
+        last_seq_before.wrapping_add(1),
+        "no seq gap across stop/start"
+    );
     while samples_after(&link, started).len() < 20 {
         link.pump(Duration::from_millis(100));
     }
     let slow = samples_after(&link, started);
-    assert!(slow.iter().all(|s| s.raw == [raw_at(2); 6]), "{:?}", slow[0]);
+    assert!(
+        slow.iter().all(|s| s.raw == [raw_at(2); 6]),
+        "{:?}",
+        slow[0]
+    );
     assert!(slow
         .windows(2)
         .all(|w| (3990..=4010).contains(&w[1].t_us.wrapping_sub(w[0].t_us))));
@@ -481,7 +494,10 @@ fn analog_firmware_obeys_commands() {
     // Refused rates and garbage change nothing; the parser is in step again at once.
     link.send(Command::SetRate { hz: 20 });
     let (i, info) = wait_info(&mut link, fast_info_at + 1);
-    assert_eq!(info.sample_rate_hz, 1600, "a refused rate keeps the one in effect");
+    assert_eq!(
+        info.sample_rate_hz, 1600,
+        "a refused rate keeps the one in effect"
+    );
     let mut bad = wire::command_bytes(Command::Stop);
     bad[3] ^= 0x01;
     link.send_raw(&bad);
@@ -490,7 +506,11 @@ fn analog_firmware_obeys_commands() {
     link.send(Command::RequestInfo);
     let (i, _) = wait_info(&mut link, i + 1);
     let (_, after) = next_sample(&mut link, i);
-    assert_eq!(after.raw, [raw_at(0); 6], "still streaming after the garbage");
+    assert_eq!(
+        after.raw,
+        [raw_at(0); 6],
+        "still streaming after the garbage"
+    );
 
     drop(link);
     harness.finish();

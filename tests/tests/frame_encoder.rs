@@ -82,7 +82,11 @@ fn firmware_frames_equal_core_frames_byte_for_byte() {
         let (msg, firmware_hex) = message_of(line);
         let mut core_wire = Vec::new();
         encode(&msg, &mut core_wire);
-        assert_eq!(firmware_hex, hex(&core_wire), "firmware and core differ on {msg:?}");
+        assert_eq!(
+            firmware_hex,
+            hex(&core_wire),
+            "firmware and core differ on {msg:?}"
+        );
         checked += 1;
     }
     assert!(checked > 500, "only {checked} vectors");

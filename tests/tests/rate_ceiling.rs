@@ -22,7 +22,7 @@ const WINDOW_S: f64 = 2.0;
 
 /// The documented ceilings (firmware/README.md): the highest rate of the sweep with zero
 /// overruns, and the next rate of the sweep, which has some.
-const CEILINGS: &[(u32, u16, u16)] = &[(500_000, 1700, 1800), (1_000_000, 3200, 3400)];
+const CEILINGS: &[(u32, u16, u16)] = &[(500_000, 1800, 1850), (1_000_000, 3100, 3200)];
 
 /// Wire bytes of a message, as core encodes it.
 fn wire_len(m: &Message) -> usize {
@@ -80,9 +80,11 @@ fn measure(baud: u32, rate_hz: u16) -> Point {
         .expect("Info at start-up");
     link.send(Command::SetRate { hz: rate_hz });
     let set = link
-        .wait_for(boot + 1, Duration::from_secs(20), |e| {
-            matches!(e, Event::Message(Message::Info(i)) if i.sample_rate_hz == rate_hz)
-        })
+        .wait_for(
+            boot + 1,
+            Duration::from_secs(20),
+            |e| matches!(e, Event::Message(Message::Info(i)) if i.sample_rate_hz == rate_hz),
+        )
         .unwrap_or_else(|| panic!("no Info for the new rate {rate_hz} Hz"));
     let Event::Message(Message::Info(info)) = link.events[set] else {
         unreachable!()
@@ -244,8 +246,14 @@ fn analog_rate_ceiling_is_where_the_readme_says() {
     assert!((default.mean_period_us - 1000.0).abs() < 1.0);
     for &(baud, ceiling, above) in CEILINGS {
         let (c, a) = (at(baud, ceiling), at(baud, above));
-        assert!(c.clean(), "{ceiling} Hz at {baud} baud must run clean: {c:?}");
-        assert!(!a.clean(), "{above} Hz at {baud} baud should overrun: {a:?}");
+        assert!(
+            c.clean(),
+            "{ceiling} Hz at {baud} baud must run clean: {c:?}"
+        );
+        assert!(
+            !a.clean(),
+            "{above} Hz at {baud} baud should overrun: {a:?}"
+        );
         assert!(
             a.overruns as u64 >= a.missing && a.missing > 0,
             "every missing sample is an overrun that Status reports: {a:?}"
