@@ -8,7 +8,7 @@ use std::process::{Child, ChildStdin, Command, Stdio};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError};
 use std::time::{Duration, Instant};
 
-use laptrace_core::protocol::{self, Decoder, Event, Message};
+use laptrace_core::protocol::{self, Decoder, Event};
 
 /// How the harness runs.
 #[derive(Debug, Clone)]
@@ -285,14 +285,6 @@ impl PtyLink {
     pub fn drain(&mut self, quiet: Duration, timeout: Duration) {
         let deadline = Instant::now() + timeout;
         while Instant::now() < deadline && self.pump(quiet) {}
-    }
-
-    /// Number of messages matching `pred` at or after event index `from`.
-    pub fn count(&self, from: usize, pred: impl Fn(&Message) -> bool) -> usize {
-        self.events[from..]
-            .iter()
-            .filter(|e| matches!(e, Event::Message(m) if pred(m)))
-            .count()
     }
 
     fn take(&mut self, chunk: &[u8]) {

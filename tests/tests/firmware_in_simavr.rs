@@ -512,6 +512,13 @@ fn analog_firmware_obeys_commands() {
         "still streaming after the garbage"
     );
 
+    // Everything the firmware sent in all this was intact and in sequence.
+    let stats = link.stats();
+    assert_eq!(
+        (stats.crc_errors, stats.malformed, stats.gaps),
+        (0, 0, 0),
+        "{stats:?}"
+    );
     drop(link);
     harness.finish();
 }
