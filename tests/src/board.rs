@@ -8,7 +8,7 @@ use std::process::{Child, ChildStdin, Command, Stdio};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError};
 use std::time::{Duration, Instant};
 
-use laptrace_core::protocol::{self, Decoder, Event, Message};
+use laptrace_core::protocol::{self, Decoder, Event};
 
 /// How the harness runs.
 #[derive(Debug, Clone)]
@@ -287,14 +287,6 @@ impl PtyLink {
         while Instant::now() < deadline && self.pump(quiet) {}
     }
 
-    /// Number of messages matching `pred` at or after event index `from`.
-    pub fn count(&self, from: usize, pred: impl Fn(&Message) -> bool) -> usize {
-        self.events[from..]
-            .iter()
-            .filter(|e| matches!(e, Event::Message(m) if pred(m)))
-            .count()
-    }
-
     fn take(&mut self, chunk: &[u8]) {
         self.bytes.extend_from_slice(chunk);
         let events = &mut self.events;
@@ -304,5 +296,50 @@ impl PtyLink {
     /// The decoder's counters so far.
     pub fn stats(&self) -> protocol::DecoderStats {
         self.decoder.stats()
+    }
+}
+
+/// `laptrace serve --port <pty> --listen 127.0.0.1:0`, the real bridge; dropping it kills it.
+#[derive(Debug)]
+pub struct Bridge {
+    child: Child,
+    /// Where it serves, `IP:PORT`.
+    pub addr: String,
+}
+
+impl Bridge {
+    /// Starts the bridge on `pty` and waits until it says where it serves.
+    pub fn start(exe: &Path, pty: &Path) -> Self {
+        let mut child = Command::new(exe)
+            .arg("serve")
+            .arg("--port")
+            .arg(pty)
+            .args(["--listen", "127.0.0.1:0"])
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .unwrap_or_else(|e| panic!("cannot start {}: {e}", exe.display()));
+        let stdout = child.stdout.take().expect("piped stdout");
+        let (tx, addr) = mpsc::channel();
+        // Keeps reading its log after the address, so a full pipe never blocks it.
+        std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+                if let Some(rest) = line.strip_prefix("LapTrace is serving on http://") {
+                    let _ = tx.send(rest.trim_end_matches('/').to_owned());
+                }
+            }
+        });
+        let addr = addr
+            .recv_timeout(Duration::from_secs(30))
+            .unwrap_or_else(|_| panic!("laptrace serve did not say where it serves within 30 s"));
+        Self { child, addr }
+    }
+}
+
+impl Drop for Bridge {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
     }
 }

@@ -14,9 +14,8 @@ use laptrace_core::profile::SensorProfile;
 use laptrace_core::protocol::{Command, Event, Info, Message, ProfileId, Sample};
 use laptrace_core::tracker::{Tracker, TrackerSettings};
 use laptrace_system_tests::analog::{expected_raw, expected_raw_constant, Session};
-use laptrace_system_tests::board::{Harness, HarnessOptions, PtyLink};
+use laptrace_system_tests::board::{Bridge, Harness, HarnessOptions, PtyLink};
 use laptrace_system_tests::{build, out_dir, wire};
-use tokio::io::{AsyncBufReadExt, BufReader};
 use tokio_tungstenite::tungstenite::Message as WsMessage;
 
 const RATE_HZ: f64 = 1000.0;
@@ -95,28 +94,8 @@ async fn analog_firmware_streams_60_s_at_1_khz_through_the_bridge() {
     );
 
     // The real bridge on the harness's pty.
-    let mut bridge = tokio::process::Command::new(&bridge_exe)
-        .arg("serve")
-        .arg("--port")
-        .arg(harness.pty())
-        .args(["--listen", "127.0.0.1:0"])
-        .stdout(std::process::Stdio::piped())
-        .kill_on_drop(true)
-        .spawn()
-        .expect("starting laptrace serve");
-    let mut bridge_out = BufReader::new(bridge.stdout.take().unwrap()).lines();
-    let addr = tokio::time::timeout(Duration::from_secs(30), async {
-        while let Ok(Some(line)) = bridge_out.next_line().await {
-            if let Some(rest) = line.strip_prefix("LapTrace is serving on http://") {
-                return rest.trim_end_matches('/').to_owned();
-            }
-        }
-        panic!("laptrace serve ended without saying where it serves");
-    })
-    .await
-    .expect("laptrace serve did not start within 30 s");
-    // Keep reading its log so a full pipe never blocks it.
-    tokio::spawn(async move { while let Ok(Some(_)) = bridge_out.next_line().await {} });
+    let bridge = Bridge::start(&bridge_exe, harness.pty());
+    let addr = bridge.addr.clone();
 
     let (mut ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}/ws"))
         .await
@@ -180,7 +159,7 @@ async fn analog_firmware_streams_60_s_at_1_khz_through_the_bridge() {
     // WebSocket-side one).
     let health = http_get(&addr, "/api/health").await;
     tokio::task::block_in_place(move || harness.finish());
-    let _ = bridge.kill().await;
+    drop(bridge);
 
     // ---- The stream itself ----
     let (events, stats) = wire::decode(&bytes);
@@ -533,6 +512,13 @@ fn analog_firmware_obeys_commands() {
         "still streaming after the garbage"
     );
 
+    // Everything the firmware sent in all this was intact and in sequence.
+    let stats = link.stats();
+    assert_eq!(
+        (stats.crc_errors, stats.malformed, stats.gaps),
+        (0, 0, 0),
+        "{stats:?}"
+    );
     drop(link);
     harness.finish();
 }
