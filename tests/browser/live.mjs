@@ -8,71 +8,14 @@ import { mkdirSync } from 'node:fs';
 import { join } from 'node:path';
 import { launch } from './chromium.mjs';
 import { startBridge } from './bridge.mjs';
+import {
+  assert, differingPixels, status, tap, waitForFrames, waitForStatus,
+} from './page.mjs';
 
 const SCREENSHOT_DIR = process.env.SCREENSHOT_DIR || 'screenshots';
 mkdirSync(SCREENSHOT_DIR, { recursive: true });
 
-let passed = 0;
-let failed = 0;
-async function check(name, fn) {
-  try {
-    await fn();
-    passed += 1;
-    console.log(`ok - ${name}`);
-  } catch (err) {
-    failed += 1;
-    console.log(`not ok - ${name}\n  ${String(err && err.stack || err).replace(/\n/g, '\n  ')}`);
-  }
-}
-function assert(cond, msg) { if (!cond) throw new Error(msg); }
-
-const status = (page) => page.evaluate(() => {
-  const el = document.getElementById('status');
-  return el && { ...el.dataset, text: el.textContent };
-});
-
-async function waitForStatus(page, pred, what, timeoutMs = 20000) {
-  const t0 = Date.now();
-  let last;
-  while (Date.now() - t0 < timeoutMs) {
-    last = await status(page);
-    if (last && pred(last)) return last;
-    await page.waitForTimeout(100);
-  }
-  throw new Error(`timed out waiting for ${what}; status was ${JSON.stringify(last)}`);
-}
-
-async function waitForFrames(page, n) {
-  await page.waitForFunction((n) => {
-    const c = document.getElementById('view');
-    return c && Number(c.dataset.framesRendered || 0) >= n;
-  }, n, { timeout: 20000 });
-}
-
-/// Counts pixels that differ by more than `tol` (any channel) between two PNG screenshots,
-/// decoded by the browser itself.
-async function differingPixels(page, pngA, pngB, tol = 24) {
-  return page.evaluate(async ([a, b, tol]) => {
-    const load = async (b64) => {
-      const img = new Image();
-      img.src = `data:image/png;base64,${b64}`;
-      await img.decode();
-      const c = new OffscreenCanvas(img.width, img.height);
-      const ctx = c.getContext('2d');
-      ctx.drawImage(img, 0, 0);
-      return ctx.getImageData(0, 0, img.width, img.height);
-    };
-    const [ia, ib] = [await load(a), await load(b)];
-    if (ia.width !== ib.width || ia.height !== ib.height) return -1;
-    let n = 0;
-    for (let i = 0; i < ia.data.length; i += 4) {
-      for (let k = 0; k < 3; k += 1) {
-        if (Math.abs(ia.data[i + k] - ib.data[i + k]) > tol) { n += 1; break; }
-      }
-    }
-    return n;
-  }, [pngA.toString('base64'), pngB.toString('base64'), tol]);
-}
+const { check, counts } = tap();
 
 async function runBackend(backend) {
   const bridge = startBridge(['--simulate']);
@@ -137,7 +80,7 @@ async function runBackend(backend) {
       }
     });
   } finally {
-    if (failed) console.log(consoleLines.slice(-30).join('\n'));
+    if (counts.failed) console.log(consoleLines.slice(-30).join('\n'));
     await context.close();
     bridge.child.kill('SIGTERM');
   }
@@ -146,5 +89,5 @@ async function runBackend(backend) {
 for (const backend of ['webgpu', 'webgl2']) {
   await runBackend(backend);
 }
-console.log(`\nbrowser tests: ${passed} passed, ${failed} failed`);
-process.exit(failed ? 1 : 0);
+console.log(`\nbrowser tests: ${counts.passed} passed, ${counts.failed} failed`);
+process.exit(counts.failed ? 1 : 0);
