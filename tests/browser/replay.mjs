@@ -213,6 +213,10 @@ try {
     const mine = listed.find((s) => s.trainee === 'Panel Trainee');
     assert(mine && mine.task === 'suturing' && mine.expert === true && mine.notes === 'from the panel'
       && mine.devices.length === 1 && mine.devices[0].device_id === 0, `the bridge has ${JSON.stringify(mine)}`);
+    const exports = await first.locator('a[download]').evaluateAll((links) => links.map((a) => a.getAttribute('href')));
+    assert(exports.length === 3 && exports.every((href) => href.startsWith(`/api/sessions/${mine.id}/`)), `exports ${exports}`);
+    const csv = await fetch(`${base}${exports[0]}`);
+    assert(csv.status === 200 && (await csv.text()).startsWith('device,time_s,'), `CSV export: ${csv.status}`);
     // Filters.
     await page.locator('#f-trainee').fill('test');
     await page.waitForFunction(() => document.querySelectorAll('#lib-list li.session').length === 1);

@@ -761,6 +761,19 @@ impl Panel {
             Ok(b)
         };
         add(&actions, button("Share", "share", "")?)?;
+        // Downloads: the bridge names the files and sends them as attachments.
+        if !s.is_open() {
+            for (label, path, what) in [
+                ("CSV", "export.csv", "one row per sample (MATLAB, pandas)"),
+                ("JSON", "export.json", "settings and summary"),
+                ("raw", "raw", "the recorded frames (.ltraw)"),
+            ] {
+                let link = add(&actions, dom::create(d, "a", "button quiet", Some(label))?)?;
+                link.set_attribute("href", &format!("/api/sessions/{}/{path}", s.id))?;
+                link.set_attribute("download", "")?;
+                link.set_title(&format!("download {what}"));
+            }
+        }
         add(&actions, dom::create(d, "span", "spacer", None)?)?;
         let delete = button("Delete", "delete", "quiet warn")?;
         if s.is_open() {
