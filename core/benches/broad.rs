@@ -135,8 +135,6 @@ fn apply_setting(settings: &mut Settings, key: &str, value: f64) -> Result<(), S
         "gyr_bias_walk" => ins.gyr_bias_walk_rad_s_sqrt_s = value,
         "vert_ratio" => ins.gyr_bias_walk_vertical_ratio = value,
         "acc_noise" => ins.acc_noise_m_s2_sqrt_hz = value,
-        "acc_bias_walk" => ins.acc_bias_walk_m_s2_sqrt_s = value,
-        "acc_bias_initial" => ins.acc_bias_initial_m_s2 = value,
         "vprior" => ins.velocity_prior_m_s_sqrt_s = value,
         "pprior" => ins.position_prior_m_sqrt_s = value,
         "zupt" => ins.zupt_m_s_sqrt_s = value,
@@ -263,10 +261,15 @@ fn run() -> Result<(), String> {
             note,
         };
         for trial in &trials {
-            let t0 = Instant::now();
-            let out: Vec<Output> =
-                fusion::process_batch(&trial.imu, trial.dt_s, mode, algorithm, &settings);
-            row.seconds += t0.elapsed().as_secs_f64();
+            // Best of three: a busy machine (others compile here) only ever slows a run down.
+            let mut best_s = f64::INFINITY;
+            let mut out: Vec<Output> = Vec::new();
+            for _ in 0..3 {
+                let t0 = Instant::now();
+                out = fusion::process_batch(&trial.imu, trial.dt_s, mode, algorithm, &settings);
+                best_s = best_s.min(t0.elapsed().as_secs_f64());
+            }
+            row.seconds += best_s;
             row.samples += trial.imu.len();
             let quat: Vec<DQuat> = out.iter().map(|o| o.world_from_sensor).collect();
             let pos: Vec<DVec3> = out.iter().map(|o| o.position_m).collect();
@@ -463,6 +466,17 @@ fn print_table(rows: &[Row], n_trials: usize) {
             deg(total),
             row.note
         );
-        summary.insert(row.name.clone(), tilt);
+        summary.insert(row.name.clone(), (tilt, rate));
+    }
+    let live = summary.get("laptrace live").map(|v| v.1);
+    let vqf = summary.get("VQF online (defaults)").map(|v| v.1);
+    if let (Some(live), Some(vqf)) = (live, vqf) {
+        println!(
+            "\nthroughput: LapTrace live {:.1} M samples/s, VQF online (C++ via updateBatch) \
+             {:.1} M samples/s: {:.1}× (best of three runs each, same machine, same run)",
+            live / 1e6,
+            vqf / 1e6,
+            live / vqf
+        );
     }
 }

@@ -12,10 +12,13 @@
 //! | 3..6 | δb_g | gyro bias error, rad/s, sensor frame |
 //! | 6..9 | δv | velocity error, m/s, world frame |
 //! | 9..12 | δp | position error, m, world frame (`N ≥ 12`) |
-//! | 12..15 | δb_a | accelerometer bias error, m/s², sensor frame (`N = 15`) |
 //!
-//! Linearised dynamics (Solà eq. 269 with global error): δθ̇ = −R̂ δb_g, δv̇ = −[f_w]× δθ −
-//! R̂ δb_a, δṗ = δv, where f_w = R̂ (acc − b̂_a) is the specific force in the world frame.
+//! Linearised dynamics (Solà eq. 269 with global error): δθ̇ = −R̂ δb_g, δv̇ = −[f_w]× δθ,
+//! δṗ = δv, where f_w = R̂ acc is the specific force in the world frame.
+//!
+//! Deliberately absent, because they made the BROAD results worse when tried: accelerometer
+//! bias states (they soak up the hand's own acceleration) and gyro scale/misalignment
+//! states (they soak up the accelerometer-gyro timing and frame mismatch).
 //!
 //! How tilt becomes observable without any direct "accelerometer = gravity" measurement:
 //! at rests, zero-velocity updates (v = 0) pin it (Foxlin, "Pedestrian tracking with
@@ -50,8 +53,8 @@ pub const BG: usize = 3;
 pub const V: usize = 6;
 /// Index of the position error block (`N ≥ 12`).
 pub const P: usize = 9;
-/// Index of the accelerometer-bias error block (`N = 15`).
-pub const BA: usize = 12;
+/// Most transition blocks any layout has.
+const MAX_BLOCKS: usize = 6;
 
 /// Noise model and measurement settings of the error-state filter. Every default is either
 /// a physical property of the sensors (noise densities of BROAD's IMU and of an MPU-6050
@@ -79,10 +82,6 @@ pub struct InsSettings {
     pub gyr_bias_walk_vertical_ratio: f64,
     /// Accelerometer white noise plus unmodelled errors, m/s²/√Hz.
     pub acc_noise_m_s2_sqrt_hz: f64,
-    /// Accelerometer bias random walk, m/s²/√s (only with the accelerometer-bias states).
-    pub acc_bias_walk_m_s2_sqrt_s: f64,
-    /// Initial accelerometer bias uncertainty, m/s² (only with the accelerometer-bias states).
-    pub acc_bias_initial_m_s2: f64,
     /// Noise density of the velocity pseudo-measurement v ≈ 0 during motion, m/s·√s
     /// (tuned): the RMS speed of the hand times the square root of its correlation time.
     pub velocity_prior_m_s_sqrt_s: f64,
@@ -108,8 +107,6 @@ impl Default for InsSettings {
             gyr_bias_walk_rad_s_sqrt_s: 0.01f64.to_radians(),
             gyr_bias_walk_vertical_ratio: 1.0,
             acc_noise_m_s2_sqrt_hz: 0.01,
-            acc_bias_walk_m_s2_sqrt_s: 1e-4,
-            acc_bias_initial_m_s2: 0.1,
             velocity_prior_m_s_sqrt_s: 0.3,
             position_prior_m_sqrt_s: 0.0,
             zupt_m_s_sqrt_s: 0.002,
@@ -130,8 +127,6 @@ pub struct Nominal {
     pub velocity_m_s: DVec3,
     /// Position, world frame, m.
     pub position_m: DVec3,
-    /// Accelerometer bias, m/s², sensor frame (zero unless estimated).
-    pub acc_bias_m_s2: DVec3,
     /// Gravity magnitude as this accelerometer reads it at rest, m/s².
     pub gravity_m_s2: f64,
 }
@@ -143,7 +138,6 @@ impl Default for Nominal {
             gyr_bias_rad_s: DVec3::ZERO,
             velocity_m_s: DVec3::ZERO,
             position_m: DVec3::ZERO,
-            acc_bias_m_s2: DVec3::ZERO,
             gravity_m_s2: STANDARD_GRAVITY_M_S2,
         }
     }
@@ -164,10 +158,6 @@ pub struct EpochSums {
     pub gyr_dt_rad: DVec3,
     /// ∫ acc dt (raw, sensor frame), m/s.
     pub acc_dt_m_s: DVec3,
-    /// Number of samples at rest, and in all.
-    pub rest_samples: u32,
-    /// Number of samples.
-    pub samples: u32,
 }
 
 impl Default for EpochSums {
@@ -179,8 +169,6 @@ impl Default for EpochSums {
             rate2_dt: 0.0,
             gyr_dt_rad: DVec3::ZERO,
             acc_dt_m_s: DVec3::ZERO,
-            rest_samples: 0,
-            samples: 0,
         }
     }
 }
@@ -229,7 +217,7 @@ pub struct InitialSigmas {
 
 impl<const N: usize> Ins<N> {
     /// A filter starting from `nominal` with the given uncertainties (position starts known).
-    pub fn new(nominal: Nominal, sigmas: InitialSigmas, settings: &InsSettings) -> Self {
+    pub fn new(nominal: Nominal, sigmas: InitialSigmas) -> Self {
         let mut cov = linalg::zeros::<N>();
         cov[TH][TH] = sigmas.tilt_rad.powi(2);
         cov[TH + 1][TH + 1] = sigmas.tilt_rad.powi(2);
@@ -237,9 +225,6 @@ impl<const N: usize> Ins<N> {
         for i in 0..3 {
             cov[BG + i][BG + i] = sigmas.gyr_bias_rad_s.powi(2);
             cov[V + i][V + i] = sigmas.velocity_m_s.powi(2);
-            if N >= 15 {
-                cov[BA + i][BA + i] = settings.acc_bias_initial_m_s2.powi(2);
-            }
         }
         Self {
             nominal,
@@ -267,11 +252,12 @@ impl<const N: usize> Ins<N> {
         // order, the rotation-compensation term ½ α × υ of the strapdown velocity update
         // (Savage, "Strapdown inertial navigation integration algorithm design, part 2:
         // velocity and position algorithms", JGCD 21(2), 1998).
-        let force_m_s2 = acc_m_s2 - n.acc_bias_m_s2;
         let half_turn_rad = rate_rad_s * (0.5 * dt_s);
-        let force_world_m_s2 = n.world_from_sensor * (force_m_s2 - half_turn_rad.cross(force_m_s2));
+        let force_world_m_s2 = n.world_from_sensor * (acc_m_s2 - half_turn_rad.cross(acc_m_s2));
         let acc_world_m_s2 = force_world_m_s2 - DVec3::new(0.0, 0.0, n.gravity_m_s2);
-        n.position_m += (n.velocity_m_s + 0.5 * dt_s * acc_world_m_s2) * dt_s;
+        if N >= 12 {
+            n.position_m += (n.velocity_m_s + 0.5 * dt_s * acc_world_m_s2) * dt_s;
+        }
         n.velocity_m_s += acc_world_m_s2 * dt_s;
 
         let s = &mut self.sums;
@@ -282,10 +268,11 @@ impl<const N: usize> Ins<N> {
         s.quat_sum += q;
         s.force_dt_m_s += force_world_m_s2 * dt_s;
         s.rate2_dt += rate_rad_s.length_squared() * dt_s;
-        s.gyr_dt_rad += gyr_rad_s * dt_s;
-        s.acc_dt_m_s += acc_m_s2 * dt_s;
-        s.samples += 1;
-        s.rest_samples += u32::from(at_rest);
+        if at_rest {
+            // Only a rest epoch uses them (a motion sample makes its epoch a motion epoch).
+            s.gyr_dt_rad += gyr_rad_s * dt_s;
+            s.acc_dt_m_s += acc_m_s2 * dt_s;
+        }
         force_world_m_s2
     }
 
@@ -296,7 +283,7 @@ impl<const N: usize> Ins<N> {
     }
 
     /// State transition `Φ = I + blocks` and the process noise over the current epoch.
-    fn transition(&self, settings: &InsSettings) -> ([Block; 8], usize, Mat<N>) {
+    fn transition(&self, settings: &InsSettings) -> ([Block; MAX_BLOCKS], usize, Mat<N>) {
         let s = &self.sums;
         let t = s.t_s;
         let world_from_sensor = rotation_matrix(s.quat_sum.normalize());
@@ -306,7 +293,7 @@ impl<const N: usize> Ins<N> {
         // Second-order term: the bias error's attitude error (growing over the epoch) times
         // the specific force, assuming both change little within one epoch.
         let f_a = f * a * 0.5;
-        let mut blocks: [Block; 8] = [(0, 0, [[0.0; 3]; 3]); 8];
+        let mut blocks: [Block; MAX_BLOCKS] = [(0, 0, [[0.0; 3]; 3]); MAX_BLOCKS];
         let mut len = 0;
         let mut push = |row: usize, col: usize, m: DMat3| {
             blocks[len] = (row, col, row_major(&m));
@@ -319,10 +306,6 @@ impl<const N: usize> Ins<N> {
             push(P, V, DMat3::IDENTITY * t);
             push(P, TH, -f * (t / 2.0));
             push(P, BG, f_a * (t / 3.0));
-        }
-        if N >= 15 {
-            push(V, BA, neg_a);
-            push(P, BA, neg_a * (t / 2.0));
         }
         let mut q = linalg::zeros::<N>();
         let q_th = settings.gyr_noise_rad_s_sqrt_hz.powi(2) * t
@@ -346,9 +329,6 @@ impl<const N: usize> Ins<N> {
                 q[P + i][P + i] = q_v * t * t / 3.0;
                 q[P + i][V + i] = q_v * t / 2.0;
                 q[V + i][P + i] = q_v * t / 2.0;
-            }
-            if N >= 15 {
-                q[BA + i][BA + i] = settings.acc_bias_walk_m_s2_sqrt_s.powi(2) * t;
             }
         }
         (blocks, len, q)
@@ -408,7 +388,6 @@ impl<const N: usize> Ins<N> {
                 for i in 0..3 {
                     update(&mut p, &mut dx, BG + i, e[i], r_b);
                 }
-                let acc_mean = acc_mean - self.nominal.acc_bias_m_s2;
                 let k = super::gain_from_tau(t_rest, settings.gravity_tau_s);
                 let g = &mut self.nominal.gravity_m_s2;
                 *g += k * (acc_mean.length() - *g);
@@ -459,9 +438,6 @@ pub fn inject_into<const N: usize>(nominal: &mut Nominal, dx: &[f64; N]) {
     nominal.velocity_m_s += d(V);
     if N >= 12 {
         nominal.position_m += d(P);
-    }
-    if N >= 15 {
-        nominal.acc_bias_m_s2 += d(BA);
     }
 }
 

@@ -92,7 +92,6 @@ impl<const N: usize> Default for LiveState<N> {
                     gyr_bias_rad_s: settings.gyr_bias_unknown_rad_s,
                     velocity_m_s: 0.0,
                 },
-                &settings.ins,
             ),
             rest: RestDetector::default(),
             started: false,
@@ -272,7 +271,6 @@ impl<const N: usize> LiveFilter<N> {
                         s.velocity_unknown_m_s
                     },
                 },
-                &s.ins,
             );
             st.velocity_known = from_rest;
             st.started = true;

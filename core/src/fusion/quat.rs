@@ -16,9 +16,14 @@ pub fn exp_rotation(rotation_vector_rad: DVec3) -> DQuat {
     let angle2 = rotation_vector_rad.length_squared();
     let half2 = 0.25 * angle2;
     let (c, s_over_half) = if half2 < SERIES_MAX_HALF_ANGLE_RAD * SERIES_MAX_HALF_ANGLE_RAD {
+        // Horner form with reciprocals (multiplications, not divisions, on the hot path).
         let x2 = half2;
-        let c = 1.0 - x2 / 2.0 * (1.0 - x2 / 12.0 * (1.0 - x2 / 30.0 * (1.0 - x2 / 56.0)));
-        let s = 1.0 - x2 / 6.0 * (1.0 - x2 / 20.0 * (1.0 - x2 / 42.0 * (1.0 - x2 / 72.0)));
+        let c = 1.0
+            - x2 * (1.0 / 2.0)
+                * (1.0 - x2 * (1.0 / 12.0) * (1.0 - x2 * (1.0 / 30.0) * (1.0 - x2 * (1.0 / 56.0))));
+        let s = 1.0
+            - x2 * (1.0 / 6.0)
+                * (1.0 - x2 * (1.0 / 20.0) * (1.0 - x2 * (1.0 / 42.0) * (1.0 - x2 * (1.0 / 72.0))));
         (c, s)
     } else {
         let half = half2.sqrt();
