@@ -27,6 +27,28 @@ struct Score {
     pos_rmse_m: Option<f64>,
     /// RMSE over the first 5 s of each motion, one value per motion onset, metres.
     pos_5s_m: Vec<f64>,
+    /// Tilt and total RMSE with the estimate read `SHIFT_SAMPLES` later (see there).
+    shifted_tilt_deg: f64,
+    shifted_total_deg: f64,
+}
+
+/// The shared BROAD trials' IMU samples lag their optical reference by about 0.7 samples
+/// (2.45 ms): reading every algorithm's orientation 0.7 samples later cuts VQF offline's
+/// tilt RMSE from 0.47° to 0.30° on them (trial 01 is the exception, at ~0.1 samples). It
+/// is a property of the data (the IMU's internal filter delay against the reference), not
+/// of any filter, so the headline table does not use it; the second table shows what every
+/// algorithm scores with the same shift applied.
+const SHIFT_SAMPLES: f64 = 0.7;
+
+/// `q` read `shift` samples later (0 ≤ shift < 1), by slerp between neighbours.
+fn shifted(q: &[DQuat], shift: f64) -> Vec<DQuat> {
+    (0..q.len())
+        .map(|i| {
+            let next = q[(i + 1).min(q.len() - 1)];
+            let next = if q[i].dot(next) < 0.0 { -next } else { next };
+            q[i].slerp(next, shift)
+        })
+        .collect()
 }
 
 struct Row {
@@ -40,10 +62,17 @@ struct Row {
 
 fn score(trial: &broad::Trial, quat: &[DQuat], pos: Option<&[DVec3]>) -> Score {
     let e = eval::orientation_errors(quat, &trial.truth_quat, &trial.motion);
+    let later = eval::orientation_errors(
+        &shifted(quat, SHIFT_SAMPLES),
+        &trial.truth_quat,
+        &trial.motion,
+    );
     let mut s = Score {
         tilt_deg: e.tilt_rmse_rad.to_degrees(),
         heading_deg: e.heading_rmse_rad.to_degrees(),
         total_deg: e.total_rmse_rad.to_degrees(),
+        shifted_tilt_deg: later.tilt_rmse_rad.to_degrees(),
+        shifted_total_deg: later.total_rmse_rad.to_degrees(),
         ..Score::default()
     };
     if let Some(pos) = pos {
@@ -322,6 +351,8 @@ fn run() -> Result<(), String> {
             s.tilt_deg = f64::NAN;
             s.heading_deg = f64::NAN;
             s.total_deg = f64::NAN;
+            s.shifted_tilt_deg = f64::NAN;
+            s.shifted_total_deg = f64::NAN;
             row.per_trial.push((trial.name.clone(), s));
             row.with_breaks.push(trial.with_breaks());
         }
@@ -467,6 +498,31 @@ fn print_table(rows: &[Row], n_trials: usize) {
             row.note
         );
         summary.insert(row.name.clone(), (tilt, rate));
+    }
+    println!(
+        "\nthe same, every orientation read {SHIFT_SAMPLES} samples ({:.2} ms) later \
+         (the shared trials' IMU-to-reference lag, see core/benches/broad.rs):",
+        SHIFT_SAMPLES * 3.5
+    );
+    println!("| algorithm | tilt (°) | total (°) |");
+    println!("| --- | --- | --- |");
+    for row in rows {
+        let n = row.per_trial.len().max(1) as f64;
+        let tilt = row
+            .per_trial
+            .iter()
+            .map(|(_, s)| s.shifted_tilt_deg)
+            .sum::<f64>()
+            / n;
+        let total = row
+            .per_trial
+            .iter()
+            .map(|(_, s)| s.shifted_total_deg)
+            .sum::<f64>()
+            / n;
+        if tilt.is_finite() {
+            println!("| {} | {tilt:.3} | {total:.3} |", row.name);
+        }
     }
     let live = summary.get("laptrace live").map(|v| v.1);
     let vqf = summary.get("VQF online (defaults)").map(|v| v.1);

@@ -8,11 +8,13 @@
 //! | [`protocol`] | the wire format: COBS frames with CRC-16, encoder and resynchronising decoder |
 //! | [`profile`] | sensor profiles: raw counts → SI units in the sensor frame |
 //! | [`rest`] | rest detection (for bias estimation and zero-velocity updates) |
-//! | [`tracker`] | orientation fusion and free-mode position, one sample at a time |
+//! | [`fusion`] | orientation fusion and free-mode position: error-state filter (live), RTS smoother (offline), the seed's method; [`fusion::process_batch`] for whole recordings |
+//! | [`tracker`] | the live tracker of one IMU, one sample at a time (runs [`fusion`]) |
 //! | [`instrument`] | instrument (trocar) mode: pivot-constrained filter, calibration, live and offline smoothing |
 //! | [`stream`] | a decoder plus one tracker per device: what a live view needs |
 //! | [`summary`] | headline numbers of a recording (samples, losses, gaps, duration, path length) |
 //! | [`sim`] | a simulated instrument through a pivot and its sensor errors: ground truth |
+//! | [`eval`] | scoring against ground truth the way the BROAD benchmark does (pure math) |
 
 pub mod eval;
 pub mod fusion;

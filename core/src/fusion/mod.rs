@@ -89,12 +89,12 @@ pub struct Output {
 /// - `Mode::Offline` uses the whole recording: the error-state filter forward, a
 ///   Rauch-Tung-Striebel smoother backward, rests detected acausally, and a second smoother
 ///   for the free-mode path. More accurate than live; memory grows with the recording
-///   (about 3 kB per Kalman step, i.e. 30 kB per second at the default 0.1 s period).
+///   (about 3.5 kB per Kalman step, i.e. 35 kB per second of recording at the default
+///   0.1 s period, plus the output).
 /// - `Algorithm::Seed` is the seed report's method in either mode (it has no offline form).
 ///
-/// Samples before the tracker has started (its start-up rest) get the first estimate
-/// offline, and the start-up orientation (level from the accelerometer, or identity before
-/// any) live.
+/// Samples before the tracker has started (during its start-up rest) get the first
+/// estimate offline, and the identity live (the live view shows `Pose::started`).
 pub fn process_batch(
     samples: &[ImuSample],
     dt_s: f64,
