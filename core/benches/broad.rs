@@ -166,6 +166,7 @@ fn apply_setting(settings: &mut Settings, key: &str, value: f64) -> Result<(), S
         "acc_noise" => ins.acc_noise_m_s2_sqrt_hz = value,
         "vprior" => ins.velocity_prior_m_s_sqrt_s = value,
         "pprior" => ins.position_prior_m_sqrt_s = value,
+        "vprior_acc" => ins.velocity_prior_acc_m_s2 = value,
         "zupt" => ins.zupt_m_s_sqrt_s = value,
         "rest_floor" => ins.rest_bias_floor_rad_s_sqrt_s = value,
         "rest.tau" => settings.live.rest.filter_tau_s = value,

@@ -3,7 +3,7 @@
 //!
 //! Trial 14 (slow translation with breaks) and trial 25 (tapping: sharp accelerometer
 //! spikes). The bounds sit about 20 % above what the trackers reached when they were set
-//! (live 0.40° / 0.36°, offline 0.25° / 0.27°; VQF online gets 0.41° / 0.38° on these). The
+//! (live 0.37° / 0.36°, offline 0.25° / 0.27°; VQF online gets 0.41° / 0.38° on these). The
 //! trials are read from `$LAPTRACE_BROAD_DIR` or `../shared/data/broad`; without them the
 //! tests say so and pass.
 
@@ -61,7 +61,7 @@ fn check(name: &str, live_max_deg: f64, offline_max_deg: f64) {
 
 #[test]
 fn slow_translation_with_breaks() {
-    check("14_undisturbed_slow_translation_with_breaks_B", 0.48, 0.30);
+    check("14_undisturbed_slow_translation_with_breaks_B", 0.44, 0.30);
 }
 
 #[test]

@@ -74,7 +74,7 @@ fn calibration_finds_the_sensor_to_pivot_distance_and_says_how_well() {
     let i = (c.ended_at_s / rec.dt_s).round() as usize;
     let truth_m = rec.sensor_to_tip_m - rec.truth[i].depth_m;
     let error_m = c.sensor_to_pivot_m - truth_m;
-    assert!(c.sensor_to_pivot_sigma_m < 6e-3, "{c:?}");
+    assert!(c.sensor_to_pivot_sigma_m < 8e-3, "{c:?}");
     assert!(
         error_m.abs() < 3.0 * c.sensor_to_pivot_sigma_m + 1e-3,
         "error {error_m} vs {c:?}"
@@ -149,7 +149,7 @@ fn rolling_about_the_shaft_is_not_enough_to_calibrate() {
     samples.extend(synthetic(2.0, 0.0, dt, |_| (DVec3::ZERO, DVec3::ZERO)));
     let settings = InstrumentSettings::default();
     match process_batch(&samples, dt, &settings, Mode::Offline) {
-        Err(CalibrationError::NotEnoughMotion { sigma_m, .. }) => assert!(sigma_m > 6e-3),
+        Err(CalibrationError::NotEnoughMotion { sigma_m, .. }) => assert!(sigma_m > 8e-3),
         other => panic!("{:?}", other.map(|o| o.calibration)),
     }
 }

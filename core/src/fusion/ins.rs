@@ -85,6 +85,13 @@ pub struct InsSettings {
     /// Noise density of the velocity pseudo-measurement v ≈ 0 during motion, m/s·√s
     /// (tuned): the RMS speed of the hand times the square root of its correlation time.
     pub velocity_prior_m_s_sqrt_s: f64,
+    /// Linear acceleration at which the velocity prior's noise density doubles, m/s²
+    /// (tuned; 0: a constant prior). A hand that accelerates harder moves faster, so v ≈ 0
+    /// is a weaker statement then: the prior's variance is scaled by 1 + ⟨|a|²⟩/a₀² over the
+    /// epoch, ⟨|a|²⟩ the mean squared gravity-free acceleration (adaptive measurement noise,
+    /// as in Sabatini, "Quaternion-based extended Kalman filter for determining orientation
+    /// by inertial and magnetic sensing", IEEE TBME 53(7), 2006, for the accelerometer).
+    pub velocity_prior_acc_m_s2: f64,
     /// Noise density of the pseudo-measurement p ≈ start during motion, m·√s (only with
     /// the position states; 0 disables it): a hand-held instrument stays in its workspace.
     pub position_prior_m_sqrt_s: f64,
@@ -107,7 +114,8 @@ impl Default for InsSettings {
             gyr_bias_walk_rad_s_sqrt_s: 0.01f64.to_radians(),
             gyr_bias_walk_vertical_ratio: 1.0,
             acc_noise_m_s2_sqrt_hz: 0.01,
-            velocity_prior_m_s_sqrt_s: 0.3,
+            velocity_prior_m_s_sqrt_s: 0.15,
+            velocity_prior_acc_m_s2: 2.0,
             position_prior_m_sqrt_s: 0.0,
             zupt_m_s_sqrt_s: 0.002,
             rest_bias_floor_rad_s_sqrt_s: 0.002f64.to_radians(),
@@ -154,6 +162,8 @@ pub struct EpochSums {
     pub force_dt_m_s: DVec3,
     /// ∫ |ω|² dt, rad²/s.
     pub rate2_dt: f64,
+    /// ∫ |f_w − g|² dt: linear acceleration as the nominal state sees it, m²/s³.
+    pub lin_acc2_dt: f64,
     /// ∫ gyr dt (raw), rad.
     pub gyr_dt_rad: DVec3,
     /// ∫ acc dt (raw, sensor frame), m/s.
@@ -167,6 +177,7 @@ impl Default for EpochSums {
             quat_sum: DQuat::from_xyzw(0.0, 0.0, 0.0, 0.0),
             force_dt_m_s: DVec3::ZERO,
             rate2_dt: 0.0,
+            lin_acc2_dt: 0.0,
             gyr_dt_rad: DVec3::ZERO,
             acc_dt_m_s: DVec3::ZERO,
         }
@@ -267,6 +278,7 @@ impl<const N: usize> Ins<N> {
         let q = n.world_from_sensor;
         s.quat_sum += q;
         s.force_dt_m_s += force_world_m_s2 * dt_s;
+        s.lin_acc2_dt += acc_world_m_s2.length_squared() * dt_s;
         s.rate2_dt += rate_rad_s.length_squared() * dt_s;
         if at_rest {
             // Only a rest epoch uses them (a motion sample makes its epoch a motion epoch).
@@ -396,7 +408,12 @@ impl<const N: usize> Ins<N> {
             self.pending_rest = None;
             // The prior is about the hand, not the sensor's heading: it must not turn the
             // (unobservable) heading, so heading is a consider state for it.
-            let r_v = settings.velocity_prior_m_s_sqrt_s.powi(2) / t;
+            let lin2 = if settings.velocity_prior_acc_m_s2 > 0.0 {
+                self.sums.lin_acc2_dt / t / settings.velocity_prior_acc_m_s2.powi(2)
+            } else {
+                0.0
+            };
+            let r_v = settings.velocity_prior_m_s_sqrt_s.powi(2) * (1.0 + lin2) / t;
             for i in 0..3 {
                 let d =
                     linalg::scalar_update_consider(&mut p, V + i, -v[i] - dx[V + i], r_v, TH + 2);
