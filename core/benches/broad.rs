@@ -291,10 +291,10 @@ fn run() -> Result<(), String> {
             note,
         };
         for trial in &trials {
-            // Best of three: a busy machine (others compile here) only ever slows a run down.
+            // Best of five: a busy machine (others compile here) only ever slows a run down.
             let mut best_s = f64::INFINITY;
             let mut out: Vec<Output> = Vec::new();
-            for _ in 0..3 {
+            for _ in 0..5 {
                 let t0 = Instant::now();
                 out = fusion::process_batch(&trial.imu, trial.dt_s, mode, algorithm, &settings);
                 best_s = best_s.min(t0.elapsed().as_secs_f64());
@@ -530,7 +530,7 @@ fn print_table(rows: &[Row], n_trials: usize) {
     if let (Some(live), Some(vqf)) = (live, vqf) {
         println!(
             "\nthroughput: LapTrace live {:.1} M samples/s, VQF online (C++ via updateBatch) \
-             {:.1} M samples/s: {:.1}× (best of three runs each, same machine, same run)",
+             {:.1} M samples/s: {:.1}× (best of five runs per trial each, same machine, same run)",
             live / 1e6,
             vqf / 1e6,
             live / vqf

@@ -127,10 +127,10 @@ def main():
     for name in names:
         gyr, acc, ts = load_trial(broad_dir, name)
         for key, _, native, run in peers:
-            # Native peers are fast: best of three runs, as for LapTrace, so that a busy
+            # Native peers are fast: best of five runs, as for LapTrace, so that a busy
             # machine disturbs the throughput less.
             quat, seconds = run(gyr, acc, ts)
-            for _ in range(2 if native else 0):
+            for _ in range(4 if native else 0):
                 seconds = min(seconds, run(gyr, acc, ts)[1])
             quat = np.ascontiguousarray(np.asarray(quat, dtype="<f8").reshape(len(gyr), 4))
             os.makedirs(os.path.join(out_dir, key), exist_ok=True)
