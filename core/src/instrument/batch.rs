@@ -12,7 +12,7 @@
 
 use super::calibration::{Calibration, CalibrationError, CalibrationStatus};
 use super::filter::N;
-use super::smoother::StepRecord;
+use super::smoother::{OutputSmoother, StepRecord};
 use super::tracker::{validate, Core, InstrumentPose, InstrumentTracker};
 use super::{InstrumentSettings, ShaftAxis};
 use crate::profile::ImuSample;
@@ -81,10 +81,20 @@ pub fn process_batch(
         }
     };
     let mut out = Vec::with_capacity(samples.len());
+    // Offline, the RTS-smoothed depth has no correction steps to hide: only the orientation
+    // is smoothed (the live tracker smooths both itself).
+    let mut smoother = OutputSmoother::new(
+        0.0,
+        settings.orientation_smoothing_s,
+        settings.rest_smoothing_s,
+        dt_s,
+    );
+    let mut smoothed = |p| out.push(p);
     for (i, pose) in poses.into_iter().enumerate() {
         // Every input comes out exactly once; a gap would be a bug, reported not hidden.
         match pose {
-            Some(p) => out.push(p),
+            Some(p) if mode == Mode::Offline => smoother.push(p, &mut smoothed),
+            Some(p) => smoothed(p),
             None => {
                 return Err(CalibrationError::InvalidSettings(format!(
                     "internal error: sample {i} was not tracked"
@@ -92,6 +102,7 @@ pub fn process_batch(
             }
         }
     }
+    smoother.finish(&mut smoothed);
     Ok(InstrumentOutput {
         calibration,
         samples: out,
@@ -135,6 +146,7 @@ fn offline(
     let chunk = ((CHECKPOINT_S / dt_s).round() as usize).max(1);
     // Forward: the filter, keeping only a copy of its state every chunk.
     let mut core = Core::new(settings, dt_s);
+    core.set_smoothing(false);
     let mut checkpoints: Vec<(usize, Core)> = Vec::with_capacity(samples.len() / chunk + 1);
     for (i, s) in samples.iter().enumerate() {
         if i % chunk == 0 {
@@ -157,6 +169,7 @@ fn offline(
         let start = checkpoints[c].0;
         let end = checkpoints.get(c + 1).map_or(samples.len(), |next| next.0);
         let mut core = checkpoints[c].1.clone();
+        core.set_smoothing(true);
         records.clear();
         for s in &samples[start..end] {
             core.push(settings, s, dt_s, &mut |r| records.push(r));
@@ -192,6 +205,7 @@ fn axis_that_fits(
         let mut s = *settings;
         s.geometry.shaft_axis = axis;
         let mut core = Core::new(&s, dt_s);
+        core.set_smoothing(false);
         for sample in samples {
             core.push(&s, sample, dt_s, &mut |_| {});
             if core.status() != CalibrationStatus::Pending {

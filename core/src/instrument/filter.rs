@@ -50,7 +50,7 @@ use super::{FilterSettings, Geometry};
 use crate::profile::ImuSample;
 
 /// Size of the error state.
-pub const N: usize = 37;
+pub const N: usize = 28;
 /// Error-state index of `δθ` (world frame).
 pub const TH: usize = 0;
 /// … of `δp`.
@@ -65,10 +65,38 @@ pub const BA: usize = 12;
 pub const OFF: usize = 15;
 /// … of `δα`.
 pub const DIR: usize = 17;
-/// … of `δK`, the accelerometer's sensitivity error matrix, row-major (9).
+/// … of `δK`, the accelerometer's sensitivity error (3): symmetric and acting only on the
+/// plane ⟂ `w₀`, the direction of gravity in the sensor frame at the initial rest:
+/// `δK = δκ₀·t₁t₁ᵀ + δκ₁·t₂t₂ᵀ + δκ₂·(t₁t₂ᵀ + t₂t₁ᵀ)` with `t₁, t₂ ⟂ w₀`. That is all of
+/// `K` that gravity can tell from the rest, to first order in the tilts a task visits:
+/// what `K` does to `w₀` reads like a constant bias, its `w₀` row on the plane like a tilt
+/// of the body frame, and its antisymmetric part like a rotation of the accelerometer's
+/// axes against the gyro's. Estimating those too leaves directions the filter cannot
+/// see; it then splits the initial tilt error between bias and `K` and keeps part of it
+/// (the shaft's elevation off by ~1° with a 20 mg bias).
 pub const KA: usize = 19;
-/// … of `δG`, the gyro's sensitivity error matrix, row-major (9).
-pub const KG: usize = 28;
+/// … of `δG`, the gyro's sensitivity error matrix, symmetric (6: the components
+/// [`SYMMETRIC`]). Its antisymmetric part (a rotation of the gyro's axes) is left out on
+/// purpose: together with the accelerometer's it only re-defines which frame is "the
+/// sensor's" (rotating the body frame by ρ, adding `[ρ]ₓ` to both `K` and `G` and turning
+/// the shaft's direction back by ρ changes no measurement), so estimating both leaves a
+/// direction the filter cannot see and wanders along. The body frame is the gyro's.
+pub const KG: usize = 22;
+
+/// The (row, column) of each symmetric component of `δG`: the diagonal, then the upper
+/// triangle (each off-diagonal component sets both of its entries).
+pub const SYMMETRIC: [(usize, usize); 6] = [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)];
+
+/// `δG_k·ω` for the symmetric component `k`.
+fn sym_times(k: usize, w: [f64; 3]) -> [f64; 3] {
+    let (m, j) = SYMMETRIC[k];
+    let mut out = [0.0; 3];
+    out[m] += w[j];
+    if m != j {
+        out[j] += w[m];
+    }
+    out
+}
 
 /// An error-state covariance.
 pub type Cov = Mat<N>;
@@ -91,6 +119,8 @@ pub struct Nominal {
     /// Accelerometer sensitivity error `K` (scale factors on the diagonal, cross-axis
     /// terms off it): `f̃ = (I + K)·f + b`, so `f ≈ (I − K)·(f̃ − b)`.
     pub acc_sensitivity: DMat3,
+    /// The two sensor-frame directions ⟂ gravity at the initial rest that `K` acts on.
+    pub acc_plane: [DVec3; 2],
     /// Gyro sensitivity error `G`: `ω̃ = (I + G)·ω + b_g`, so `ω ≈ (I − G)·(ω̃ − b_g)`.
     pub gyr_sensitivity: DMat3,
     /// The shaft's line in the sensor frame.
@@ -194,15 +224,19 @@ impl Nominal {
         self.velocity_m_s += vec3(dx, V);
         self.gyr_bias_rad_s += vec3(dx, BG);
         self.acc_bias_m_s2 += vec3(dx, BA);
-        // Row-major error components into the column-major matrices.
-        let matrix = |at: usize| {
-            DMat3::from_cols_array(&std::array::from_fn(|c| {
-                let (col, row) = (c / 3, c % 3);
-                dx[at + 3 * row + col]
-            }))
-        };
-        self.acc_sensitivity += matrix(KA);
-        self.gyr_sensitivity += matrix(KG);
+        let [t1, t2] = self.acc_plane;
+        let outer = |a: DVec3, b: DVec3| DMat3::from_cols(a * b.x, a * b.y, a * b.z);
+        self.acc_sensitivity += dx[KA] * outer(t1, t1)
+            + dx[KA + 1] * outer(t2, t2)
+            + dx[KA + 2] * (outer(t1, t2) + outer(t2, t1));
+        let mut g = [[0.0; 3]; 3];
+        for (k, &(m, j)) in SYMMETRIC.iter().enumerate() {
+            g[j][m] += dx[KG + k];
+            if m != j {
+                g[m][j] += dx[KG + k];
+            }
+        }
+        self.gyr_sensitivity += DMat3::from_cols_array_2d(&g);
         self.shaft = self
             .shaft
             .corrected([dx[OFF], dx[OFF + 1]], [dx[DIR], dx[DIR + 1]]);
@@ -257,13 +291,13 @@ struct Interval {
     p_ba: DMat3,
     /// Σ (Rᵀv − ω × Rᵀp), sensor frame, m/s.
     pivot_velocity_sum_m_s: DVec3,
-    /// Φ_vK and Φ_pK (3×9 each, row-major in K).
-    v_k: [[f64; 9]; 3],
-    p_k: [[f64; 9]; 3],
-    /// Φ_θG, Φ_vG and Φ_pG (3×9 each, row-major in G).
-    th_g: [[f64; 9]; 3],
-    v_g: [[f64; 9]; 3],
-    p_g: [[f64; 9]; 3],
+    /// Φ_vK and Φ_pK (3×3 each).
+    v_k: [[f64; 3]; 3],
+    p_k: [[f64; 3]; 3],
+    /// Φ_θG, Φ_vG and Φ_pG (3×6 each, in the components of [`SYMMETRIC`]).
+    th_g: [[f64; 6]; 3],
+    v_g: [[f64; 6]; 3],
+    p_g: [[f64; 6]; 3],
     /// Σ ω̃ (raw gyro), rad/s.
     gyr_sum_rad_s: DVec3,
     /// ∫ |lateral ω| dt, radians.
@@ -284,11 +318,11 @@ impl Default for Interval {
             p_bg: DMat3::ZERO,
             p_ba: DMat3::ZERO,
             pivot_velocity_sum_m_s: DVec3::ZERO,
-            v_k: [[0.0; 9]; 3],
-            p_k: [[0.0; 9]; 3],
-            th_g: [[0.0; 9]; 3],
-            v_g: [[0.0; 9]; 3],
-            p_g: [[0.0; 9]; 3],
+            v_k: [[0.0; 3]; 3],
+            p_k: [[0.0; 3]; 3],
+            th_g: [[0.0; 6]; 3],
+            v_g: [[0.0; 6]; 3],
+            p_g: [[0.0; 6]; 3],
             gyr_sum_rad_s: DVec3::ZERO,
             lateral_rotation_rad: 0.0,
         }
@@ -328,6 +362,10 @@ pub struct Step {
 pub struct SampleNoise {
     /// Gyro standard deviation per axis and sample, rad/s.
     pub gyr_rad_s: f64,
+    /// Accelerometer standard deviation per axis and sample, m/s².
+    pub acc_m_s2: f64,
+    /// The nominal sample period, seconds.
+    pub dt_s: f64,
 }
 
 /// The filter.
@@ -343,6 +381,9 @@ pub struct Filter {
     pub enforce_depth_range: bool,
     /// Σ of normalised innovations squared of the pivot constraints, and their count.
     pub pivot_nis: (f64, u64),
+    /// Whether steps return what the smoother needs (off for a pass whose records are
+    /// thrown away).
+    pub smoothing: bool,
     settings: FilterSettings,
     shaft: Shaft,
     noise: SampleNoise,
@@ -383,6 +424,10 @@ impl Filter {
             gyr_bias_rad_s: gyr_mean_rad_s,
             acc_bias_m_s2: (measured_m_s2 - gravity_m_s2) * up_s,
             acc_sensitivity: DMat3::ZERO,
+            acc_plane: {
+                let t1 = up_s.any_orthonormal_vector();
+                [t1, up_s.cross(t1)]
+            },
             gyr_sensitivity: DMat3::ZERO,
             shaft: line,
         };
@@ -435,8 +480,17 @@ impl Filter {
                 } else {
                     (nz.acc_cross_axis_sigma, nz.gyr_cross_axis_sigma)
                 };
-                cov[KA + 3 * row + col][KA + 3 * row + col] = acc * acc;
-                cov[KG + 3 * row + col][KG + 3 * row + col] = gyr * gyr;
+                if row == col {
+                    let sigma = if row < 2 {
+                        acc
+                    } else {
+                        nz.acc_cross_axis_sigma
+                    };
+                    cov[KA + row][KA + row] = sigma * sigma;
+                }
+                if let Some(k) = SYMMETRIC.iter().position(|&rc| rc == (row, col)) {
+                    cov[KG + k][KG + k] = gyr * gyr;
+                }
             }
         }
         let sa = settings.shaft_direction_sigma_rad;
@@ -450,6 +504,7 @@ impl Filter {
             gravity_m_s2,
             enforce_depth_range: false,
             pivot_nis: (0.0, 0),
+            smoothing: true,
             settings: *settings,
             shaft,
             noise,
@@ -509,11 +564,23 @@ impl Filter {
         it.th_bg -= dt_s * r_mid;
         // δv̇ = −R·δK·f and δθ̇ = −R·δG·ω: column 3m + j of row i is R_im·f_j (R_im·ω_j);
         // δv̇ = −[Rf]ₓ·δθ carries δG on into v.
-        let f = fs_mid.to_array();
+        let [t1, t2] = n.acc_plane;
+        let (f1, f2) = (t1.dot(fs_mid), t2.dot(fs_mid));
+        // R·Bₖ·f for the three basis matrices of δK, world frame.
+        let r_bf = [
+            r_mid * (t1 * f1),
+            r_mid * (t2 * f2),
+            r_mid * (t1 * f2 + t2 * f1),
+        ];
         let w = w_mid.to_array();
+        let dg_w: [[f64; 3]; 6] = std::array::from_fn(|k| sym_times(k, w));
         for i in 0..3 {
-            for k in 0..9 {
+            for k in 0..3 {
                 it.p_k[i][k] += dt_s * it.v_k[i][k];
+                // δv̇ = −R·δK·f.
+                it.v_k[i][k] -= dt_s * r_bf[k][i];
+            }
+            for k in 0..6 {
                 it.p_g[i][k] += dt_s * it.v_g[i][k];
                 let mut skew_th = 0.0;
                 for m in 0..3 {
@@ -521,12 +588,9 @@ impl Filter {
                 }
                 it.v_g[i][k] -= dt_s * skew_th;
             }
-            for m in 0..3 {
-                let rim = r_mid.col(m)[i];
-                for j in 0..3 {
-                    it.v_k[i][3 * m + j] -= dt_s * rim * f[j];
-                    it.th_g[i][3 * m + j] -= dt_s * rim * w[j];
-                }
+            for (k, dgw) in dg_w.iter().enumerate() {
+                let r_dgw: f64 = (0..3).map(|m| r_mid.col(m)[i] * dgw[m]).sum();
+                it.th_g[i][k] -= dt_s * r_dgw;
             }
         }
 
@@ -547,15 +611,19 @@ impl Filter {
     /// Scalar update with measurement row `h`, `residual = z − h(x̂)`, variance `r`;
     /// accumulates the correction in `dx`. Returns the normalised innovation squared.
     fn update(&mut self, h: &ErrVec, residual: f64, r: f64, dx: &mut ErrVec) -> Option<f64> {
-        let mut ph = [0.0; N];
-        for i in 0..N {
-            let mut s = 0.0;
-            for j in 0..N {
-                if h[j] != 0.0 {
-                    s += self.cov[i][j] * h[j];
-                }
+        // h is sparse: P·hᵀ over its non-zero entries only.
+        let mut nz = [0usize; N];
+        let mut count = 0;
+        for (j, &hj) in h.iter().enumerate() {
+            if hj != 0.0 {
+                nz[count] = j;
+                count += 1;
             }
-            ph[i] = s;
+        }
+        let nz = &nz[..count];
+        let mut ph = [0.0; N];
+        for (phi, row) in ph.iter_mut().zip(self.cov.iter()) {
+            *phi = nz.iter().map(|&j| row[j] * h[j]).sum();
         }
         let s: f64 = (0..N).map(|i| h[i] * ph[i]).sum::<f64>() + r;
         if !(s > 0.0 && s.is_finite() && residual.is_finite()) {
@@ -565,9 +633,10 @@ impl Filter {
         for i in 0..N {
             dx[i] += ph[i] / s * nu;
         }
-        for i in 0..N {
-            for j in 0..N {
-                self.cov[i][j] -= ph[i] * ph[j] / s;
+        for (row, &phi) in self.cov.iter_mut().zip(ph.iter()) {
+            let k = phi / s;
+            for (c, &phj) in row.iter_mut().zip(ph.iter()) {
+                *c -= k * phj;
             }
         }
         Some(nu * nu / s)
@@ -596,9 +665,11 @@ impl Filter {
         set_block(&mut phi, P, BA, &it.p_ba);
         for i in 0..3 {
             phi[P + i][V + i] = t;
-            for k in 0..9 {
+            for k in 0..3 {
                 phi[V + i][KA + k] = it.v_k[i][k];
                 phi[P + i][KA + k] = it.p_k[i][k];
+            }
+            for k in 0..6 {
                 phi[TH + i][KG + k] = it.th_g[i][k];
                 phi[V + i][KG + k] = it.v_g[i][k];
                 phi[P + i][KG + k] = it.p_g[i][k];
@@ -607,8 +678,17 @@ impl Filter {
         // Discrete process noise of white rate and acceleration noise and of the random
         // walks over the interval (Groves eq. 14.83, with Φ ≈ I inside the interval).
         let nz = &self.settings.noise;
-        let qa = nz.acc_m_s2_sqrt_hz.powi(2);
-        let qg = nz.gyr_rad_s_sqrt_hz.powi(2);
+        // White noise of standard deviation σ per sample integrates like a density of
+        // σ·√dt: at low rates (aliased noise) that exceeds the datasheet's density.
+        let sn = &self.noise;
+        let qa = nz
+            .acc_m_s2_sqrt_hz
+            .powi(2)
+            .max(sn.acc_m_s2.powi(2) * sn.dt_s);
+        let qg = nz
+            .gyr_rad_s_sqrt_hz
+            .powi(2)
+            .max(sn.gyr_rad_s.powi(2) * sn.dt_s);
         // Φ is sparse: Φ·P skips its zeros, and Φ·P·Φᵀ = Φ·(Φ·P)ᵀ since P is symmetric.
         let phi_p = linalg::mul(&phi, &self.cov);
         let posterior_phi_t = linalg::transpose(&phi_p);
@@ -627,12 +707,16 @@ impl Filter {
             prior[DIR + i][DIR + i] += 1e-10 * t;
         }
         linalg::symmetrize(&mut prior);
-        let smoothing = linalg::cholesky(&prior).map(|prior_cholesky| {
-            Box::new(SmootherFactors {
-                posterior_phi_t,
-                prior_cholesky,
+        let smoothing = if self.smoothing {
+            linalg::cholesky(&prior).map(|prior_cholesky| {
+                Box::new(SmootherFactors {
+                    posterior_phi_t,
+                    prior_cholesky,
+                })
             })
-        });
+        } else {
+            None
+        };
         self.cov = prior;
 
         let mut dx = [0.0; N];
@@ -691,10 +775,9 @@ impl Filter {
             put3(&mut h, P, -b);
             let h_bg = p_s.cross(*l);
             put3(&mut h, BG, h_bg);
-            for m in 0..3 {
-                for j in 0..3 {
-                    h[KG + 3 * m + j] = h_bg[m] * w[j];
-                }
+            for k in 0..6 {
+                let dgw = sym_times(k, w.to_array());
+                h[KG + k] = (0..3).map(|m| h_bg[m] * dgw[m]).sum();
             }
             h[DIR + i] = -e.dot(mean_residual);
             let residual = -l.dot(mean_residual);

@@ -51,7 +51,7 @@ use glam::DVec3;
 pub use batch::{process_batch, InstrumentOutput, Mode};
 pub use calibration::{Calibration, CalibrationError, CalibrationErrorKind, CalibrationStatus};
 pub use rest::RestSettings;
-pub use tracker::{InstrumentPose, InstrumentState, InstrumentTracker};
+pub use tracker::{Estimates, InstrumentPose, InstrumentState, InstrumentTracker};
 
 use crate::protocol::ProfileId;
 
@@ -337,8 +337,11 @@ pub struct CalibrationSettings {
     /// Largest acceptable standard deviation of the sensor-to-pivot distance, metres.
     pub max_sigma_m: f64,
     /// Largest acceptable mean normalised innovation squared of the pivot constraints
-    /// (1 when the model fits; a wrong shaft axis gives hundreds).
+    /// (≲ 1 when the model fits; a wrong shaft axis gives several to hundreds).
     pub max_mean_nis: f64,
+    /// Largest acceptable angle between the configured axis and the shaft's estimated
+    /// direction, radians (a wrong axis is 90° off; mountings are within a few degrees).
+    pub max_misalignment_rad: f64,
 }
 
 impl Default for CalibrationSettings {
@@ -346,8 +349,9 @@ impl Default for CalibrationSettings {
         Self {
             min_motion_s: 2.0,
             max_s: 20.0,
-            max_sigma_m: 6.0e-3,
-            max_mean_nis: 20.0,
+            max_sigma_m: 8.0e-3,
+            max_mean_nis: 3.0,
+            max_misalignment_rad: 10f64.to_radians(),
         }
     }
 }
@@ -368,6 +372,18 @@ pub struct InstrumentSettings {
     /// correction. 0: the filter's own estimate (still delayed by half the rest
     /// detector's window).
     pub live_lag_s: f64,
+    /// Width of the centred window that smooths the live output's depth, seconds (a live
+    /// output is late by half of it more; offline, the smoothed depth has no correction
+    /// steps to hide and keeps its tremor). 0: off.
+    pub depth_smoothing_s: f64,
+    /// Width of the centred window that smooths the output orientation, seconds: the
+    /// gyro's noise above the instrument's motion (~25 Hz) adds path length. 0: off.
+    pub orientation_smoothing_s: f64,
+    /// Width of the window over which the output is averaged at a detected rest, seconds
+    /// (the instrument is still there; only the estimate's noise would move it); also of
+    /// the Hann window over where the shaft crosses the port (which does not move
+    /// quickly). 0: off.
+    pub rest_smoothing_s: f64,
 }
 
 impl Default for InstrumentSettings {
@@ -377,7 +393,10 @@ impl Default for InstrumentSettings {
             filter: FilterSettings::default(),
             rest: RestSettings::default(),
             calibration: CalibrationSettings::default(),
-            live_lag_s: 0.5,
+            live_lag_s: 1.0,
+            depth_smoothing_s: 0.3,
+            orientation_smoothing_s: 0.04,
+            rest_smoothing_s: 0.5,
         }
     }
 }

@@ -41,6 +41,9 @@ pub struct RestSettings {
     pub initial_max_acc_std_m_s2: f64,
     /// Largest gyro standard deviation (all axes together) during the initial rest, rad/s.
     pub initial_max_gyr_std_rad_s: f64,
+    /// Largest mean angular rate during the initial rest (a steady rotation has no
+    /// variance), rad/s: more than any gyro's bias.
+    pub initial_max_gyr_rad_s: f64,
     /// Largest difference between the accelerometer's magnitude at the initial rest and
     /// standard gravity, m/s² (more is a wrong profile or a moving start).
     pub initial_max_gravity_error_m_s2: f64,
@@ -61,6 +64,7 @@ impl Default for RestSettings {
             initial_rest_timeout_s: 10.0,
             initial_max_acc_std_m_s2: 0.3,
             initial_max_gyr_std_rad_s: 3f64.to_radians(),
+            initial_max_gyr_rad_s: 25f64.to_radians(),
             initial_max_gravity_error_m_s2: 2.0,
             acc_noise_floor_m_s2: 3.0e-3,
             gyr_noise_floor_rad_s: 0.02f64.to_radians(),

@@ -224,3 +224,148 @@ impl FixedLag {
         self.buffered_s = 0.0;
     }
 }
+
+/// Weights of a Hann window over `2·half + 1` samples (Blackman & Tukey, "The measurement
+/// of power spectra", 1958): `w(k) = cos²(π·k / (2·half + 2))` for `k = −half..=half`.
+fn hann(half: usize) -> Vec<f64> {
+    let n = 2.0 * half as f64 + 2.0;
+    (0..=2 * half)
+        .map(|i| {
+            let k = i as f64 - half as f64;
+            (std::f64::consts::PI * k / n).cos().powi(2)
+        })
+        .collect()
+}
+
+/// The last stage: centred Hann-window averages over the output of the depth (wide: the
+/// insertion depth of a hand-held instrument changes over hundreds of milliseconds, while
+/// each filter correction shifts it in steps) and of the orientation (narrow: above ~25 Hz
+/// there is no instrument motion, only gyro and quantisation noise, which would otherwise
+/// add to the tip's path length). Physiological tremor (8-12 Hz) passes the orientation
+/// window nearly unchanged; it barely moves the depth. Delays by half the wider window.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OutputSmoother {
+    depth_weights: Vec<f64>,
+    rotation_weights: Vec<f64>,
+    /// Uniform weights over the rest window.
+    rest_weights: Vec<f64>,
+    /// Hann weights over the rest window: for where the shaft crosses the port.
+    crossing_weights: Vec<f64>,
+    half: usize,
+    buffer: VecDeque<InstrumentPose>,
+    /// Poses in `buffer` not emitted yet.
+    pending: usize,
+}
+
+impl OutputSmoother {
+    /// Windows of `depth_s`, `rotation_s` and `rest_s` (total widths, seconds) at samples
+    /// `dt_s` apart; 0 turns one off.
+    pub fn new(depth_s: f64, rotation_s: f64, rest_s: f64, dt_s: f64) -> Self {
+        let half = |w: f64| ((w / dt_s / 2.0).round().max(0.0) as usize).min(100_000);
+        let (hd, hr, hs) = (half(depth_s), half(rotation_s), half(rest_s));
+        Self {
+            depth_weights: hann(hd),
+            rotation_weights: hann(hr),
+            rest_weights: vec![1.0; 2 * hs + 1],
+            crossing_weights: hann(hs),
+            half: hd.max(hr).max(hs),
+            buffer: VecDeque::new(),
+            pending: 0,
+        }
+    }
+
+    fn smoothed(&self, i: usize) -> InstrumentPose {
+        let c = self.buffer[i];
+        if !c.tracking {
+            return c;
+        }
+        let buffer = &self.buffer;
+        // At a rest the instrument does not move at all: the mean over the rest's samples
+        // near this one (an estimate that jitters there only adds path length).
+        let at_rest = c.at_rest;
+        fn window<'a>(
+            buffer: &'a VecDeque<InstrumentPose>,
+            weights: &'a [f64],
+            i: usize,
+            rest_only: bool,
+        ) -> impl Iterator<Item = (f64, &'a InstrumentPose)> + 'a {
+            let half = weights.len() / 2;
+            (0..weights.len()).filter_map(move |k| {
+                let j = (i + k).checked_sub(half)?;
+                let p = buffer.get(j)?;
+                (p.tracking && (!rest_only || p.at_rest)).then_some((weights[k], p))
+            })
+        }
+        let (depth_weights, rotation_weights) = if at_rest {
+            (&self.rest_weights, &self.rest_weights)
+        } else {
+            (&self.depth_weights, &self.rotation_weights)
+        };
+        // Depth, and where the shaft crosses the pivot's depth: the pivot plus the filter's
+        // lateral wander of the shaft there, which is noise about a fixed port.
+        let (mut wsum, mut depth) = (0.0, 0.0);
+        for (w, p) in window(buffer, depth_weights, i, at_rest) {
+            wsum += w;
+            depth += w * p.depth_m;
+        }
+        let depth = depth / wsum;
+        let crossing_weights = if at_rest {
+            &self.rest_weights
+        } else {
+            &self.crossing_weights
+        };
+        let (mut wsum, mut crossing) = (0.0, DVec3::ZERO);
+        for (w, p) in window(buffer, crossing_weights, i, at_rest) {
+            let u = (p.tip_m - p.sensor_position_m).normalize_or_zero();
+            wsum += w;
+            crossing += w * (p.tip_m - p.depth_m * u);
+        }
+        let crossing = crossing / wsum;
+        let inv = c.world_from_sensor.inverse();
+        let (mut wsum, mut rot) = (0.0, DVec3::ZERO);
+        for (w, p) in window(buffer, rotation_weights, i, at_rest) {
+            let mut d = inv * p.world_from_sensor;
+            if d.w < 0.0 {
+                d = -d;
+            }
+            wsum += w;
+            rot += w * d.to_scaled_axis();
+        }
+        let q = (c.world_from_sensor * exp_rotation(rot / wsum)).normalize();
+        // Sensor → tip in the world, turned with the orientation, from the crossing.
+        let turn = q * inv;
+        let sensor_to_tip = turn * (c.tip_m - c.sensor_position_m);
+        let tip = crossing + depth * sensor_to_tip.normalize_or_zero();
+        InstrumentPose {
+            world_from_sensor: q,
+            tip_m: tip,
+            depth_m: depth,
+            sensor_position_m: tip - sensor_to_tip,
+            ..c
+        }
+    }
+
+    /// Adds a pose (in order); emits the one half a window back.
+    pub fn push(&mut self, pose: InstrumentPose, out: &mut impl FnMut(InstrumentPose)) {
+        self.buffer.push_back(pose);
+        self.pending += 1;
+        if self.pending > self.half {
+            let i = self.buffer.len() - self.pending;
+            out(self.smoothed(i));
+            self.pending -= 1;
+            while self.buffer.len() > 2 * self.half + 1 {
+                self.buffer.pop_front();
+            }
+        }
+    }
+
+    /// Emits what is left.
+    pub fn finish(&mut self, out: &mut impl FnMut(InstrumentPose)) {
+        while self.pending > 0 {
+            let i = self.buffer.len() - self.pending;
+            out(self.smoothed(i));
+            self.pending -= 1;
+        }
+        self.buffer.clear();
+    }
+}

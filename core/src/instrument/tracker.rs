@@ -18,7 +18,7 @@ use glam::{DQuat, DVec3};
 use super::calibration::{Calibration, CalibrationErrorKind, CalibrationStatus};
 use super::filter::{Filter, SampleNoise, Shaft, ShaftLine, N};
 use super::rest::{Moments, RestDetector};
-use super::smoother::{FixedLag, Gain, SampleRecord, StepRecord};
+use super::smoother::{FixedLag, Gain, OutputSmoother, SampleRecord, StepRecord};
 use super::{CalibrationError, InstrumentSettings};
 use crate::profile::ImuSample;
 use crate::STANDARD_GRAVITY_M_S2;
@@ -40,6 +40,33 @@ pub struct InstrumentPose {
     pub at_rest: bool,
     /// False for samples before the initial rest was found (their pose is meaningless).
     pub tracking: bool,
+}
+
+/// The filter's estimates of what it calibrates while it tracks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Estimates {
+    /// Orientation now.
+    pub world_from_sensor: DQuat,
+    /// Gyro bias, sensor frame, rad/s.
+    pub gyr_bias_rad_s: DVec3,
+    /// Accelerometer bias, sensor frame, m/s².
+    pub acc_bias_m_s2: DVec3,
+    /// Accelerometer sensitivity error `K` (`f̃ = (I + K)·f + b`).
+    pub acc_sensitivity: glam::DMat3,
+    /// Gyro sensitivity error `G` (`ω̃ = (I + G)·ω + b_g`).
+    pub gyr_sensitivity: glam::DMat3,
+    /// The shaft's direction towards the tip, sensor frame.
+    pub shaft_direction: DVec3,
+    /// The shaft's lateral offset from the sensor, sensor frame, metres.
+    pub shaft_offset_m: DVec3,
+    /// Distance from the sensor to the pivot along the shaft now, metres.
+    pub sensor_to_pivot_m: f64,
+    /// Its standard deviation, metres.
+    pub sensor_to_pivot_sigma_m: f64,
+    /// Standard deviation of the tilt, radians.
+    pub tilt_sigma_rad: f64,
+    /// Standard deviation of the heading (grows without bound: no magnetometer), radians.
+    pub heading_sigma_rad: f64,
 }
 
 /// Phase of a running filter.
@@ -93,6 +120,7 @@ pub(crate) struct Core {
     /// Non-finite input samples replaced by the previous one.
     pub(crate) replaced: u64,
     shaft: Shaft,
+    smoothing: bool,
 }
 
 fn finite(s: &ImuSample) -> bool {
@@ -113,6 +141,7 @@ impl Core {
             last_good: None,
             replaced: 0,
             shaft: Shaft::new(&settings.geometry),
+            smoothing: true,
         }
     }
 
@@ -122,6 +151,38 @@ impl Core {
 
     pub(crate) fn status(&self) -> CalibrationStatus {
         self.status
+    }
+
+    /// Whether the filter's steps carry what the smoother needs (a forward pass whose
+    /// records are dropped can skip it; the output is the same).
+    pub(crate) fn set_smoothing(&mut self, on: bool) {
+        self.smoothing = on;
+        if let Stage::Running(r) = &mut self.stage {
+            r.filter.smoothing = on;
+        }
+    }
+
+    pub(crate) fn estimates(&self) -> Option<Estimates> {
+        let Stage::Running(r) = &self.stage else {
+            return None;
+        };
+        let f = &r.filter;
+        let n = &f.nominal;
+        let (d, sigma) = f.sensor_to_pivot_m();
+        let sd = |i: usize| f.cov[i][i].max(0.0).sqrt();
+        Some(Estimates {
+            world_from_sensor: n.world_from_sensor,
+            gyr_bias_rad_s: n.gyr_bias_rad_s,
+            acc_bias_m_s2: n.acc_bias_m_s2,
+            acc_sensitivity: n.acc_sensitivity,
+            gyr_sensitivity: n.gyr_sensitivity,
+            shaft_direction: n.shaft.dir,
+            shaft_offset_m: n.shaft.offset(),
+            sensor_to_pivot_m: d,
+            sensor_to_pivot_sigma_m: sigma,
+            tilt_sigma_rad: sd(super::filter::TH).hypot(sd(super::filter::TH + 1)),
+            heading_sigma_rad: sd(super::filter::TH + 2),
+        })
     }
 
     /// Where the recording stands, for an incomplete calibration's message.
@@ -233,6 +294,7 @@ impl Core {
         let rs = &settings.rest;
         let still = m.acc_var_m2_s4.sqrt() <= rs.initial_max_acc_std_m_s2
             && m.gyr_var_rad2_s2.sqrt() <= rs.initial_max_gyr_std_rad_s
+            && m.gyr_mean_rad_s.length() <= rs.initial_max_gyr_rad_s
             && (m.acc_mean_m_s2.length() - STANDARD_GRAVITY_M_S2).abs()
                 <= rs.initial_max_gravity_error_m_s2;
         if !still {
@@ -260,9 +322,13 @@ impl Core {
             gyr_rad_s: (m.gyr_var_rad2_s2 / 3.0)
                 .sqrt()
                 .max(settings.rest.gyr_noise_floor_rad_s / 3f64.sqrt()),
+            acc_m_s2: (m.acc_var_m2_s4 / 3.0)
+                .sqrt()
+                .max(settings.rest.acc_noise_floor_m_s2 / 3f64.sqrt()),
+            dt_s: self.nominal_dt_s,
         };
         let last = samples[samples.len() - 1];
-        let filter = Filter::new(
+        let mut filter = Filter::new(
             &settings.filter,
             &settings.geometry,
             m.acc_mean_m_s2,
@@ -271,6 +337,7 @@ impl Core {
             noise,
             last,
         );
+        filter.smoothing = self.smoothing;
         let rest = RestDetector::new(&settings.rest, self.nominal_dt_s, &m, &samples);
         let samples_per_update =
             ((1.0 / (settings.filter.update_rate_hz * self.nominal_dt_s)).round() as usize).max(1);
@@ -430,7 +497,11 @@ impl Running {
         let c = &settings.calibration;
         let sigma_m = sigma * mean_nis.max(1.0).sqrt();
         let axis = settings.geometry.shaft_axis;
-        let result = if mean_nis.is_nan() || mean_nis > c.max_mean_nis {
+        let misalignment_rad = self.filter.nominal.shaft.angle_from(shaft.axis);
+        let result = if mean_nis.is_nan()
+            || mean_nis > c.max_mean_nis
+            || misalignment_rad > c.max_misalignment_rad
+        {
             Err(CalibrationErrorKind::ShaftAxisMismatch {
                 configured: axis,
                 suggested: None,
@@ -461,7 +532,7 @@ impl Running {
                 sensor_to_pivot_sigma_m: sigma_m,
                 depth_m,
                 shaft_offset_m: self.filter.nominal.shaft.offset_m,
-                shaft_misalignment_rad: self.filter.nominal.shaft.angle_from(shaft.axis),
+                shaft_misalignment_rad: misalignment_rad,
                 mean_nis,
                 pivoting_rad,
                 duration_s: self.filter_time_s - started_s,
@@ -482,6 +553,7 @@ impl Running {
 pub struct InstrumentState {
     core: Core,
     lag: FixedLag,
+    output: OutputSmoother,
 }
 
 /// The live instrument tracker of one IMU.
@@ -546,7 +618,13 @@ impl InstrumentTracker {
         Ok(Self {
             state: InstrumentState {
                 core: Core::new(&settings, nominal_dt_s),
-                lag: super::smoother::FixedLag::new(settings.live_lag_s),
+                lag: FixedLag::new(settings.live_lag_s),
+                output: OutputSmoother::new(
+                    settings.depth_smoothing_s,
+                    settings.orientation_smoothing_s,
+                    settings.rest_smoothing_s,
+                    nominal_dt_s,
+                ),
             },
             settings,
         })
@@ -572,24 +650,36 @@ impl InstrumentTracker {
         self.state.core.status()
     }
 
+    /// The filter's current estimates of the sensor's errors and of the shaft (the state
+    /// of the filter, as of the newest sample out of the rest detector's delay line);
+    /// `None` before the initial rest was found.
+    pub fn estimates(&self) -> Option<Estimates> {
+        self.state.core.estimates()
+    }
+
     /// Processes one sample, taken `dt_s` after the previous one (a non-finite or
     /// non-positive `dt_s` means the nominal period); the poses that are now ready go to
     /// `on_pose`, in input order.
     pub fn push(&mut self, sample: &ImuSample, dt_s: f64, mut on_pose: impl FnMut(InstrumentPose)) {
-        let InstrumentState { core, lag } = &mut self.state;
+        let InstrumentState { core, lag, output } = &mut self.state;
         let shaft = *core.shaft();
+        let mut smooth = |pose| output.push(pose, &mut on_pose);
         core.push(&self.settings, sample, dt_s, &mut |record| {
-            lag.push(record, &shaft, &mut on_pose)
+            lag.push(record, &shaft, &mut smooth)
         });
     }
 
     /// The end of a recording: the poses of every sample still in the pipeline.
     pub fn finish(&mut self, mut on_pose: impl FnMut(InstrumentPose)) {
-        let InstrumentState { core, lag } = &mut self.state;
+        let InstrumentState { core, lag, output } = &mut self.state;
         let shaft = *core.shaft();
-        core.finish(&self.settings, &mut |record| {
-            lag.push(record, &shaft, &mut on_pose)
-        });
-        lag.finish(&shaft, &mut on_pose);
+        {
+            let mut smooth = |pose| output.push(pose, &mut on_pose);
+            core.finish(&self.settings, &mut |record| {
+                lag.push(record, &shaft, &mut smooth)
+            });
+            lag.finish(&shaft, &mut smooth);
+        }
+        output.finish(&mut on_pose);
     }
 }

@@ -27,6 +27,7 @@ pub use motion::{
 };
 pub use sensor::{
     AnalogErrors, AnalogImu, AnalogNoise, AnalogReads, Mpu6050Imu, MpuErrors, MpuNoise,
+    SensorErrors,
 };
 
 use crate::profile::seed_analog;
@@ -294,6 +295,15 @@ impl Simulator {
     /// How many samples (one per device) make one sample period.
     pub fn samples_per_period(&self) -> usize {
         self.devices.len()
+    }
+
+    /// The sensor errors of instrument `index` as they are now (the truth a calibration
+    /// is judged against).
+    pub fn sensor_errors(&self, index: usize) -> SensorErrors {
+        match &self.devices[index.min(self.devices.len() - 1)].imu {
+            Imu::Analog(imu) => imu.errors(),
+            Imu::Mpu(imu) => imu.errors(),
+        }
     }
 
     /// The task being played (by the first instrument).

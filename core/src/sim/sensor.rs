@@ -173,6 +173,20 @@ fn rms_through_single_pole(density: f64, bandwidth_hz: f64) -> f64 {
     density * (bandwidth_hz * std::f64::consts::FRAC_PI_2).sqrt()
 }
 
+/// A device's drawn errors, in SI units and the sensor frame: `x̃ = b + (I + M)·x`, with
+/// the drifting part of `b` as it is now.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SensorErrors {
+    /// Accelerometer bias, m/s².
+    pub acc_bias_m_s2: DVec3,
+    /// Gyro bias, rad/s.
+    pub gyr_bias_rad_s: DVec3,
+    /// Accelerometer `I + M`.
+    pub acc_sensitivity: DMat3,
+    /// Gyro `I + M`.
+    pub gyr_sensitivity: DMat3,
+}
+
 /// One simulated analog IMU with its errors drawn, and its filters' state.
 #[derive(Debug, Clone)]
 pub struct AnalogImu {
@@ -239,6 +253,25 @@ impl AnalogImu {
             adc_noise_v: noise.adc_noise_lsb * volts_per_lsb,
             counts_per_v: 1.0 / volts_per_lsb,
             max_count: 1023.0,
+        }
+    }
+
+    /// The device's errors now (offsets and drifts converted through the nominal
+    /// sensitivities; the ADC's truncation bias not included).
+    pub fn errors(&self) -> SensorErrors {
+        let acc_bias = std::array::from_fn(|i| {
+            (self.acc_zero_v[i] + self.acc_drift.value[i] - ACC_ZERO_V[i]) / self.acc_v_per_m_s2
+        });
+        let gyr_bias = std::array::from_fn(|axis| {
+            let (_, sign) = GYR_AXES[axis];
+            sign * (self.gyr_zero_v[axis] + self.gyr_drift.value[axis] - GYR_ZERO_V)
+                / self.gyr_v_per_rad_s
+        });
+        SensorErrors {
+            acc_bias_m_s2: DVec3::from_array(acc_bias),
+            gyr_bias_rad_s: DVec3::from_array(gyr_bias),
+            acc_sensitivity: self.acc_sensitivity,
+            gyr_sensitivity: self.gyr_sensitivity,
         }
     }
 
@@ -349,11 +382,16 @@ pub struct MpuErrors {
     pub gyr_offset_rad_s: f64,
     /// Accelerometer scale error, as a fraction (datasheet: ±3 % initial tolerance).
     pub acc_scale: f64,
-    /// Accelerometer cross-axis sensitivity, as a fraction (datasheet: ±2 %).
+    /// Misalignment of the sensor die in its package, common to the accelerometer and
+    /// the gyro (both are on one die), standard deviation of each component of the
+    /// rotation vector, radians. Most of the datasheet's ±2 % cross-axis sensitivity.
+    pub package_misalignment_rad: f64,
+    /// Accelerometer cross-axis sensitivity besides the package misalignment (the axes'
+    /// non-orthogonality), as a fraction.
     pub acc_cross_axis: f64,
     /// Gyro scale error, as a fraction (datasheet: ±3 % initial tolerance).
     pub gyr_scale: f64,
-    /// Gyro cross-axis sensitivity, as a fraction (datasheet: ±2 %).
+    /// Gyro cross-axis sensitivity besides the package misalignment, as a fraction.
     pub gyr_cross_axis: f64,
     /// Accelerometer bias instability, stationary RMS, m/s² (0.5 mg).
     pub acc_drift_m_s2: f64,
@@ -369,9 +407,10 @@ impl Default for MpuErrors {
             acc_offset_m_s2: 0.02 * STANDARD_GRAVITY_M_S2,
             gyr_offset_rad_s: 3f64.to_radians(),
             acc_scale: 0.01,
-            acc_cross_axis: 0.01,
+            package_misalignment_rad: 0.01,
+            acc_cross_axis: 0.003,
             gyr_scale: 0.01,
-            gyr_cross_axis: 0.01,
+            gyr_cross_axis: 0.003,
             acc_drift_m_s2: 0.5e-3 * STANDARD_GRAVITY_M_S2,
             gyr_drift_rad_s: 0.02f64.to_radians(),
             drift_tau_s: 300.0,
@@ -398,8 +437,13 @@ impl Mpu6050Imu {
         let mut vec = |sigma: f64| DVec3::new(rng.normal(), rng.normal(), rng.normal()) * sigma;
         let acc_offset_m_s2 = vec(errors.acc_offset_m_s2);
         let gyr_offset_rad_s = vec(errors.gyr_offset_rad_s);
-        let acc_sensitivity = sensitivity_errors(rng, errors.acc_scale, errors.acc_cross_axis);
-        let gyr_sensitivity = sensitivity_errors(rng, errors.gyr_scale, errors.gyr_cross_axis);
+        let die_from_package = DMat3::from_quat(glam::DQuat::from_scaled_axis(
+            DVec3::new(rng.normal(), rng.normal(), rng.normal()) * errors.package_misalignment_rad,
+        ));
+        let acc_sensitivity =
+            sensitivity_errors(rng, errors.acc_scale, errors.acc_cross_axis) * die_from_package;
+        let gyr_sensitivity =
+            sensitivity_errors(rng, errors.gyr_scale, errors.gyr_cross_axis) * die_from_package;
         // The registers are sampled from the DLPF's output: white at the register rate
         // with the RMS of the datasheet density over the filter's noise bandwidth.
         let acc_noise_m_s2 = rms_through_single_pole(
@@ -419,6 +463,16 @@ impl Mpu6050Imu {
             gyr_drift: GaussMarkov::new(rng, errors.gyr_drift_rad_s, errors.drift_tau_s),
             acc_noise_m_s2,
             gyr_noise_rad_s,
+        }
+    }
+
+    /// The device's errors now.
+    pub fn errors(&self) -> SensorErrors {
+        SensorErrors {
+            acc_bias_m_s2: self.acc_offset_m_s2 + DVec3::from_array(self.acc_drift.value),
+            gyr_bias_rad_s: self.gyr_offset_rad_s + DVec3::from_array(self.gyr_drift.value),
+            acc_sensitivity: self.acc_sensitivity,
+            gyr_sensitivity: self.gyr_sensitivity,
         }
     }
 
@@ -513,6 +567,7 @@ mod tests {
             acc_offset_m_s2: 0.0,
             gyr_offset_rad_s: 0.0,
             acc_scale: 0.0,
+            package_misalignment_rad: 0.0,
             acc_cross_axis: 0.0,
             gyr_scale: 0.0,
             gyr_cross_axis: 0.0,
