@@ -5,11 +5,12 @@
 //! cargo run --release -p laptrace-core --example instrument_bench               # the table
 //! cargo run --release -p laptrace-core --example instrument_bench -- --seed 7   # other tasks
 //! cargo run --release -p laptrace-core --example instrument_bench -- --only analog --rate 1000 --minutes 5
+//! cargo run --release -p laptrace-core --example instrument_bench -- --held-out  # 5-min tasks, seeds 11-18
 //! ```
 //!
 //! The numbers come from `laptrace_core::instrument::eval` (pure); this only prints them.
 
-use laptrace_core::instrument::eval::{bench_cases, run_case, BenchRow};
+use laptrace_core::instrument::eval::{bench_cases, run_case, BenchCase, BenchRow};
 use laptrace_core::sim::{AnalogReads, SensorModel};
 
 fn sensor_name(row: &BenchRow) -> String {
@@ -42,8 +43,71 @@ fn pct(x: f64) -> String {
     }
 }
 
+/// The issue's 5-minute targets per sensor (tip RMSE, m); depth 3 mm and path 3 % for both.
+fn tip_target_m(sensor: SensorModel) -> f64 {
+    match sensor {
+        SensorModel::SeedAnalog => 5e-3,
+        SensorModel::Mpu6050 => 3e-3,
+    }
+}
+
+/// 5-minute tasks at 1 kHz on the seeds not used for tuning, with how many meet the targets.
+fn held_out() {
+    println!("5-minute tasks at 1 kHz, seeds 11-18 (not used for tuning), offline | live. mm.");
+    println!();
+    println!("| sensor | seed | tip offline | tip live | depth offline | depth live | path offline | path live |");
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
+    for sensor in [SensorModel::SeedAnalog, SensorModel::Mpu6050] {
+        let mut met = [0usize; 2];
+        let mut worst = [[0.0f64; 3]; 2];
+        let seeds = 11..=18u64;
+        for seed in seeds.clone() {
+            let row = run_case(&BenchCase {
+                sensor,
+                analog_reads: AnalogReads::Firmware,
+                rate_hz: 1000.0,
+                task_s: 300.0,
+                seed,
+            });
+            println!(
+                "| {} | {seed} | {} | {} | {} | {} | {} | {} |",
+                sensor_name(&row),
+                mm(row.offline.tip_rmse_m),
+                mm(row.live.tip_rmse_m),
+                mm(row.offline.depth_rmse_m),
+                mm(row.live.depth_rmse_m),
+                pct(row.offline.path_length_error),
+                pct(row.live.path_length_error),
+            );
+            for (k, e) in [row.offline, row.live].iter().enumerate() {
+                let ok = e.tip_rmse_m <= tip_target_m(sensor)
+                    && e.depth_rmse_m <= 3e-3
+                    && e.path_length_error.abs() <= 0.03;
+                met[k] += usize::from(ok);
+                worst[k][0] = worst[k][0].max(e.tip_rmse_m);
+                worst[k][1] = worst[k][1].max(e.depth_rmse_m);
+                worst[k][2] = worst[k][2].max(e.path_length_error.abs());
+            }
+        }
+        let n = seeds.count();
+        for (k, mode) in ["offline", "live"].iter().enumerate() {
+            println!(
+                "| {sensor:?} {mode}: all three targets met on {} of {n} | worst tip {} | | worst depth {} | | worst path ±{:.1} % | |",
+                met[k],
+                mm(worst[k][0]),
+                mm(worst[k][1]),
+                worst[k][2] * 100.0
+            );
+        }
+    }
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.iter().any(|a| a == "--held-out") {
+        held_out();
+        return;
+    }
     let value = |name: &str| {
         args.iter()
             .position(|a| a == name)

@@ -4,18 +4,22 @@
 //!
 //! Nominal state (propagated at the sample rate): `world_from_sensor` `q`, sensor position
 //! `p` and velocity `v` (world frame, origin at the pivot), gyro bias `b_g`, accelerometer
-//! bias `b_a`, and the shaft's line in the sensor frame: its direction `e` (the configured
-//! axis, corrected for the mounting's and the accelerometer's misalignment) and its lateral
-//! offset `o` from the sensor (two components each). Error state (19): `δθ` (world frame,
-//! "global" angular error, Solà §7), `δp`, `δv`, `δb_g`, `δb_a`, `δo`, and `δα` (the
-//! direction's small rotation towards the two lateral axes), with the continuous error
-//! dynamics of Solà eqs. 283-287 (global error):
+//! bias `b_a`, the sensors' sensitivity errors (`f̃ = (I + K)·f + b_a`,
+//! `ω̃ = (I + G)·ω + b_g`: scale factors and cross-axis terms, the part of each that the
+//! task makes observable, see [`KA`] and [`KG`]), and the shaft's line in the sensor
+//! frame: its direction `e` (the configured axis, corrected for the mounting's
+//! misalignment) and its lateral offset `o` from the sensor. Error state (28): `δθ` (world
+//! frame, "global" angular error, Solà §7), `δp`, `δv`, `δb_g`, `δb_a`, `δo` (2), `δα` (2,
+//! the direction's small rotation towards the two lateral axes), `δK` (3), `δG` (6), with
+//! the continuous error dynamics of Solà eqs. 283-287 (global error) extended by the
+//! sensitivity errors as in Groves §14.2.4 (eq. 14.47-14.49):
 //!
 //! ```text
-//! δθ̇ = −R·δb_g        δṗ = δv        δv̇ = −[R(f − b_a)]ₓ·δθ − R·δb_a
+//! δθ̇ = −R·(δb_g + δG·ω)     δṗ = δv     δv̇ = −[R·f]ₓ·δθ − R·(δb_a + δK·f)
 //! ```
 //!
-//! plus white noise, and random walks for the biases and the offset.
+//! plus white noise, and random walks for the biases. The accelerometer is the process
+//! input: the along-shaft acceleration drives the depth directly (no jerk model needed).
 //!
 //! The covariance is propagated every `update_rate_hz` (Groves, "Principles of GNSS,
 //! Inertial, and Multisensor Integrated Navigation Systems", 2nd ed. 2013, §14.2.6: the

@@ -8,7 +8,7 @@
 //! | `mod.rs` | the instrument's geometry and every setting |
 //! | `rest.rs` | rest detection that tells a rest (instrument left alone) from a hold (tremor) |
 //! | `filter.rs` | the error-state Kalman filter: strapdown + pivot constraint + zero-velocity updates |
-//! | `smoother.rs` | Rauch-Tung-Striebel smoothing: fixed-lag (live) and fixed-interval (offline) |
+//! | `smoother.rs` | Rauch-Tung-Striebel smoothing: fixed-lag (live) and fixed-interval (offline); the output's last smoothing (rests, the port crossing, orientation noise) |
 //! | `tracker.rs` | [`InstrumentTracker`]: the live pipeline, one sample at a time, state saved and restored |
 //! | `calibration.rs` | the pivot calibration's result and its failures |
 //! | `batch.rs` | [`process_batch`]: a whole recording, live or offline (what `laptrace process --instrument` calls) |
@@ -33,6 +33,24 @@
 //! lateral acceleration `s·(α × u)` with a differentiated gyro, so no angular acceleration
 //! (the noise that biased the prototype's depth by ~10 mm on the analog board) is needed,
 //! and `s̈` is driven by the measured along-shaft acceleration rather than jerk noise.
+//! The angular rate in that constraint's Jacobian is taken from the samples around the
+//! update interval, not in it, so the gyro noise in the residual and in the Jacobian do
+//! not correlate (an errors-in-variables bias that otherwise pulls the depth ~4 mm deep).
+//!
+//! ## Limits (measured on the simulator: `examples/instrument_bench.rs`)
+//!
+//! - Heading is unobservable without a magnetometer; it drifts with the gyro bias's
+//!   residual between rests (a few tenths of a degree over minutes).
+//! - Gravity tells tilt from accelerometer error only through the parts of the error
+//!   that change with orientation; a rotation of the accelerometer's axes against the
+//!   gyro's reads as a tilt. With separate chips (the analog board) or cross-axis errors
+//!   of ~1 %, the shaft's elevation can be off by a few tenths of a degree for a whole
+//!   recording (≈ 1 mm at the tip). A one-time multi-position accelerometer calibration
+//!   would remove it.
+//! - Depth scales with the ratio of the accelerometer's to the gyro's scale factor; the
+//!   filter estimates both, but a residual of 1 % is 2-3 mm of depth.
+//! - A hold with no tremor at all reads as a rest (zero-velocity update while the hand
+//!   sways by a millimetre a second).
 
 mod batch;
 mod calibration;

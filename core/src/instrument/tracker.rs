@@ -568,8 +568,19 @@ pub(crate) fn validate(settings: &InstrumentSettings, dt_s: f64) -> Result<(), C
     let bad = |what: &str| Err(CalibrationError::InvalidSettings(what.to_owned()));
     let g = &settings.geometry;
     let (lo, hi) = g.depth_range_m();
-    if !(dt_s.is_finite() && dt_s > 0.0) {
-        return bad("the sample period must be a positive number of seconds");
+    if !(dt_s.is_finite() && (1e-5..=1.0).contains(&dt_s)) {
+        return bad("the sample period must be between 10 µs and 1 s");
+    }
+    let windows = [
+        settings.rest.window_s,
+        settings.rest.initial_rest_s,
+        settings.live_lag_s,
+        settings.depth_smoothing_s,
+        settings.orientation_smoothing_s,
+        settings.rest_smoothing_s,
+    ];
+    if windows.iter().any(|w| !(w.is_finite() && *w <= 10.0)) {
+        return bad("windows, lags and rest times must be at most 10 s");
     }
     if !(g.sensor_to_tip_m.is_finite() && g.sensor_to_tip_m > 0.0 && g.sensor_to_tip_m < 5.0) {
         return bad("sensor_to_tip_m must be between 0 and 5 m");
@@ -578,8 +589,8 @@ pub(crate) fn validate(settings: &InstrumentSettings, dt_s: f64) -> Result<(), C
         return bad("the depth range must satisfy 0 ≤ min_depth_m < max_depth_m ≤ sensor_to_tip_m");
     }
     let f = &settings.filter;
-    if !(f.update_rate_hz.is_finite() && f.update_rate_hz > 0.0) {
-        return bad("update_rate_hz must be positive");
+    if !(f.update_rate_hz.is_finite() && f.update_rate_hz >= 0.1) {
+        return bad("update_rate_hz must be at least 0.1");
     }
     let positive = [
         f.pivot_position_sigma_m,
@@ -601,6 +612,9 @@ pub(crate) fn validate(settings: &InstrumentSettings, dt_s: f64) -> Result<(), C
         f.noise.gyr_bias_walk_rad_s_sqrt_s,
         f.noise.acc_bias_sigma_m_s2,
         settings.live_lag_s,
+        settings.depth_smoothing_s,
+        settings.orientation_smoothing_s,
+        settings.rest_smoothing_s,
         settings.calibration.min_motion_s,
         settings.calibration.max_s,
         settings.calibration.max_sigma_m,

@@ -118,6 +118,41 @@ impl Default for TaskSettings {
     }
 }
 
+/// Longest task simulated, seconds (4 hours): longer asks are cut to it.
+pub const MAX_TASK_S: f64 = 4.0 * 3600.0;
+
+impl TaskSettings {
+    /// The settings with every time made finite, non-negative and bounded (so no value
+    /// can make the plan endless), and the tremor amplitudes non-negative.
+    pub fn sanitized(&self) -> Self {
+        let time = |x: f64, max: f64| {
+            if x.is_finite() {
+                x.clamp(0.0, max)
+            } else {
+                0.0
+            }
+        };
+        let amp = |x: f64| {
+            if x.is_finite() {
+                x.clamp(0.0, 0.05)
+            } else {
+                0.0
+            }
+        };
+        Self {
+            initial_rest_s: time(self.initial_rest_s, 600.0),
+            calibration_s: time(self.calibration_s, 600.0),
+            post_calibration_rest_s: time(self.post_calibration_rest_s, 600.0),
+            task_s: time(self.task_s, MAX_TASK_S),
+            rest_every_objects: self.rest_every_objects,
+            tremor_rms_rad: amp(self.tremor_rms_rad),
+            tremor_depth_rms_m: amp(self.tremor_depth_rms_m),
+            sway_rms_rad: amp(self.sway_rms_rad),
+            sway_depth_rms_m: amp(self.sway_depth_rms_m),
+        }
+    }
+}
+
 /// How the tip moves within a segment.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Path {
@@ -262,6 +297,7 @@ impl MotionPlan {
         geometry: InstrumentGeometry,
         task: &TaskSettings,
     ) -> Self {
+        let task = &task.sanitized();
         let home = TipPose {
             tip_m: BOARD_CENTRE_M + DVec3::new(0.0, -0.02, 0.05),
             roll_rad: 0.0,
@@ -328,6 +364,7 @@ impl MotionPlan {
         task: &TaskSettings,
         pivot_spacing_m: f64,
     ) -> [Self; 2] {
+        let task = &task.sanitized();
         let pivots = [
             DVec3::new(-pivot_spacing_m / 2.0, 0.0, 0.0),
             DVec3::new(pivot_spacing_m / 2.0, 0.0, 0.0),
