@@ -27,6 +27,28 @@ struct Score {
     pos_rmse_m: Option<f64>,
     /// RMSE over the first 5 s of each motion, one value per motion onset, metres.
     pos_5s_m: Vec<f64>,
+    /// Tilt and total RMSE with the estimate read `SHIFT_SAMPLES` later (see there).
+    shifted_tilt_deg: f64,
+    shifted_total_deg: f64,
+}
+
+/// The shared BROAD trials' IMU samples lag their optical reference by about 0.7 samples
+/// (2.45 ms): reading every algorithm's orientation 0.7 samples later cuts VQF offline's
+/// tilt RMSE from 0.47° to 0.30° on them (trial 01 is the exception, at ~0.1 samples). It
+/// is a property of the data (the IMU's internal filter delay against the reference), not
+/// of any filter, so the headline table does not use it; the second table shows what every
+/// algorithm scores with the same shift applied.
+const SHIFT_SAMPLES: f64 = 0.7;
+
+/// `q` read `shift` samples later (0 ≤ shift < 1), by slerp between neighbours.
+fn shifted(q: &[DQuat], shift: f64) -> Vec<DQuat> {
+    (0..q.len())
+        .map(|i| {
+            let next = q[(i + 1).min(q.len() - 1)];
+            let next = if q[i].dot(next) < 0.0 { -next } else { next };
+            q[i].slerp(next, shift)
+        })
+        .collect()
 }
 
 struct Row {
@@ -40,10 +62,17 @@ struct Row {
 
 fn score(trial: &broad::Trial, quat: &[DQuat], pos: Option<&[DVec3]>) -> Score {
     let e = eval::orientation_errors(quat, &trial.truth_quat, &trial.motion);
+    let later = eval::orientation_errors(
+        &shifted(quat, SHIFT_SAMPLES),
+        &trial.truth_quat,
+        &trial.motion,
+    );
     let mut s = Score {
         tilt_deg: e.tilt_rmse_rad.to_degrees(),
         heading_deg: e.heading_rmse_rad.to_degrees(),
         total_deg: e.total_rmse_rad.to_degrees(),
+        shifted_tilt_deg: later.tilt_rmse_rad.to_degrees(),
+        shifted_total_deg: later.total_rmse_rad.to_degrees(),
         ..Score::default()
     };
     if let Some(pos) = pos {
@@ -135,10 +164,9 @@ fn apply_setting(settings: &mut Settings, key: &str, value: f64) -> Result<(), S
         "gyr_bias_walk" => ins.gyr_bias_walk_rad_s_sqrt_s = value,
         "vert_ratio" => ins.gyr_bias_walk_vertical_ratio = value,
         "acc_noise" => ins.acc_noise_m_s2_sqrt_hz = value,
-        "acc_bias_walk" => ins.acc_bias_walk_m_s2_sqrt_s = value,
-        "acc_bias_initial" => ins.acc_bias_initial_m_s2 = value,
         "vprior" => ins.velocity_prior_m_s_sqrt_s = value,
         "pprior" => ins.position_prior_m_sqrt_s = value,
+        "vprior_acc" => ins.velocity_prior_acc_m_s2 = value,
         "zupt" => ins.zupt_m_s_sqrt_s = value,
         "rest_floor" => ins.rest_bias_floor_rad_s_sqrt_s = value,
         "rest.tau" => settings.live.rest.filter_tau_s = value,
@@ -263,10 +291,15 @@ fn run() -> Result<(), String> {
             note,
         };
         for trial in &trials {
-            let t0 = Instant::now();
-            let out: Vec<Output> =
-                fusion::process_batch(&trial.imu, trial.dt_s, mode, algorithm, &settings);
-            row.seconds += t0.elapsed().as_secs_f64();
+            // Best of five: a busy machine (others compile here) only ever slows a run down.
+            let mut best_s = f64::INFINITY;
+            let mut out: Vec<Output> = Vec::new();
+            for _ in 0..5 {
+                let t0 = Instant::now();
+                out = fusion::process_batch(&trial.imu, trial.dt_s, mode, algorithm, &settings);
+                best_s = best_s.min(t0.elapsed().as_secs_f64());
+            }
+            row.seconds += best_s;
             row.samples += trial.imu.len();
             let quat: Vec<DQuat> = out.iter().map(|o| o.world_from_sensor).collect();
             let pos: Vec<DVec3> = out.iter().map(|o| o.position_m).collect();
@@ -319,6 +352,8 @@ fn run() -> Result<(), String> {
             s.tilt_deg = f64::NAN;
             s.heading_deg = f64::NAN;
             s.total_deg = f64::NAN;
+            s.shifted_tilt_deg = f64::NAN;
+            s.shifted_total_deg = f64::NAN;
             row.per_trial.push((trial.name.clone(), s));
             row.with_breaks.push(trial.with_breaks());
         }
@@ -463,6 +498,42 @@ fn print_table(rows: &[Row], n_trials: usize) {
             deg(total),
             row.note
         );
-        summary.insert(row.name.clone(), tilt);
+        summary.insert(row.name.clone(), (tilt, rate));
+    }
+    println!(
+        "\nthe same, every orientation read {SHIFT_SAMPLES} samples ({:.2} ms) later \
+         (the shared trials' IMU-to-reference lag, see core/benches/broad.rs):",
+        SHIFT_SAMPLES * 3.5
+    );
+    println!("| algorithm | tilt (°) | total (°) |");
+    println!("| --- | --- | --- |");
+    for row in rows {
+        let n = row.per_trial.len().max(1) as f64;
+        let tilt = row
+            .per_trial
+            .iter()
+            .map(|(_, s)| s.shifted_tilt_deg)
+            .sum::<f64>()
+            / n;
+        let total = row
+            .per_trial
+            .iter()
+            .map(|(_, s)| s.shifted_total_deg)
+            .sum::<f64>()
+            / n;
+        if tilt.is_finite() {
+            println!("| {} | {tilt:.3} | {total:.3} |", row.name);
+        }
+    }
+    let live = summary.get("laptrace live").map(|v| v.1);
+    let vqf = summary.get("VQF online (defaults)").map(|v| v.1);
+    if let (Some(live), Some(vqf)) = (live, vqf) {
+        println!(
+            "\nthroughput: LapTrace live {:.1} M samples/s, VQF online (C++ via updateBatch) \
+             {:.1} M samples/s: {:.1}× (best of five runs per trial each, same machine, same run)",
+            live / 1e6,
+            vqf / 1e6,
+            live / vqf
+        );
     }
 }

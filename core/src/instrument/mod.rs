@@ -8,7 +8,7 @@
 //! | `mod.rs` | the instrument's geometry and every setting |
 //! | `rest.rs` | rest detection that tells a rest (instrument left alone) from a hold (tremor) |
 //! | `filter.rs` | the error-state Kalman filter: strapdown + pivot constraint + zero-velocity updates |
-//! | `smoother.rs` | Rauch-Tung-Striebel smoothing: fixed-lag (live) and fixed-interval (offline) |
+//! | `smoother.rs` | Rauch-Tung-Striebel smoothing: fixed-lag (live) and fixed-interval (offline); the output's last smoothing (rests, the port crossing, orientation noise) |
 //! | `tracker.rs` | [`InstrumentTracker`]: the live pipeline, one sample at a time, state saved and restored |
 //! | `calibration.rs` | the pivot calibration's result and its failures |
 //! | `batch.rs` | [`process_batch`]: a whole recording, live or offline (what `laptrace process --instrument` calls) |
@@ -33,6 +33,24 @@
 //! lateral acceleration `s·(α × u)` with a differentiated gyro, so no angular acceleration
 //! (the noise that biased the prototype's depth by ~10 mm on the analog board) is needed,
 //! and `s̈` is driven by the measured along-shaft acceleration rather than jerk noise.
+//! The angular rate in that constraint's Jacobian is taken from the samples around the
+//! update interval, not in it, so the gyro noise in the residual and in the Jacobian do
+//! not correlate (an errors-in-variables bias that otherwise pulls the depth ~4 mm deep).
+//!
+//! ## Limits (measured on the simulator: `examples/instrument_bench.rs`)
+//!
+//! - Heading is unobservable without a magnetometer; it drifts with the gyro bias's
+//!   residual between rests (a few tenths of a degree over minutes).
+//! - Gravity tells tilt from accelerometer error only through the parts of the error
+//!   that change with orientation; a rotation of the accelerometer's axes against the
+//!   gyro's reads as a tilt. With separate chips (the analog board) or cross-axis errors
+//!   of ~1 %, the shaft's elevation can be off by a few tenths of a degree for a whole
+//!   recording (≈ 1 mm at the tip). A one-time multi-position accelerometer calibration
+//!   would remove it.
+//! - Depth scales with the ratio of the accelerometer's to the gyro's scale factor; the
+//!   filter estimates both, but a residual of 1 % is 2-3 mm of depth.
+//! - A hold with no tremor at all reads as a rest (zero-velocity update while the hand
+//!   sways by a millimetre a second).
 
 mod batch;
 mod calibration;
@@ -51,7 +69,7 @@ use glam::DVec3;
 pub use batch::{process_batch, InstrumentOutput, Mode};
 pub use calibration::{Calibration, CalibrationError, CalibrationErrorKind, CalibrationStatus};
 pub use rest::RestSettings;
-pub use tracker::{InstrumentPose, InstrumentState, InstrumentTracker};
+pub use tracker::{Estimates, InstrumentPose, InstrumentState, InstrumentTracker};
 
 use crate::protocol::ProfileId;
 
@@ -337,8 +355,11 @@ pub struct CalibrationSettings {
     /// Largest acceptable standard deviation of the sensor-to-pivot distance, metres.
     pub max_sigma_m: f64,
     /// Largest acceptable mean normalised innovation squared of the pivot constraints
-    /// (1 when the model fits; a wrong shaft axis gives hundreds).
+    /// (≲ 1 when the model fits; a wrong shaft axis gives several to hundreds).
     pub max_mean_nis: f64,
+    /// Largest acceptable angle between the configured axis and the shaft's estimated
+    /// direction, radians (a wrong axis is 90° off; mountings are within a few degrees).
+    pub max_misalignment_rad: f64,
 }
 
 impl Default for CalibrationSettings {
@@ -346,8 +367,9 @@ impl Default for CalibrationSettings {
         Self {
             min_motion_s: 2.0,
             max_s: 20.0,
-            max_sigma_m: 6.0e-3,
-            max_mean_nis: 20.0,
+            max_sigma_m: 8.0e-3,
+            max_mean_nis: 3.0,
+            max_misalignment_rad: 10f64.to_radians(),
         }
     }
 }
@@ -368,6 +390,18 @@ pub struct InstrumentSettings {
     /// correction. 0: the filter's own estimate (still delayed by half the rest
     /// detector's window).
     pub live_lag_s: f64,
+    /// Width of the centred window that smooths the live output's depth, seconds (a live
+    /// output is late by half of it more; offline, the smoothed depth has no correction
+    /// steps to hide and keeps its tremor). 0: off.
+    pub depth_smoothing_s: f64,
+    /// Width of the centred window that smooths the output orientation, seconds: the
+    /// gyro's noise above the instrument's motion (~25 Hz) adds path length. 0: off.
+    pub orientation_smoothing_s: f64,
+    /// Width of the window over which the output is averaged at a detected rest, seconds
+    /// (the instrument is still there; only the estimate's noise would move it); also of
+    /// the Hann window over where the shaft crosses the port (which does not move
+    /// quickly). 0: off.
+    pub rest_smoothing_s: f64,
 }
 
 impl Default for InstrumentSettings {
@@ -377,7 +411,10 @@ impl Default for InstrumentSettings {
             filter: FilterSettings::default(),
             rest: RestSettings::default(),
             calibration: CalibrationSettings::default(),
-            live_lag_s: 0.5,
+            live_lag_s: 1.0,
+            depth_smoothing_s: 0.3,
+            orientation_smoothing_s: 0.04,
+            rest_smoothing_s: 0.5,
         }
     }
 }
