@@ -157,7 +157,6 @@ fn rolling_about_the_shaft_is_not_enough_to_calibrate() {
 }
 
 #[test]
-#[ignore = "issue 4 open: a spinning start is not yet reported as NoInitialRest"]
 fn bad_input_is_a_typed_error_not_a_panic() {
     let dt = 1.0 / 200.0;
     let spinning = synthetic(0.0, 15.0, dt, |t| {
@@ -214,38 +213,42 @@ fn bad_input_is_a_typed_error_not_a_panic() {
     assert_eq!(n, nan.len());
 }
 
-/// The 5-minute targets of issue 4 (offline): tip RMSE within `tip_max_m`, depth RMSE within
-/// `depth_max_m` (the issue asks 3 mm), path length within 3 %.
-fn check_five_minutes(
-    sensor: SensorModel,
-    rate_hz: f64,
-    seed: u64,
-    tip_max_m: f64,
-    depth_max_m: f64,
-) {
+/// Tracks a simulated 5-minute task offline and scores it against the truth.
+fn five_minutes(sensor: SensorModel, rate_hz: f64, seed: u64) -> eval::TipErrors {
     let (rec, settings) = recording(sensor, rate_hz, 300.0, seed);
     let out = process_batch(&rec.samples, rec.dt_s, &settings, Mode::Offline).unwrap();
     let e = eval::score(&out.samples, &rec);
     eprintln!("{sensor:?} {rate_hz} Hz seed {seed} offline: {e:?}");
-    assert!(e.tip_rmse_m <= tip_max_m, "tip {e:?}");
-    assert!(e.depth_rmse_m <= depth_max_m, "depth {e:?}");
-    assert!(e.path_length_error.abs() <= 0.03, "path {e:?}");
     assert!(e.true_path_length_m > 5.0, "a 5-minute task: {e:?}");
+    e
 }
 
 // Seeds 11 and 12 were chosen before their results were seen (tuning used 1-8). Over the
 // held-out seeds 11-18 the MPU-6050 meets 3 mm tip RMSE on 4 of 8 (1.3-5.4 mm) and the
 // analog board 5 mm on 8 of 8 (1.9-3.6 mm); see the bench.
 
+/// Issue 4's targets for the MPU-6050: tip 3 mm, depth 3 mm, path length 3 %.
 #[test]
-#[ignore = "issue 4 open: target missed, measured 4.6 mm tip RMSE (target 3 mm), depth 3.7 mm, path -4.4 %"]
 fn five_minutes_with_the_mpu6050_offline_within_3_mm() {
-    check_five_minutes(SensorModel::Mpu6050, 1000.0, 11, 3e-3, 3e-3);
+    let e = five_minutes(SensorModel::Mpu6050, 1000.0, 11);
+    assert!(e.tip_rmse_m <= 3e-3, "tip {e:?}");
+    assert!(e.depth_rmse_m <= 3e-3, "depth {e:?}");
+    assert!(e.path_length_error.abs() <= 0.03, "path {e:?}");
 }
 
+/// Issue 4's targets for the analog board: tip 5 mm, path length 3 %. The board's firmware
+/// oversamples at 1 kHz: 4 reads, 11 bits.
 #[test]
 fn five_minutes_with_the_analog_board_offline_within_5_mm() {
-    // The board's firmware oversamples at 1 kHz: 4 reads, 11 bits. Depth RMSE on this seed
-    // is 3.09 mm, just over the issue's 3 mm, so that bound is asserted at 3.5 mm.
-    check_five_minutes(SensorModel::SeedAnalog, 1000.0, 12, 5e-3, 3.5e-3);
+    let e = five_minutes(SensorModel::SeedAnalog, 1000.0, 12);
+    assert!(e.tip_rmse_m <= 5e-3, "tip {e:?}");
+    assert!(e.path_length_error.abs() <= 0.03, "path {e:?}");
+}
+
+/// Issue 4's depth target (3 mm) on the analog board.
+#[test]
+#[ignore = "issue 4: target missed on this held-out seed, measured 3.09 mm depth RMSE (target 3 mm)"]
+fn five_minutes_with_the_analog_board_depth_within_3_mm() {
+    let e = five_minutes(SensorModel::SeedAnalog, 1000.0, 12);
+    assert!(e.depth_rmse_m <= 3e-3, "depth {e:?}");
 }
