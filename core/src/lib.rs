@@ -14,11 +14,13 @@
 //! | [`stream`] | a decoder plus one tracker per device: what a live view needs |
 //! | [`summary`] | headline numbers of a recording (samples, losses, gaps, duration, path length) |
 //! | [`sim`] | a simulated instrument through a pivot and its sensor errors: ground truth |
+//! | `linalg` | the small fixed-size matrices the Kalman filters and smoothers share |
 //! | [`eval`] | scoring against ground truth the way the BROAD benchmark does (pure math) |
 
 pub mod eval;
 pub mod fusion;
 pub mod instrument;
+mod linalg;
 pub mod profile;
 pub mod protocol;
 pub mod rest;

@@ -41,8 +41,8 @@
 
 use glam::{DMat3, DQuat, DVec3};
 
-use super::linalg::{self, Block, Mat};
 use super::quat::{exp_rotation, renormalize, rotation_matrix, skew};
+use crate::linalg::{self, Block, Mat};
 use crate::STANDARD_GRAVITY_M_S2;
 
 /// Index of the attitude error block.

@@ -8,7 +8,7 @@
 //! | [`offline`] | the smoother for recordings: the filter forward, Rauch-Tung-Striebel backward |
 //! | [`position`] | free-mode position for recordings: a second smoother over the rests |
 //! | [`seed`] | the seed report's Appendix B, reproduced on SI inputs |
-//! | [`quat`], [`linalg`] | the exponential map and the small matrices the filters share |
+//! | [`quat`] | the exponential map (the small matrices are `crate::linalg`, shared with instrument mode) |
 //!
 //! The one entry point for a whole recording is [`process_batch`] (the `laptrace process`
 //! command line and the replay view); the live view drives [`crate::tracker::Tracker`] one
@@ -23,7 +23,6 @@
 //! `cargo xtask bench`; the numbers are in the closing note of issue 3.
 
 pub mod ins;
-pub mod linalg;
 pub mod live;
 pub mod offline;
 pub mod position;

@@ -17,11 +17,11 @@
 use glam::DVec3;
 
 use super::ins::{self, InsSettings, StepRecord};
-use super::linalg::{self, Mat};
 use super::live::{LiveFilter, LiveSettings};
 use super::position::{smooth_positions, PositionSettings};
 use super::quat::exp_rotation;
 use super::Output;
+use crate::linalg::{self, Mat};
 use crate::profile::ImuSample;
 
 /// Number of error states of the smoother.

@@ -27,8 +27,8 @@
 
 use glam::{DMat3, DQuat, DVec3};
 
-use super::linalg::{self, Mat};
 use super::quat::{exp_rotation, skew};
+use crate::linalg::{self, Mat};
 use crate::profile::ImuSample;
 
 const N: usize = 15;

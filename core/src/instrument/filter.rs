@@ -49,8 +49,8 @@
 
 use glam::{DMat3, DQuat, DVec3};
 
-use super::linalg::{self, Mat};
 use super::{FilterSettings, Geometry};
+use crate::linalg::{self, Mat};
 use crate::profile::ImuSample;
 
 /// Size of the error state.

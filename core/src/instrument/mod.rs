@@ -56,7 +56,6 @@ mod batch;
 mod calibration;
 pub mod eval;
 mod filter;
-mod linalg;
 mod rest;
 mod smoother;
 mod tracker;

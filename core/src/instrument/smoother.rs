@@ -33,8 +33,8 @@ use glam::{DQuat, DVec3};
 use super::filter::{
     exp_rotation, Cov, ErrVec, Shaft, ShaftLine, SmootherFactors, DIR, N, OFF, P, TH,
 };
-use super::linalg;
 use super::tracker::InstrumentPose;
+use crate::linalg;
 
 /// The nominal pose of one sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
