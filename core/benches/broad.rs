@@ -424,13 +424,74 @@ fn peer_rows(dir: &std::path::Path, trials: &[broad::Trial]) -> Result<Vec<Row>,
             let quat: Vec<DQuat> = (0..trial.imu.len())
                 .map(|k| DQuat::from_xyzw(f(4 * k + 1), f(4 * k + 2), f(4 * k + 3), f(4 * k)))
                 .collect();
+            let pos = dedrifted_position_m(trial, &quat);
             row.per_trial
-                .push((trial.name.clone(), score(trial, &quat, None)));
+                .push((trial.name.clone(), score(trial, &quat, Some(&pos))));
             row.with_breaks.push(trial.with_breaks());
         }
         rows.push(row);
     }
     Ok(rows)
+}
+
+/// The issue's free-mode baseline for a peer's orientation: strapdown integration with
+/// gravity (the mean world-frame specific force) taken from the preceding rest, velocity
+/// zeroed at rest, and a linear velocity de-drift across each motion so that it ends at
+/// rest with zero velocity (Foxlin 2005, "Pedestrian tracking with shoe-mounted inertial
+/// sensors", the de-drift that zero-velocity updates make possible). The rests are BROAD's
+/// own (`!motion`), which favours the baseline.
+fn dedrifted_position_m(trial: &broad::Trial, world_from_sensor: &[DQuat]) -> Vec<DVec3> {
+    let acc_world: Vec<DVec3> = trial
+        .imu
+        .iter()
+        .zip(world_from_sensor)
+        .map(|(s, q)| *q * s.acc_m_s2)
+        .collect();
+    let n = acc_world.len();
+    let at_rest = |i: usize| !trial.motion[i] || !acc_world[i].is_finite();
+    let mut position_m = vec![DVec3::ZERO; n];
+    let mut p = DVec3::ZERO;
+    let mut gravity = DVec3::new(
+        0.0,
+        0.0,
+        trial.imu.first().map_or(9.81, |s| s.acc_m_s2.length()),
+    );
+    let mut i = 0;
+    while i < n {
+        let start = i;
+        if at_rest(i) {
+            let mut sum = DVec3::ZERO;
+            while i < n && at_rest(i) {
+                if acc_world[i].is_finite() {
+                    sum += acc_world[i];
+                }
+                position_m[i] = p;
+                i += 1;
+            }
+            gravity = sum / (i - start) as f64;
+            continue;
+        }
+        while i < n && !at_rest(i) {
+            i += 1;
+        }
+        let mut v = vec![DVec3::ZERO; i - start + 1];
+        for k in start..i {
+            v[k - start + 1] = v[k - start] + (acc_world[k] - gravity) * trial.dt_s;
+        }
+        // A motion that runs to the end of the trial has no rest after it to de-drift to.
+        if i < n {
+            let v_end = v[i - start];
+            let len = (i - start) as f64;
+            for (k, vk) in v.iter_mut().enumerate() {
+                *vk -= v_end * (k as f64 / len);
+            }
+        }
+        for k in start..i {
+            p += v[k - start + 1] * trial.dt_s;
+            position_m[k] = p;
+        }
+    }
+    position_m
 }
 
 fn print_table(rows: &[Row], n_trials: usize) {
@@ -500,6 +561,11 @@ fn print_table(rows: &[Row], n_trials: usize) {
         );
         summary.insert(row.name.clone(), (tilt, rate));
     }
+    println!(
+        "position of the peers (they give orientation only): their orientation, gravity from \
+         the preceding rest, zero velocity at BROAD's rests and a linear velocity de-drift \
+         between them (the issue's free-mode baseline)"
+    );
     println!(
         "\nthe same, every orientation read {SHIFT_SAMPLES} samples ({:.2} ms) later \
          (the shared trials' IMU-to-reference lag, see core/benches/broad.rs):",
