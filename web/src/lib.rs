@@ -15,6 +15,7 @@ pub mod camera;
 pub mod colormap;
 pub mod config;
 pub mod geometry;
+pub mod instrument;
 pub mod path;
 pub mod playback;
 pub mod rate;
