@@ -1,4 +1,4 @@
-//! The command line: `laptrace serve`, `laptrace export` and `laptrace ports`.
+//! The command line: `laptrace serve`, `laptrace export`, `laptrace process` and `laptrace ports`.
 //!
 //! Flags are only what the user typed (no defaults here): [`crate::config`] merges them with
 //! `laptrace.toml`, flags winning, and supplies the defaults.
@@ -28,6 +28,8 @@ pub enum Command {
     Export(ExportArgs),
     /// List serial ports (name, USB VID:PID, manufacturer, product, serial number).
     Ports,
+    /// Track a whole file (a BROAD-layout CSV or a recording) and write the poses as CSV.
+    Process(crate::process_cli::ProcessArgs),
 }
 
 /// Options of `laptrace serve`; each can also be set in `laptrace.toml` (same names).

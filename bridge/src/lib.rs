@@ -15,6 +15,8 @@ pub mod ids;
 pub mod lab_token;
 pub mod library;
 pub mod ports;
+pub mod process;
+pub mod process_cli;
 pub mod recorder;
 pub mod relay;
 pub mod serve;
