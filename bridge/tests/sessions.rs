@@ -569,17 +569,21 @@ async fn kill_9_mid_session_then_restart_recovers_it() {
         marks,
         [MarkKind::RecordingStarted, MarkKind::RecordingStopped]
     );
-    let seqs = received.seqs(0);
+    // `--simulate` streams two instruments, devices 0 and 1.
+    let (seqs, seqs_right) = (received.seqs(0), received.seqs(1));
     assert_contiguous(&seqs);
+    assert_contiguous(&seqs_right);
+    assert!(seqs.len().abs_diff(seqs_right.len()) <= 1);
+    let samples = seqs.len() + seqs_right.len();
     assert_eq!(
         session["summary"]["samples"].as_u64().unwrap(),
-        seqs.len() as u64
+        samples as u64
     );
     assert!(seqs.len() > 1000, "{} samples recorded", seqs.len());
     let loss_ms = (killed_at_us as f64 - last_sample_host_time_us(&received) as f64) / 1000.0;
     eprintln!(
         "kill -9 data loss: {loss_ms:.1} ms (last recorded sample vs. the kill; {} samples kept, fdatasync every 200 ms)",
-        seqs.len()
+        samples
     );
     assert!(loss_ms < 250.0, "lost {loss_ms} ms");
 
@@ -592,7 +596,7 @@ async fn kill_9_mid_session_then_restart_recovers_it() {
         &[],
     )
     .await;
-    assert_eq!(check_csv_with_python(&csv.body, &dir), seqs.len());
+    assert_eq!(check_csv_with_python(&csv.body, &dir), samples);
     let out = dir.join("cli.csv");
     let cli = Command::new(env!("CARGO_BIN_EXE_laptrace"))
         .args([

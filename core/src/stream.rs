@@ -1,11 +1,27 @@
 //! A live stream of frames from any number of devices, tracked: what the browser's live view
-//! (and later the bridge's headless summaries) run on the bytes of the WebSocket.
+//! and the bridge's tracking service run on the bytes of the WebSocket.
+//!
+//! Each device is tracked in one of two modes ([`TrackingMode`]): free (the IMU alone:
+//! orientation and a drifting position) or instrument (the shaft through a fixed port:
+//! [`crate::instrument::InstrumentTracker`], tip in millimetres for minutes).
+//!
+//! ## Lag of instrument mode
+//!
+//! The instrument tracker smooths over a little of the future (half the rest detector's
+//! window, [`InstrumentSettings::live_lag_s`], half the depth smoothing window), so its pose
+//! of a sample comes out a fixed number of samples after that sample was pushed (≈ 1.4 s
+//! with the defaults; [`StreamTracker::pending_samples`] says how many now). Poses are
+//! still handed out in each device's stream order, and each carries the time of the sample
+//! it belongs to (`t_s`), not the time it came out. Free mode has no lag.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 
 use glam::{DQuat, DVec3};
 
-use crate::profile::SensorProfile;
+use crate::instrument::{
+    CalibrationError, CalibrationStatus, InstrumentPose, InstrumentSettings, InstrumentTracker,
+};
+use crate::profile::{ImuSample, SensorProfile};
 use crate::protocol::{Decoder, DecoderStats, Event, Message, Sample};
 use crate::tracker::{Tracker, TrackerSettings};
 
@@ -13,19 +29,50 @@ use crate::tracker::{Tracker, TrackerSettings};
 /// integrating across it would be fiction. Seconds.
 const MAX_INTEGRATION_GAP_S: f64 = 0.1;
 
+/// How a device is tracked.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum TrackingMode {
+    /// The IMU alone: orientation, and a position that drifts within seconds of motion.
+    #[default]
+    Free,
+    /// The IMU on a laparoscopic instrument whose shaft passes through a fixed port.
+    /// The settings are used as given (`InstrumentSettings::new(axis, length, profile)`
+    /// gives the noise preset of a sensor profile).
+    Instrument(InstrumentSettings),
+}
+
+/// What instrument mode adds to a pose. World frame: origin at that instrument's pivot
+/// (its port), Z up, heading fixed when tracking started (no magnetometer).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InstrumentFix {
+    /// The instrument's tip, world (pivot) frame, metres.
+    pub tip_m: DVec3,
+    /// Length of shaft beyond the pivot (pivot to tip), metres.
+    pub depth_m: f64,
+    /// Where the pivot calibration stood when this pose came out (a pose of the last
+    /// second of the calibration may already say `Calibrated`).
+    pub calibration: CalibrationStatus,
+    /// False for samples before the initial rest was found (their pose is meaningless:
+    /// the tracker needs ~1 s of rest to start).
+    pub tracking: bool,
+}
+
 /// A tracked sample of one device.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DevicePose {
     /// Which IMU.
     pub device_id: u8,
-    /// Device time since its first sample seen here, seconds (timestamp wrap unrolled).
+    /// Device time of the sample this pose belongs to, since the device's first sample seen
+    /// here (or since its track restarted), seconds (timestamp wrap unrolled).
     pub t_s: f64,
-    /// Sensor position, world frame, metres.
+    /// Sensor position, world frame, metres (instrument mode: the pivot frame).
     pub position_m: DVec3,
     /// `v_world = world_from_sensor * v_sensor`.
     pub world_from_sensor: DQuat,
     /// Whether the device was at rest.
     pub at_rest: bool,
+    /// Tip and depth, in instrument mode; `None` in free mode.
+    pub instrument: Option<InstrumentFix>,
 }
 
 /// Counters for a status line.
@@ -42,26 +89,53 @@ pub struct StreamStats {
 }
 
 #[derive(Debug, Clone)]
+enum Engine {
+    Free(Tracker),
+    Instrument {
+        tracker: Box<InstrumentTracker>,
+        /// Times of the samples pushed whose poses have not come out yet, oldest first.
+        pending_t_s: VecDeque<f64>,
+    },
+}
+
+impl Engine {
+    fn new(mode: &TrackingMode, nominal_dt_s: f64) -> Result<Self, CalibrationError> {
+        Ok(match mode {
+            TrackingMode::Free => Engine::Free(Tracker::new(TrackerSettings::default())),
+            TrackingMode::Instrument(settings) => Engine::Instrument {
+                tracker: Box::new(InstrumentTracker::new(*settings, nominal_dt_s)?),
+                pending_t_s: VecDeque::new(),
+            },
+        })
+    }
+}
+
+#[derive(Debug, Clone)]
 struct DeviceTrack {
     profile: SensorProfile,
-    tracker: Tracker,
+    engine: Engine,
     last_t_us: Option<u32>,
     t_s: f64,
     nominal_dt_s: f64,
 }
 
 impl DeviceTrack {
-    fn new(profile: SensorProfile, nominal_dt_s: f64) -> Self {
+    /// A fresh track; settings the instrument tracker refuses for this sample period fall
+    /// back to free mode (with a period from an Info, they can only be out of range for
+    /// rates above 100 kHz or below 1 Hz).
+    fn new(profile: SensorProfile, nominal_dt_s: f64, mode: &TrackingMode) -> Self {
+        let engine = Engine::new(mode, nominal_dt_s)
+            .unwrap_or_else(|_| Engine::Free(Tracker::new(TrackerSettings::default())));
         Self {
             profile,
-            tracker: Tracker::new(TrackerSettings::default()),
+            engine,
             last_t_us: None,
             t_s: 0.0,
             nominal_dt_s,
         }
     }
 
-    fn track(&mut self, sample: &Sample) -> DevicePose {
+    fn track(&mut self, sample: &Sample, on_pose: &mut impl FnMut(DevicePose)) {
         // The first sample defines t = 0; after it, the device clock's steps (wrapping
         // subtraction unrolls the 32-bit microsecond counter).
         let dt_s = match self.last_t_us {
@@ -80,16 +154,55 @@ impl DeviceTrack {
             // period afresh.
             self.nominal_dt_s
         };
-        let pose = self
-            .tracker
-            .update(&self.profile.to_si(&sample.raw), integration_dt_s);
-        DevicePose {
-            device_id: sample.device_id,
-            t_s: self.t_s,
-            position_m: pose.position_m,
-            world_from_sensor: pose.world_from_sensor,
-            at_rest: pose.at_rest,
+        let si: ImuSample = self.profile.to_si(&sample.raw);
+        let device_id = sample.device_id;
+        match &mut self.engine {
+            Engine::Free(tracker) => {
+                let pose = tracker.update(&si, integration_dt_s);
+                on_pose(DevicePose {
+                    device_id,
+                    t_s: self.t_s,
+                    position_m: pose.position_m,
+                    world_from_sensor: pose.world_from_sensor,
+                    at_rest: pose.at_rest,
+                    instrument: None,
+                });
+            }
+            Engine::Instrument {
+                tracker,
+                pending_t_s,
+            } => {
+                pending_t_s.push_back(self.t_s);
+                let calibration = tracker.calibration();
+                let mut out = |p: InstrumentPose| {
+                    // One pose per sample, in input order: the oldest pending time is its.
+                    let t_s = pending_t_s.pop_front().unwrap_or(f64::NAN);
+                    on_pose(instrument_pose(device_id, t_s, &p, calibration));
+                };
+                tracker.push(&si, integration_dt_s, &mut out);
+            }
         }
+    }
+}
+
+fn instrument_pose(
+    device_id: u8,
+    t_s: f64,
+    p: &InstrumentPose,
+    calibration: CalibrationStatus,
+) -> DevicePose {
+    DevicePose {
+        device_id,
+        t_s,
+        position_m: p.sensor_position_m,
+        world_from_sensor: p.world_from_sensor,
+        at_rest: p.at_rest,
+        instrument: Some(InstrumentFix {
+            tip_m: p.tip_m,
+            depth_m: p.depth_m,
+            calibration,
+            tracking: p.tracking,
+        }),
     }
 }
 
@@ -98,6 +211,8 @@ impl DeviceTrack {
 pub struct StreamTracker {
     decoder: Decoder,
     devices: BTreeMap<u8, DeviceTrack>,
+    /// Modes asked for, by device id (devices not listed are tracked free).
+    modes: BTreeMap<u8, TrackingMode>,
     samples: u64,
 }
 
@@ -110,20 +225,62 @@ impl StreamTracker {
         Self::default()
     }
 
-    /// Feeds received bytes; every tracked sample is passed to `on_pose` in stream order.
+    /// Tracks `device_id` in `mode` from its next sample on, restarting its track (a new
+    /// instrument track starts by looking for its initial rest, then calibrates). Also for
+    /// a device not seen yet. Settings the instrument tracker refuses are an error, and
+    /// nothing changes.
+    pub fn set_mode(&mut self, device_id: u8, mode: TrackingMode) -> Result<(), CalibrationError> {
+        let nominal_dt_s = self
+            .devices
+            .get(&device_id)
+            .map_or(DEFAULT_DT_S, |t| t.nominal_dt_s);
+        Engine::new(&mode, nominal_dt_s)?;
+        if let Some(track) = self.devices.get_mut(&device_id) {
+            *track = DeviceTrack::new(track.profile, nominal_dt_s, &mode);
+        }
+        self.modes.insert(device_id, mode);
+        Ok(())
+    }
+
+    /// The mode `device_id` is tracked in.
+    pub fn mode(&self, device_id: u8) -> TrackingMode {
+        self.modes.get(&device_id).copied().unwrap_or_default()
+    }
+
+    /// Where `device_id`'s pivot calibration stands; `None` in free mode or if unseen.
+    pub fn calibration(&self, device_id: u8) -> Option<CalibrationStatus> {
+        match &self.devices.get(&device_id)?.engine {
+            Engine::Instrument { tracker, .. } => Some(tracker.calibration()),
+            Engine::Free(_) => None,
+        }
+    }
+
+    /// Samples of `device_id` pushed whose poses have not come out yet (instrument mode's
+    /// lag, in samples; 0 in free mode).
+    pub fn pending_samples(&self, device_id: u8) -> usize {
+        match self.devices.get(&device_id).map(|t| &t.engine) {
+            Some(Engine::Instrument { pending_t_s, .. }) => pending_t_s.len(),
+            _ => 0,
+        }
+    }
+
+    /// Feeds received bytes; every tracked sample is passed to `on_pose`, each device's in
+    /// its stream order (instrument mode: later, see the module's docs).
     pub fn push_bytes(&mut self, bytes: &[u8], mut on_pose: impl FnMut(DevicePose)) {
         let Self {
             decoder,
             devices,
+            modes,
             samples,
         } = self;
         decoder.push(bytes, |event| match event {
             Event::Message(Message::Sample(sample)) => {
                 *samples += 1;
-                let track = devices
-                    .entry(sample.device_id)
-                    .or_insert_with(|| DeviceTrack::new(SensorProfile::default(), DEFAULT_DT_S));
-                on_pose(track.track(&sample));
+                let track = devices.entry(sample.device_id).or_insert_with(|| {
+                    let mode = modes.get(&sample.device_id).copied().unwrap_or_default();
+                    DeviceTrack::new(SensorProfile::default(), DEFAULT_DT_S, &mode)
+                });
+                track.track(&sample, &mut on_pose);
             }
             Event::Message(Message::Info(info)) => {
                 let profile = SensorProfile::from_info(&info);
@@ -132,16 +289,37 @@ impl StreamTracker {
                 } else {
                     DEFAULT_DT_S
                 };
+                let mode = modes.get(&info.device_id).copied().unwrap_or_default();
                 let track = devices
                     .entry(info.device_id)
-                    .or_insert_with(|| DeviceTrack::new(profile, nominal_dt_s));
+                    .or_insert_with(|| DeviceTrack::new(profile, nominal_dt_s, &mode));
                 // A repeated Info (sent periodically) keeps the track; a changed one restarts it.
                 if track.profile != profile || track.nominal_dt_s != nominal_dt_s {
-                    *track = DeviceTrack::new(profile, nominal_dt_s);
+                    *track = DeviceTrack::new(profile, nominal_dt_s, &mode);
                 }
             }
             Event::Message(_) | Event::Gap { .. } => {}
         });
+    }
+
+    /// The end of a recording: the poses still held back by instrument-mode tracks (each
+    /// device's in order, devices by id). The tracks then start over.
+    pub fn finish(&mut self, mut on_pose: impl FnMut(DevicePose)) {
+        for (&device_id, track) in &mut self.devices {
+            if let Engine::Instrument {
+                tracker,
+                pending_t_s,
+            } = &mut track.engine
+            {
+                let calibration = tracker.calibration();
+                tracker.finish(|p| {
+                    let t_s = pending_t_s.pop_front().unwrap_or(f64::NAN);
+                    on_pose(instrument_pose(device_id, t_s, &p, calibration));
+                });
+            }
+            let mode = self.modes.get(&device_id).copied().unwrap_or_default();
+            *track = DeviceTrack::new(track.profile, track.nominal_dt_s, &mode);
+        }
     }
 
     /// Counters so far.
@@ -159,8 +337,9 @@ impl StreamTracker {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::protocol::encode;
-    use crate::sim::{SimConfig, Simulator};
+    use crate::instrument::ShaftAxis;
+    use crate::protocol::{encode, ProfileId};
+    use crate::sim::{Instruments, SimConfig, Simulator, TaskSettings};
 
     #[test]
     fn tracks_a_simulated_stream_and_counts_losses() {
@@ -186,5 +365,151 @@ mod tests {
         let last = poses.last().unwrap();
         assert!((last.t_s - 2.999).abs() < 1e-9, "t = {}", last.t_s);
         assert!(last.position_m.is_finite());
+        assert!(poses.iter().all(|p| p.instrument.is_none()));
+    }
+
+    /// Two simulated instruments (as `laptrace serve --simulate` streams them), 200 Hz to
+    /// stay quick in debug builds, a task short enough for a test.
+    fn two_instruments(rate_hz: f64, seconds: f64) -> (Simulator, Vec<u8>) {
+        let config = SimConfig {
+            sample_rate_hz: rate_hz,
+            instruments: Instruments::Two {
+                pivot_spacing_m: 0.1,
+            },
+            task: TaskSettings {
+                task_s: seconds,
+                ..TaskSettings::default()
+            },
+            ..SimConfig::default()
+        };
+        let mut sim = Simulator::new(config);
+        let truth_sim = sim.clone();
+        let mut bytes = Vec::new();
+        for info in sim.infos() {
+            encode(&Message::Info(info), &mut bytes);
+        }
+        let periods = (seconds * rate_hz) as usize;
+        for _ in 0..periods * sim.samples_per_period() {
+            encode(&Message::Sample(sim.next_sample()), &mut bytes);
+        }
+        (truth_sim, bytes)
+    }
+
+    fn instrument_mode() -> TrackingMode {
+        TrackingMode::Instrument(InstrumentSettings::new(
+            ShaftAxis::PosX,
+            0.40,
+            ProfileId::SeedAnalog,
+        ))
+    }
+
+    #[test]
+    fn instrument_mode_tracks_two_simulated_instruments_in_their_pivot_frames() {
+        const RATE_HZ: f64 = 200.0;
+        const SECONDS: f64 = 25.0;
+        let (sim, bytes) = two_instruments(RATE_HZ, SECONDS);
+        let mut st = StreamTracker::new();
+        for id in [0, 1] {
+            st.set_mode(id, instrument_mode()).unwrap();
+            assert_eq!(st.mode(id), instrument_mode());
+        }
+        let mut poses: [Vec<DevicePose>; 2] = [Vec::new(), Vec::new()];
+        for chunk in bytes.chunks(301) {
+            st.push_bytes(chunk, |p| poses[usize::from(p.device_id)].push(p));
+        }
+        let periods = (SECONDS * RATE_HZ) as usize;
+        for (id, poses) in poses.iter().enumerate() {
+            let id8 = id as u8;
+            // The lag: the newest samples have not come out yet, and say so.
+            let pending = st.pending_samples(id8);
+            assert_eq!(poses.len() + pending, periods, "device {id}");
+            let lag_s = pending as f64 / RATE_HZ;
+            assert!((0.5..3.0).contains(&lag_s), "device {id}: lag {lag_s} s");
+            // Stream order, each pose at its own sample's time.
+            for (i, p) in poses.iter().enumerate() {
+                assert!(
+                    (p.t_s - i as f64 / RATE_HZ).abs() < 1e-6,
+                    "{id}: {i} {}",
+                    p.t_s
+                );
+            }
+            assert!(
+                matches!(st.calibration(id8), Some(CalibrationStatus::Calibrated(_))),
+                "device {id}: {:?}",
+                st.calibration(id8)
+            );
+            // After the calibration (rest 3 s, pivoting 6 s, rest 2 s): the tip in the
+            // instrument's own pivot frame. Heading is unobservable, so compare what a
+            // rotation about the vertical keeps: depth, height, horizontal distance.
+            let mut sum_sq = [0.0f64; 3];
+            let mut worst = [0.0f64; 3];
+            let mut n = 0.0;
+            for p in poses.iter().filter(|p| p.t_s > 12.0) {
+                let fix = p.instrument.expect("instrument mode");
+                assert!(fix.tracking);
+                let truth = sim.truth_of(id, p.t_s);
+                let tip_true_m = truth.tip_position_m - truth.pivot_m;
+                let errors = [
+                    fix.depth_m - truth.depth_m,
+                    fix.tip_m.z - tip_true_m.z,
+                    fix.tip_m.truncate().length() - tip_true_m.truncate().length(),
+                ];
+                for i in 0..3 {
+                    sum_sq[i] += errors[i] * errors[i];
+                    worst[i] = worst[i].max(errors[i].abs());
+                }
+                n += 1.0;
+                // The tip is the shaft's length ahead of the sensor.
+                let shaft_m = (fix.tip_m - p.position_m).length();
+                assert!((shaft_m - 0.40).abs() < 0.02, "sensor to tip {shaft_m} m");
+            }
+            let rms = sum_sq.map(|s| (s / n).sqrt());
+            eprintln!(
+                "device {id}: RMS |depth|, |z|, |horizontal| errors {rms:?} m, worst {worst:?} m"
+            );
+            // This checks the wrapper: each device in its own pivot frame, poses matched
+            // to their samples' times across the lag (a mistake in any is centimetres).
+            // Accuracy against issue 4's targets is core/tests/instrument.rs's job (5 min,
+            // 1 kHz); here, 200 Hz and the first seconds after the calibration, measured
+            // RMS 2.9-5.3 mm and worst 14 mm.
+            assert!(
+                rms.iter().all(|&e| e < 8e-3) && worst.iter().all(|&e| e < 20e-3),
+                "device {id}: RMS {rms:?} m, worst {worst:?} m"
+            );
+        }
+    }
+
+    #[test]
+    fn set_mode_restarts_only_that_device() {
+        let (_, bytes) = two_instruments(200.0, 6.0);
+        let (first, second) = bytes.split_at(bytes.len() / 2);
+        let mut st = StreamTracker::new();
+        st.set_mode(0, instrument_mode()).unwrap();
+        let mut poses = Vec::new();
+        st.push_bytes(first, |p| poses.push(p));
+        assert!(poses
+            .iter()
+            .any(|p| p.device_id == 0 && p.instrument.is_some()));
+        assert!(poses
+            .iter()
+            .all(|p| p.device_id == 1 && p.instrument.is_none()
+                || p.device_id == 0 && p.instrument.is_some()));
+        // Back to free: device 0's next poses start over at t = 0, device 1 goes on.
+        st.set_mode(0, TrackingMode::Free).unwrap();
+        assert_eq!(st.calibration(0), None);
+        assert_eq!(st.pending_samples(0), 0);
+        let last_t1 = poses.iter().rev().find(|p| p.device_id == 1).unwrap().t_s;
+        let mut after = Vec::new();
+        st.push_bytes(second, |p| after.push(p));
+        let d0: Vec<_> = after.iter().filter(|p| p.device_id == 0).collect();
+        let d1: Vec<_> = after.iter().filter(|p| p.device_id == 1).collect();
+        assert!(d0.iter().all(|p| p.instrument.is_none()));
+        assert_eq!(d0[0].t_s, 0.0);
+        assert!((d1[0].t_s - last_t1 - 1.0 / 200.0).abs() < 1e-9);
+        // Settings the tracker refuses change nothing.
+        let mut bad = InstrumentSettings::default();
+        bad.geometry.sensor_to_tip_m = -1.0;
+        assert!(st.set_mode(1, TrackingMode::Instrument(bad)).is_err());
+        assert_eq!(st.mode(1), TrackingMode::Free);
     }
 }

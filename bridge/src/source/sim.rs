@@ -1,10 +1,11 @@
-//! `--simulate`: core's simulated instrument, streamed in real time through the same
-//! encoder the firmware mirrors, so the browser cannot tell it from a board.
+//! `--simulate`: core's simulated instruments (left and right hands, device ids 0 and 1,
+//! each through its own port), streamed in real time through the same encoder the firmware
+//! mirrors, so the browser cannot tell them from a board with two IMUs.
 
 use std::time::Duration;
 
 use laptrace_core::protocol::{encode, Message};
-use laptrace_core::sim::{SimConfig, Simulator};
+use laptrace_core::sim::{Instruments, SimConfig, Simulator};
 use tokio::time::{Instant, MissedTickBehavior};
 
 use crate::relay::{Feed, Relay};
@@ -12,7 +13,7 @@ use crate::relay::{Feed, Relay};
 /// Name of this source in `/api/health`.
 pub const SOURCE_NAME: &str = "simulator";
 
-/// One broadcast chunk per tick: 10 samples at 1 kHz, like a serial read would give.
+/// One broadcast chunk per tick: 10 sample periods at 1 kHz, like a serial read would give.
 const TICK: Duration = Duration::from_millis(10);
 
 /// Late ticks on a busy machine are caught up in full, so the rate stays exact; after a
@@ -23,43 +24,67 @@ const MAX_CATCH_UP: Duration = Duration::from_secs(1);
 /// The firmware repeats its Info this often, so a late decoder learns the profile.
 const INFO_PERIOD: Duration = Duration::from_secs(1);
 
-/// Starts the simulated instrument on its own task.
-pub fn spawn(relay: &Relay) -> tokio::task::JoinHandle<()> {
-    let feed = relay.add_source(SOURCE_NAME);
-    tokio::spawn(run(Simulator::new(SimConfig::default()), feed))
+/// Distance between the two simulated ports, metres (a box trainer's ~10 cm).
+pub const PIVOT_SPACING_M: f64 = 0.1;
+
+/// What `--simulate` streams: two instruments, ids 0 (left) and 1 (right), 1 kHz each.
+pub fn config() -> SimConfig {
+    SimConfig {
+        instruments: Instruments::Two {
+            pivot_spacing_m: PIVOT_SPACING_M,
+        },
+        ..SimConfig::default()
+    }
 }
 
-/// Streams `sim` forever: each tick encodes as many samples as wall-clock time says are due,
-/// counted from a fixed start, so the long-run rate is exactly the simulator's rate.
+/// Starts the simulated instruments on their own task.
+pub fn spawn(relay: &Relay) -> tokio::task::JoinHandle<()> {
+    let feed = relay.add_source(SOURCE_NAME);
+    tokio::spawn(run(Simulator::new(config()), feed))
+}
+
+/// Streams `sim` forever: each tick encodes as many sample periods (one sample per device
+/// each) as wall-clock time says are due, counted from a fixed start, so the long-run rate
+/// is exactly the simulator's rate. Every device's Info is repeated every second.
 pub async fn run(mut sim: Simulator, mut feed: Feed) {
-    let info = sim.info();
-    let rate_hz = f64::from(info.sample_rate_hz.max(1));
-    let samples_per_info = (INFO_PERIOD.as_secs_f64() * rate_hz).round().max(1.0) as u64;
-    let max_catch_up_samples = (MAX_CATCH_UP.as_secs_f64() * rate_hz).ceil() as u64;
+    let infos = sim.infos();
+    let per_period = sim.samples_per_period();
+    let rate_hz = f64::from(infos[0].sample_rate_hz.max(1));
+    let periods_per_info = (INFO_PERIOD.as_secs_f64() * rate_hz).round().max(1.0) as u64;
+    let max_catch_up_periods = (MAX_CATCH_UP.as_secs_f64() * rate_hz).ceil() as u64;
 
     let mut interval = tokio::time::interval(TICK);
     interval.set_missed_tick_behavior(MissedTickBehavior::Delay);
     let mut clock_start = Instant::now();
-    let mut samples_sent: u64 = 0;
+    let mut periods_sent: u64 = 0;
     let mut chunk = Vec::new();
-    encode(&Message::Info(info), &mut chunk);
+    let encode_infos = |chunk: &mut Vec<u8>| {
+        for info in &infos {
+            encode(&Message::Info(*info), chunk);
+        }
+    };
+    encode_infos(&mut chunk);
     feed.push(&chunk);
     loop {
         interval.tick().await;
-        let mut samples_due = (clock_start.elapsed().as_secs_f64() * rate_hz) as u64;
-        if samples_due > samples_sent + max_catch_up_samples {
-            let skipped = samples_due - samples_sent - max_catch_up_samples;
+        let mut periods_due = (clock_start.elapsed().as_secs_f64() * rate_hz) as u64;
+        if periods_due > periods_sent + max_catch_up_periods {
+            let skipped = periods_due - periods_sent - max_catch_up_periods;
             clock_start += Duration::from_secs_f64(skipped as f64 / rate_hz);
-            samples_due = samples_sent + max_catch_up_samples;
-            tracing::warn!("simulator: stalled; skipped {skipped} samples of wall-clock time");
+            periods_due = periods_sent + max_catch_up_periods;
+            tracing::warn!(
+                "simulator: stalled; skipped {skipped} sample periods of wall-clock time"
+            );
         }
         chunk.clear();
-        while samples_sent < samples_due {
-            if samples_sent > 0 && samples_sent.is_multiple_of(samples_per_info) {
-                encode(&Message::Info(info), &mut chunk);
+        while periods_sent < periods_due {
+            if periods_sent > 0 && periods_sent.is_multiple_of(periods_per_info) {
+                encode_infos(&mut chunk);
             }
-            encode(&Message::Sample(sim.next_sample()), &mut chunk);
-            samples_sent += 1;
+            for _ in 0..per_period {
+                encode(&Message::Sample(sim.next_sample()), &mut chunk);
+            }
+            periods_sent += 1;
         }
         if !chunk.is_empty() {
             feed.push(&chunk);
