@@ -15,8 +15,10 @@
 //! | [`summary`] | headline numbers of a recording (samples, losses, gaps, duration, path length) |
 //! | [`sim`] | a simulated instrument through a pivot and its sensor errors: ground truth |
 //! | `linalg` | the small fixed-size matrices the Kalman filters and smoothers share |
+//! | [`compare`] | a trainee's tip path against an expert's: heading removed, dynamic time warping |
 //! | [`eval`] | scoring against ground truth the way the BROAD benchmark does (pure math) |
 
+pub mod compare;
 pub mod eval;
 pub mod fusion;
 pub mod instrument;

@@ -1,0 +1,399 @@
+//! Time-aligned comparison of two tip paths (a trainee's against an expert's): dynamic time
+//! warping after removing the heading that a 6-axis IMU cannot know.
+//!
+//! Two executions of the same task differ in pace: the trainee pauses, hesitates, redoes a
+//! move. Dynamic time warping (Sakoe & Chiba 1978, "Dynamic programming algorithm
+//! optimization for spoken word recognition", IEEE Trans. ASSP 26(1)) pairs every point of
+//! one path with the point of the other it corresponds to, monotonically in time, so the
+//! paths can be replayed side by side in step and compared point by point. The comparison
+//! also removes the one rotation about the vertical through the pivot that best superposes
+//! the paths: each instrument's heading is arbitrary without a magnetometer (see
+//! [`crate::instrument`]), so two sessions' worlds differ by an unknown heading.
+//!
+//! Paths are first resampled to [`CompareSettings::rate_hz`] (hand motion has little above
+//! a few hertz, and DTW costs `O(n·m)`), and the warping path is kept within a Sakoe-Chiba
+//! band of [`CompareSettings::band_fraction`] of the longer path, which forbids pairing the
+//! start of one execution with the end of the other.
+
+use glam::{DQuat, DVec3};
+
+/// How two paths are compared.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CompareSettings {
+    /// Resampling rate before warping, Hz.
+    pub rate_hz: f64,
+    /// Half-width of the Sakoe-Chiba band, as a fraction of the longer resampled path (at
+    /// least the two lengths' difference, so an alignment always exists).
+    pub band_fraction: f64,
+    /// Headings tried before refining, evenly spaced over a full turn.
+    pub heading_steps: usize,
+}
+
+impl Default for CompareSettings {
+    fn default() -> Self {
+        Self {
+            rate_hz: 5.0,
+            band_fraction: 0.25,
+            heading_steps: 24,
+        }
+    }
+}
+
+/// A timed path: the tip in its instrument's pivot frame (world Z up), metres.
+#[derive(Debug, Clone, Copy)]
+pub struct TimedPath<'a> {
+    /// Sample times, seconds, increasing.
+    pub time_s: &'a [f64],
+    /// Tip positions, metres.
+    pub tip_m: &'a [DVec3],
+}
+
+/// The result of [`align`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Alignment {
+    /// The rotation about world Z applied to the second path (`b`), radians.
+    pub heading_rad: f64,
+    /// Mean distance between paired points along the warping path, metres: the aligned
+    /// distance metric (`dtw_distance_m`).
+    pub distance_m: f64,
+    /// The warping path: pairs of times `(t_a, t_b)`, seconds, both non-decreasing, from the
+    /// two starts to the two ends. A synchronised replay shows `b` at `t_b` while `a` is at `t_a`.
+    pub pairs_s: Vec<(f64, f64)>,
+}
+
+/// Why two paths cannot be compared.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum CompareError {
+    /// A path has fewer than two samples, or times and positions differ in length.
+    TooShort,
+    /// Times are not increasing or a value is not finite, at this sample.
+    BadSample(usize),
+}
+
+impl std::fmt::Display for CompareError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::TooShort => write!(f, "a path needs at least two samples with times"),
+            Self::BadSample(i) => {
+                write!(f, "sample {i}: times must increase and positions be finite")
+            }
+        }
+    }
+}
+
+impl std::error::Error for CompareError {}
+
+/// Resamples a path at `rate_hz` by linear interpolation, from its first to its last time.
+fn resample(path: TimedPath<'_>, rate_hz: f64) -> Result<(Vec<f64>, Vec<DVec3>), CompareError> {
+    let (t, p) = (path.time_s, path.tip_m);
+    if t.len() < 2 || t.len() != p.len() {
+        return Err(CompareError::TooShort);
+    }
+    for i in 0..t.len() {
+        if !t[i].is_finite() || !p[i].is_finite() || (i > 0 && t[i] <= t[i - 1]) {
+            return Err(CompareError::BadSample(i));
+        }
+    }
+    let n = (((t[t.len() - 1] - t[0]) * rate_hz).floor() as usize + 1).max(2);
+    let mut times = Vec::with_capacity(n);
+    let mut points = Vec::with_capacity(n);
+    let mut k = 0;
+    for j in 0..n {
+        let tj = (t[0] + j as f64 / rate_hz).min(t[t.len() - 1]);
+        while k + 2 < t.len() && t[k + 1] < tj {
+            k += 1;
+        }
+        let w = ((tj - t[k]) / (t[k + 1] - t[k])).clamp(0.0, 1.0);
+        times.push(tj);
+        points.push(p[k].lerp(p[k + 1], w));
+    }
+    Ok((times, points))
+}
+
+/// DTW over `a` and `b` (already resampled) within a band; returns the mean pair distance
+/// and the index pairs. Cost: Euclidean distance; steps (1,0), (0,1), (1,1) (the symmetric
+/// form without slope weights).
+fn dtw(a: &[DVec3], b: &[DVec3], band: usize) -> (f64, Vec<(usize, usize)>) {
+    let (n, m) = (a.len(), b.len());
+    let band = band.max(n.abs_diff(m)).max(1);
+    // The cell (i, j) is in the band when |i·m/n − j| ≤ band (the band follows the diagonal
+    // of a non-square grid).
+    let in_band =
+        |i: usize, j: usize| (i as f64 * m as f64 / n as f64 - j as f64).abs() <= band as f64;
+    let mut cost = vec![f64::INFINITY; n * m];
+    // Number of pairs on the best path to each cell, for the mean.
+    let mut steps = vec![0u32; n * m];
+    for (i, ai) in a.iter().enumerate() {
+        for (j, bj) in b.iter().enumerate() {
+            if !in_band(i, j) {
+                continue;
+            }
+            let d = ai.distance(*bj);
+            let idx = i * m + j;
+            if i == 0 && j == 0 {
+                cost[idx] = d;
+                steps[idx] = 1;
+                continue;
+            }
+            let mut best = (f64::INFINITY, 0);
+            if i > 0 {
+                best = min_cell(best, cost[idx - m], steps[idx - m]);
+            }
+            if j > 0 {
+                best = min_cell(best, cost[idx - 1], steps[idx - 1]);
+            }
+            if i > 0 && j > 0 {
+                best = min_cell(best, cost[idx - m - 1], steps[idx - m - 1]);
+            }
+            cost[idx] = best.0 + d;
+            steps[idx] = best.1 + 1;
+        }
+    }
+    // Trace back from the end.
+    let mut pairs = vec![(n - 1, m - 1)];
+    let (mut i, mut j) = (n - 1, m - 1);
+    while i > 0 || j > 0 {
+        let mut next = (i, j);
+        let mut best = f64::INFINITY;
+        let mut consider = |ii: usize, jj: usize| {
+            let c = cost[ii * m + jj];
+            if c < best {
+                best = c;
+                next = (ii, jj);
+            }
+        };
+        if i > 0 && j > 0 {
+            consider(i - 1, j - 1);
+        }
+        if i > 0 {
+            consider(i - 1, j);
+        }
+        if j > 0 {
+            consider(i, j - 1);
+        }
+        (i, j) = next;
+        pairs.push(next);
+    }
+    pairs.reverse();
+    let last = (n - 1) * m + (m - 1);
+    (cost[last] / f64::from(steps[last].max(1)), pairs)
+}
+
+fn min_cell(best: (f64, u32), cost: f64, steps: u32) -> (f64, u32) {
+    if cost < best.0 {
+        (cost, steps)
+    } else {
+        best
+    }
+}
+
+/// The point of the polyline `b` nearest to `p` on the two segments around vertex `j`:
+/// pairs of resampled points are up to half a sample apart in phase, which would bias the
+/// heading; the segments are the path between the samples.
+fn nearest_on_path(b: &[DVec3], j: usize, p: DVec3) -> DVec3 {
+    let mut best = b[j];
+    for (s, e) in [(j.wrapping_sub(1), j), (j, j + 1)] {
+        if s >= b.len() || e >= b.len() {
+            continue;
+        }
+        let d = b[e] - b[s];
+        let w = if d.length_squared() > 0.0 {
+            ((p - b[s]).dot(d) / d.length_squared()).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let q = b[s] + d * w;
+        if q.distance_squared(p) < best.distance_squared(p) {
+            best = q;
+        }
+    }
+    best
+}
+
+/// The rotation about Z that best superposes the paired points of `b` onto `a` (least
+/// squares: the 2-D Procrustes angle, Umeyama 1991, IEEE TPAMI 13(4)), radians. Heights do
+/// not depend on it.
+fn best_heading_rad(a: &[DVec3], b: &[DVec3], pairs: &[(usize, usize)]) -> f64 {
+    let (mut cross, mut dot) = (0.0, 0.0);
+    for &(i, j) in pairs {
+        let (p, q) = (a[i], nearest_on_path(b, j, a[i]));
+        cross += q.x * p.y - q.y * p.x;
+        dot += q.x * p.x + q.y * p.y;
+    }
+    cross.atan2(dot)
+}
+
+fn rotated(points: &[DVec3], heading_rad: f64) -> Vec<DVec3> {
+    let r = DQuat::from_rotation_z(heading_rad);
+    points.iter().map(|p| r * *p).collect()
+}
+
+/// Aligns path `b` (e.g. the expert's) to path `a` (the trainee's) in heading and in time.
+///
+/// The heading is found by trying [`CompareSettings::heading_steps`] headings, then
+/// alternating Procrustes and DTW from the best until the pairs stop changing (at most a
+/// few rounds).
+pub fn align(
+    a: TimedPath<'_>,
+    b: TimedPath<'_>,
+    settings: &CompareSettings,
+) -> Result<Alignment, CompareError> {
+    let (ta, pa) = resample(a, settings.rate_hz)?;
+    let (tb, pb) = resample(b, settings.rate_hz)?;
+    let band = (settings.band_fraction * pa.len().max(pb.len()) as f64).ceil() as usize;
+    let steps = settings.heading_steps.max(1);
+    let mut best = (f64::INFINITY, 0.0, Vec::new());
+    for k in 0..steps {
+        let heading_rad = std::f64::consts::TAU * k as f64 / steps as f64;
+        let (d, pairs) = dtw(&pa, &rotated(&pb, heading_rad), band);
+        if d < best.0 {
+            best = (d, heading_rad, pairs);
+        }
+    }
+    for _ in 0..5 {
+        let heading_rad = best.1 + best_heading_rad(&pa, &rotated(&pb, best.1), &best.2);
+        let (d, pairs) = dtw(&pa, &rotated(&pb, heading_rad), band);
+        if d >= best.0 {
+            break;
+        }
+        let unchanged = pairs == best.2;
+        best = (d, heading_rad, pairs);
+        if unchanged {
+            break;
+        }
+    }
+    let (distance_m, heading_rad, pairs) = best;
+    Ok(Alignment {
+        heading_rad: heading_rad.rem_euclid(std::f64::consts::TAU),
+        distance_m,
+        pairs_s: pairs.into_iter().map(|(i, j)| (ta[i], tb[j])).collect(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A planar figure-of-eight-ish path at depth, with time warped by `warp`.
+    fn path(n: usize, duration_s: f64, warp: impl Fn(f64) -> f64) -> (Vec<f64>, Vec<DVec3>) {
+        let t: Vec<f64> = (0..n)
+            .map(|i| duration_s * i as f64 / (n - 1) as f64)
+            .collect();
+        let p = t
+            .iter()
+            .map(|&ti| {
+                let u = warp(ti / duration_s) * std::f64::consts::TAU;
+                DVec3::new(
+                    0.05 * u.sin(),
+                    0.03 * (2.0 * u).sin(),
+                    -0.1 + 0.01 * u.cos(),
+                )
+            })
+            .collect();
+        (t, p)
+    }
+
+    #[test]
+    fn the_same_path_slower_and_turned_aligns_to_zero_distance() {
+        let (ta, pa) = path(3000, 30.0, |x| x);
+        // The expert: 20 s instead of 30, a non-uniform pace, and 70° of heading.
+        let (tb, pb) = path(2000, 20.0, |x| x * x * (3.0 - 2.0 * x));
+        let pb = rotated(&pb, -70f64.to_radians());
+        let a = TimedPath {
+            time_s: &ta,
+            tip_m: &pa,
+        };
+        let b = TimedPath {
+            time_s: &tb,
+            tip_m: &pb,
+        };
+        let al = align(a, b, &CompareSettings::default()).unwrap();
+        assert!(
+            (al.heading_rad.to_degrees() - 70.0).abs() < 1.0,
+            "{}",
+            al.heading_rad.to_degrees()
+        );
+        assert!(al.distance_m < 2e-3, "{}", al.distance_m);
+        // Without time warping, point by point, the same paths are centimetres apart.
+        let plain: f64 = (0..100)
+            .map(|k| {
+                let x = k as f64 / 99.0;
+                let ia = (x * 2999.0) as usize;
+                let ib = (x * 1999.0) as usize;
+                pa[ia].distance(rotated(&[pb[ib]], al.heading_rad)[0])
+            })
+            .sum::<f64>()
+            / 100.0;
+        assert!(plain > 5.0 * al.distance_m.max(1e-3), "plain {plain}");
+        // The pairs run from start to end, monotonically.
+        assert_eq!(al.pairs_s.first(), Some(&(0.0, 0.0)));
+        let last = al.pairs_s.last().unwrap();
+        assert!(
+            (last.0 - 30.0).abs() < 0.21 && (last.1 - 20.0).abs() < 0.21,
+            "{last:?}"
+        );
+        assert!(al
+            .pairs_s
+            .windows(2)
+            .all(|w| w[1].0 >= w[0].0 && w[1].1 >= w[0].1));
+    }
+
+    #[test]
+    fn a_different_path_stays_apart() {
+        let (ta, pa) = path(600, 30.0, |x| x);
+        let tb = ta.clone();
+        let pb: Vec<DVec3> = pa
+            .iter()
+            .map(|p| *p + DVec3::new(0.0, 0.0, -0.02))
+            .collect();
+        let al = align(
+            TimedPath {
+                time_s: &ta,
+                tip_m: &pa,
+            },
+            TimedPath {
+                time_s: &tb,
+                tip_m: &pb,
+            },
+            &CompareSettings::default(),
+        )
+        .unwrap();
+        // 2 cm deeper everywhere: no heading or warping removes a vertical offset.
+        assert!((al.distance_m - 0.02).abs() < 1e-3, "{}", al.distance_m);
+    }
+
+    #[test]
+    fn bad_paths_are_errors() {
+        let t = [0.0, 1.0, 1.0];
+        let p = [DVec3::ZERO; 3];
+        let ok_t = [0.0, 1.0];
+        let ok_p = [DVec3::ZERO; 2];
+        let s = CompareSettings::default();
+        let ok = TimedPath {
+            time_s: &ok_t,
+            tip_m: &ok_p,
+        };
+        assert_eq!(
+            align(
+                TimedPath {
+                    time_s: &t,
+                    tip_m: &p
+                },
+                ok,
+                &s
+            ),
+            Err(CompareError::BadSample(2))
+        );
+        assert_eq!(
+            align(
+                ok,
+                TimedPath {
+                    time_s: &t[..1],
+                    tip_m: &p[..1]
+                },
+                &s
+            ),
+            Err(CompareError::TooShort)
+        );
+    }
+}
