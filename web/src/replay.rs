@@ -8,8 +8,10 @@
 use std::collections::BTreeMap;
 
 use glam::DVec3;
-use laptrace_core::stream::{DevicePose, StreamStats, StreamTracker};
+use laptrace_core::instrument::{CalibrationError, CalibrationStatus};
+use laptrace_core::stream::{DevicePose, InstrumentFix, StreamStats, StreamTracker, TrackingMode};
 
+use crate::instrument::{DeviceModes, DeviceSettings, SettingsBook};
 use crate::path::PathPoint;
 
 /// A point is kept once the tip has moved this far from the last kept one (m): finer than
@@ -48,6 +50,13 @@ impl ReplayTracker {
         }
     }
 
+    /// Tracks `device_id` in `mode` from its next sample on.
+    pub fn set_mode(&mut self, device_id: u8, mode: TrackingMode) -> Result<(), CalibrationError> {
+        match self {
+            Self::Live(tracker) => tracker.set_mode(device_id, mode),
+        }
+    }
+
     /// Feeds the next bytes of the recording; poses come out in stream order (a batch
     /// tracker may hold them back until [`finish`](Self::finish)).
     pub fn push_bytes(&mut self, bytes: &[u8], on_pose: impl FnMut(DevicePose)) {
@@ -56,10 +65,11 @@ impl ReplayTracker {
         }
     }
 
-    /// The end of the recording: a batch tracker gives its poses here.
-    pub fn finish(&mut self, _on_pose: impl FnMut(DevicePose)) {
+    /// The end of the recording: poses still held back (instrument mode's lag, a batch
+    /// tracker's whole output) come out here.
+    pub fn finish(&mut self, on_pose: impl FnMut(DevicePose)) {
         match self {
-            Self::Live(_) => {}
+            Self::Live(tracker) => tracker.finish(on_pose),
         }
     }
 
@@ -179,11 +189,94 @@ impl Track {
     }
 }
 
+/// The instrument readings of one device are kept this often (device time, s): the shaft
+/// and the depth at the cursor need no more, and a long session stays small.
+pub const FIX_STEP_S: f64 = 0.02;
+
+/// One instrument reading of a replay, in scene coordinates.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FixPoint {
+    pub t_s: f64,
+    /// The tip, scene frame (m).
+    pub tip_m: DVec3,
+    /// The IMU on the handle, scene frame (m): the shaft's outer end.
+    pub outer_m: DVec3,
+    /// Pivot to tip (m).
+    pub depth_m: f64,
+    /// False before the tracker found its initial rest.
+    pub tracking: bool,
+    /// Index into [`InstrumentTrack::statuses`].
+    status: u32,
+}
+
+/// One device's instrument readings through a recording (instrument mode only).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct InstrumentTrack {
+    fixes: Vec<FixPoint>,
+    /// The calibration's states in order (it changes a few times per recording).
+    statuses: Vec<CalibrationStatus>,
+    /// The newest reading, until [`InstrumentTrack::close`].
+    latest: Option<FixPoint>,
+}
+
+impl InstrumentTrack {
+    fn push(&mut self, t_s: f64, fix: &InstrumentFix, tip_m: DVec3, outer_m: DVec3) {
+        if !t_s.is_finite() {
+            return;
+        }
+        if self.statuses.last() != Some(&fix.calibration) {
+            self.statuses.push(fix.calibration);
+        }
+        let status = (self.statuses.len() - 1) as u32;
+        let point = FixPoint {
+            t_s,
+            tip_m,
+            outer_m,
+            depth_m: fix.depth_m,
+            tracking: fix.tracking,
+            status,
+        };
+        let keep = self.fixes.last().is_none_or(|last| {
+            t_s - last.t_s >= FIX_STEP_S || last.tracking != point.tracking || last.status != status
+        });
+        if keep {
+            self.fixes.push(point);
+        }
+        self.latest = Some(point);
+    }
+
+    /// Appends the last reading, so the track ends where the recording does.
+    fn close(&mut self) {
+        if let Some(latest) = self.latest.take() {
+            if self.fixes.last() != Some(&latest) {
+                self.fixes.push(latest);
+            }
+        }
+    }
+
+    /// The readings kept, oldest first.
+    pub fn fixes(&self) -> &[FixPoint] {
+        &self.fixes
+    }
+
+    /// The newest reading at or before `t_s`, with its calibration state.
+    pub fn at(&self, t_s: f64) -> Option<(FixPoint, CalibrationStatus)> {
+        let n = self.fixes.partition_point(|f| f.t_s <= t_s);
+        let fix = *self.fixes.get(n.checked_sub(1)?)?;
+        Some((fix, self.statuses[fix.status as usize]))
+    }
+}
+
 /// A whole recording, tracked.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Recording {
-    /// Per device id.
+    /// Per device id: the drawn path (the tip in instrument mode, the IMU in free mode), in
+    /// scene coordinates.
     pub tracks: BTreeMap<u8, Track>,
+    /// Per device id in instrument mode: shaft and depth over time.
+    pub instruments: BTreeMap<u8, InstrumentTrack>,
+    /// The settings each device was tracked with.
+    pub settings: BTreeMap<u8, DeviceSettings>,
     pub stats: StreamStats,
     /// Name of the tracker that made it ([`ReplayTracker::name`]).
     pub tracker: &'static str,
@@ -192,9 +285,9 @@ pub struct Recording {
 }
 
 impl Recording {
-    /// Tracks a whole recording at once.
-    pub fn from_bytes(bytes: &[u8]) -> Self {
-        let mut builder = RecordingBuilder::new();
+    /// Tracks a whole recording at once, every device with the settings `book` gives it.
+    pub fn from_bytes(bytes: &[u8], book: SettingsBook) -> Self {
+        let mut builder = RecordingBuilder::new(book);
         builder.push(bytes);
         builder.finish()
     }
@@ -235,7 +328,10 @@ pub struct RecordingBuilder {
     /// Most points per device ([`REPLAY_MAX_POINTS`]).
     pub max_points: usize,
     tracker: ReplayTracker,
+    book: SettingsBook,
+    modes: DeviceModes,
     tracks: BTreeMap<u8, Track>,
+    instruments: BTreeMap<u8, InstrumentTrack>,
     /// Smallest positive step of each device's clock: its sample period.
     min_dt_s: f64,
     last_t_s: BTreeMap<u8, f64>,
@@ -243,15 +339,19 @@ pub struct RecordingBuilder {
 
 impl Default for RecordingBuilder {
     fn default() -> Self {
-        Self::new()
+        Self::new(SettingsBook::default())
     }
 }
 
 impl RecordingBuilder {
-    pub fn new() -> Self {
+    /// Every device is tracked with the settings `book` gives it.
+    pub fn new(book: SettingsBook) -> Self {
         Self {
             tracker: ReplayTracker::for_recordings(),
+            book,
+            modes: DeviceModes::new(),
             tracks: BTreeMap::new(),
+            instruments: BTreeMap::new(),
             min_dt_s: f64::INFINITY,
             max_points: REPLAY_MAX_POINTS,
             last_t_s: BTreeMap::new(),
@@ -260,34 +360,21 @@ impl RecordingBuilder {
 
     /// Feeds the next bytes of the recording.
     pub fn push(&mut self, bytes: &[u8]) {
-        let Self {
-            tracker,
-            tracks,
-            min_dt_s,
-            last_t_s,
-            ..
-        } = self;
-        tracker.push_bytes(bytes, |pose| {
-            Self::take(tracks, min_dt_s, last_t_s, pose);
-        });
-    }
-
-    fn take(
-        tracks: &mut BTreeMap<u8, Track>,
-        min_dt_s: &mut f64,
-        last_t_s: &mut BTreeMap<u8, f64>,
-        pose: DevicePose,
-    ) {
-        if let Some(last) = last_t_s.insert(pose.device_id, pose.t_s) {
-            let dt_s = pose.t_s - last;
-            if dt_s > 0.0 && dt_s < *min_dt_s {
-                *min_dt_s = dt_s;
+        for (device_id, mode) in self.modes.before_push(bytes, &self.book) {
+            if self.tracker.set_mode(device_id, mode).is_err() {
+                // Settings this device's rate cannot take: its path in free mode rather
+                // than none.
+                let _ = self.tracker.set_mode(device_id, TrackingMode::Free);
             }
         }
-        tracks
-            .entry(pose.device_id)
-            .or_default()
-            .push(pose.t_s, pose.position_m);
+        let mut sink = Sink {
+            modes: &self.modes,
+            tracks: &mut self.tracks,
+            instruments: &mut self.instruments,
+            min_dt_s: &mut self.min_dt_s,
+            last_t_s: &mut self.last_t_s,
+        };
+        self.tracker.push_bytes(bytes, |pose| sink.take(pose));
     }
 
     /// Samples tracked so far.
@@ -297,16 +384,19 @@ impl RecordingBuilder {
 
     /// Ends the recording.
     pub fn finish(mut self) -> Recording {
-        let Self {
-            tracker,
-            tracks,
-            min_dt_s,
-            last_t_s,
-            ..
-        } = &mut self;
-        tracker.finish(|pose| Self::take(tracks, min_dt_s, last_t_s, pose));
+        let mut sink = Sink {
+            modes: &self.modes,
+            tracks: &mut self.tracks,
+            instruments: &mut self.instruments,
+            min_dt_s: &mut self.min_dt_s,
+            last_t_s: &mut self.last_t_s,
+        };
+        self.tracker.finish(|pose| sink.take(pose));
         for track in self.tracks.values_mut() {
             track.close(self.max_points);
+        }
+        for track in self.instruments.values_mut() {
+            track.close();
         }
         Recording {
             stats: self.tracker.stats(),
@@ -317,6 +407,52 @@ impl RecordingBuilder {
                 1e-3
             },
             tracks: self.tracks,
+            instruments: self.instruments,
+            settings: self.modes.devices().collect(),
+        }
+    }
+}
+
+/// Where a [`RecordingBuilder`]'s poses go.
+struct Sink<'a> {
+    modes: &'a DeviceModes,
+    tracks: &'a mut BTreeMap<u8, Track>,
+    instruments: &'a mut BTreeMap<u8, InstrumentTrack>,
+    min_dt_s: &'a mut f64,
+    last_t_s: &'a mut BTreeMap<u8, f64>,
+}
+
+impl Sink<'_> {
+    fn take(&mut self, pose: DevicePose) {
+        let id = pose.device_id;
+        if let Some(last) = self.last_t_s.insert(id, pose.t_s) {
+            let dt_s = pose.t_s - last;
+            if dt_s > 0.0 && dt_s < *self.min_dt_s {
+                *self.min_dt_s = dt_s;
+            }
+        }
+        let settings = self
+            .modes
+            .settings(id)
+            .unwrap_or_else(|| DeviceSettings::default_for(id));
+        let track = self.tracks.entry(id).or_default();
+        match &pose.instrument {
+            Some(fix) => {
+                let tip_m = settings.to_scene(fix.tip_m);
+                if fix.tracking {
+                    track.push(pose.t_s, tip_m);
+                } else {
+                    // Before the initial rest the pose means nothing: counted, not drawn.
+                    track.samples += 1;
+                }
+                self.instruments.entry(id).or_default().push(
+                    pose.t_s,
+                    fix,
+                    tip_m,
+                    settings.to_scene(pose.position_m),
+                );
+            }
+            None => track.push(pose.t_s, settings.to_scene(pose.position_m)),
         }
     }
 }
@@ -327,6 +463,12 @@ mod tests {
     use laptrace_core::sim::{SimConfig, Simulator};
 
     use super::*;
+    use crate::instrument::ModeChoice;
+
+    /// Every device in free mode (what these tests check does not need the instrument).
+    fn free() -> SettingsBook {
+        SettingsBook::with_default_mode(ModeChoice::Free)
+    }
 
     /// `seconds` of a simulated device as a recording would hold it: a start mark, the
     /// device's Info once a second, its samples, a stop mark.
@@ -368,7 +510,7 @@ mod tests {
     #[test]
     fn a_recording_becomes_one_timed_path_per_device() {
         let bytes = simulated_recording(20, &[0, 3]);
-        let recording = Recording::from_bytes(&bytes);
+        let recording = Recording::from_bytes(&bytes, free());
         assert_eq!(recording.tracker, "live");
         assert_eq!(recording.stats.samples, 40_000);
         assert_eq!(recording.stats.frames_dropped, 0);
@@ -397,8 +539,8 @@ mod tests {
     #[test]
     fn tracking_in_pieces_gives_the_same_recording() {
         let bytes = simulated_recording(3, &[0]);
-        let whole = Recording::from_bytes(&bytes);
-        let mut builder = RecordingBuilder::new();
+        let whole = Recording::from_bytes(&bytes, free());
+        let mut builder = RecordingBuilder::new(free());
         for piece in bytes.chunks(4093) {
             builder.push(piece);
         }
@@ -410,7 +552,7 @@ mod tests {
     fn a_torn_last_frame_is_dropped_not_misread() {
         let bytes = simulated_recording(2, &[0]);
         let torn = &bytes[..bytes.len() - 30];
-        let recording = Recording::from_bytes(torn);
+        let recording = Recording::from_bytes(torn, free());
         assert!(recording.stats.samples >= 1998);
         assert!(recording.tracks[&0]
             .points()
@@ -420,7 +562,7 @@ mod tests {
 
     #[test]
     fn garbage_gives_an_empty_recording() {
-        let recording = Recording::from_bytes(b"not a recording at all");
+        let recording = Recording::from_bytes(b"not a recording at all", free());
         assert!(recording.tracks.is_empty());
         assert_eq!(recording.duration_s(), 0.0);
         assert_eq!(recording.time_range_s(), None);
@@ -497,5 +639,85 @@ mod tests {
         t.close(usize::MAX);
         assert_eq!(t.samples(), 2);
         assert_eq!(t.points().len(), 1);
+    }
+
+    #[test]
+    fn two_simulated_instruments_replay_as_tips_through_their_ports() {
+        use laptrace_core::sim::{Instruments, TaskSettings};
+        const RATE_HZ: f64 = 200.0;
+        let mut sim = Simulator::new(SimConfig {
+            sample_rate_hz: RATE_HZ,
+            instruments: Instruments::Two {
+                pivot_spacing_m: 0.1,
+            },
+            task: TaskSettings {
+                task_s: 20.0,
+                ..TaskSettings::default()
+            },
+            ..SimConfig::default()
+        });
+        let truth = sim.clone();
+        let mut bytes = Vec::new();
+        let periods = (25.0 * RATE_HZ) as usize;
+        for period in 0..periods {
+            if period % 200 == 0 {
+                for info in sim.infos() {
+                    encode(&Message::Info(info), &mut bytes);
+                }
+            }
+            for _ in 0..sim.samples_per_period() {
+                encode(&Message::Sample(sim.next_sample()), &mut bytes);
+            }
+        }
+        let mut builder = RecordingBuilder::new(SettingsBook::default());
+        for piece in bytes.chunks(4093) {
+            builder.push(piece);
+        }
+        let recording = builder.finish();
+        assert_eq!(
+            recording.instruments.keys().copied().collect::<Vec<_>>(),
+            [0, 1]
+        );
+        for id in [0u8, 1] {
+            let settings = recording.settings[&id];
+            assert_eq!(settings, DeviceSettings::default_for(id));
+            let port = settings.to_scene(DVec3::ZERO);
+            let instrument = &recording.instruments[&id];
+            let track = &recording.tracks[&id];
+            // Every pose came out (the lag is flushed at the end).
+            assert_eq!(track.samples() as usize, periods, "device {id}");
+            let (last, status) = instrument.at(f64::INFINITY).unwrap();
+            assert!((last.t_s - (periods - 1) as f64 / RATE_HZ).abs() < 1e-6);
+            assert!(
+                matches!(status, CalibrationStatus::Calibrated(_)),
+                "device {id}: {status:?}"
+            );
+            // Fixes are kept every step, not every sample.
+            let n = instrument.fixes().len();
+            assert!(n > 1000 && n < 1400, "device {id}: {n} readings");
+            // The tip is drawn through this device's port, at the simulator's depth.
+            let mut worst_mm: f64 = 0.0;
+            for fix in instrument
+                .fixes()
+                .iter()
+                .filter(|f| f.tracking && f.t_s > 15.0)
+            {
+                let truth = truth.truth_of(usize::from(id), fix.t_s);
+                assert!(((fix.tip_m - port).length() - fix.depth_m).abs() < 2e-3);
+                worst_mm = worst_mm.max((fix.depth_m - truth.depth_m).abs() * 1e3);
+                // The shaft's outer end lies behind the port, on the line from the tip.
+                let inward = (fix.tip_m - port).normalize();
+                let outward = (fix.outer_m - port).normalize();
+                assert!(inward.dot(outward) < -0.99, "device {id} at {} s", fix.t_s);
+            }
+            assert!(
+                worst_mm < 15.0,
+                "device {id}: depth off by up to {worst_mm:.1} mm"
+            );
+            assert!(track
+                .points()
+                .iter()
+                .all(|p| (p.position_m - port).length() < 0.4));
+        }
     }
 }
