@@ -11,6 +11,7 @@
 //! (wgpu) are compiled for `wasm32` alone.
 
 pub mod backoff;
+pub mod bench;
 pub mod camera;
 pub mod colormap;
 pub mod config;

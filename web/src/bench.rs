@@ -1,0 +1,158 @@
+//! Throughput of the live tracker natively and as wasm, on the same simulated input, with a
+//! checksum of every pose so the two builds can be compared bit for bit.
+//!
+//! `core` promises that the browser and the bridge compute the same numbers (ARCHITECTURE.md,
+//! "one algorithm, one crate"). Rust does not contract `a * b + c` into a fused multiply-add
+//! nor reorder float operations, so the two builds agree exactly unless a math function
+//! (`sin`, `exp`, …) differs between the platform's libm and the one compiled to wasm; the
+//! checksum tells. `cargo xtask bench` runs [`run`] natively (`examples/bench.rs`) and in
+//! headless Chromium (`tests/browser/bench.mjs`, through [`bench_live_tracker`]) and prints
+//! the wasm throughput as a fraction of native; the browser tests assert the checksums equal.
+//!
+//! Only the tracking is timed (the simulator runs before the clock starts): one
+//! [`Tracker::update`] per sample, as the live view runs it for each sample it receives.
+
+use laptrace_core::profile::{ImuSample, SensorProfile};
+use laptrace_core::sim::{SimConfig, Simulator};
+use laptrace_core::tracker::{Pose, Tracker, TrackerSettings};
+
+/// Sample period of the simulated input, seconds (the firmware's 1 kHz).
+pub const DT_S: f64 = 1e-3;
+
+/// `n` samples of core's simulated instrument (the seed's analog board at 1 kHz, seed 1, the
+/// default peg transfer, looped), in SI units through the profile the device announces.
+pub fn simulated_samples(n: usize) -> Vec<ImuSample> {
+    let mut sim = Simulator::new(SimConfig::default());
+    let profile = SensorProfile::from_info(&sim.info());
+    (0..n)
+        .map(|_| profile.to_si(&sim.next_sample().raw))
+        .collect()
+}
+
+/// FNV-1a, 64 bit (Fowler, Noll, Vo; IETF draft-eastlake-fnv): a checksum, not a MAC.
+#[derive(Debug, Clone, Copy)]
+pub struct Fnv1a(u64);
+
+impl Default for Fnv1a {
+    fn default() -> Self {
+        Self(0xcbf2_9ce4_8422_2325)
+    }
+}
+
+impl Fnv1a {
+    /// Adds the bytes of `x`'s bit pattern (so −0.0 and 0.0 differ, as they would on screen
+    /// only after arithmetic: exactness is the point).
+    pub fn f64(&mut self, x: f64) {
+        for b in x.to_bits().to_le_bytes() {
+            self.0 ^= u64::from(b);
+            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+
+    /// The hash so far.
+    pub fn finish(self) -> u64 {
+        self.0
+    }
+}
+
+/// Adds one pose: orientation and position, every component.
+pub fn hash_pose(h: &mut Fnv1a, p: &Pose) {
+    let q = p.world_from_sensor;
+    for x in [q.w, q.x, q.y, q.z] {
+        h.f64(x);
+    }
+    for x in p.position_m.to_array() {
+        h.f64(x);
+    }
+}
+
+/// The live tracker over `samples`: the checksum of its poses.
+pub fn track(samples: &[ImuSample]) -> u64 {
+    let mut tracker = Tracker::new(TrackerSettings::default());
+    let mut h = Fnv1a::default();
+    for s in samples {
+        let pose = tracker.update(s, DT_S);
+        hash_pose(&mut h, &pose);
+    }
+    h.finish()
+}
+
+/// One measurement.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BenchResult {
+    /// Samples tracked per run.
+    pub samples: usize,
+    /// Samples per second of the fastest run.
+    pub samples_per_s: f64,
+    /// [`track`]'s checksum (the same on every run).
+    pub checksum: u64,
+}
+
+impl BenchResult {
+    /// As one line of JSON, the checksum as 16 hex digits (a JS number cannot hold 64 bits).
+    pub fn to_json(&self) -> String {
+        format!(
+            "{{\"samples\":{},\"samples_per_s\":{:.1},\"checksum\":\"{:016x}\"}}",
+            self.samples, self.samples_per_s, self.checksum
+        )
+    }
+}
+
+/// Tracks `n` simulated samples `runs` times (at least once), timing each run with
+/// `now_s` (a clock in seconds: `Instant` natively, `performance.now()` in the browser).
+/// The best run counts: the others lost time to something else on the machine.
+pub fn run(n: usize, runs: u32, now_s: impl Fn() -> f64) -> BenchResult {
+    let samples = simulated_samples(n);
+    let mut best_s = f64::INFINITY;
+    let mut checksum = 0;
+    for _ in 0..runs.max(1) {
+        let t0 = now_s();
+        checksum = std::hint::black_box(track(std::hint::black_box(&samples)));
+        best_s = best_s.min(now_s() - t0);
+    }
+    BenchResult {
+        samples: n,
+        samples_per_s: n as f64 / best_s.max(1e-9),
+        checksum,
+    }
+}
+
+/// The browser's entry point: [`run`] timed with `performance.now()`; returns
+/// [`BenchResult::to_json`].
+#[cfg(target_arch = "wasm32")]
+#[wasm_bindgen::prelude::wasm_bindgen]
+pub fn bench_live_tracker(samples: u32, runs: u32) -> String {
+    let performance = web_sys::window().and_then(|w| w.performance());
+    let now_s = move || match &performance {
+        Some(p) => p.now() * 1e-3,
+        None => js_sys::Date::now() * 1e-3,
+    };
+    run(samples as usize, runs, now_s).to_json()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn checksum_is_deterministic_and_sees_every_pose() {
+        let samples = simulated_samples(3000);
+        assert_eq!(track(&samples), track(&samples));
+        let mut changed = samples.clone();
+        changed[2999].gyr_rad_s.x += 1e-9;
+        assert_ne!(track(&samples), track(&changed));
+    }
+
+    #[test]
+    fn json_line() {
+        let r = BenchResult {
+            samples: 10,
+            samples_per_s: 1.5e6,
+            checksum: 0xab,
+        };
+        assert_eq!(
+            r.to_json(),
+            "{\"samples\":10,\"samples_per_s\":1500000.0,\"checksum\":\"00000000000000ab\"}"
+        );
+    }
+}
