@@ -16,6 +16,7 @@
 //! | [`sim`] | a simulated instrument through a pivot and its sensor errors: ground truth |
 //! | `linalg` | the small fixed-size matrices the Kalman filters and smoothers share |
 //! | [`compare`] | a trainee's tip path against an expert's: heading removed, dynamic time warping |
+//! | [`metrics`] | motion metrics of skill (path, depth, angular path, speed, smoothness, idle time, movements, working volume; bimanual), after a stated zero-phase low-pass |
 //! | [`eval`] | scoring against ground truth the way the BROAD benchmark does (pure math) |
 
 pub mod compare;
@@ -23,6 +24,7 @@ pub mod eval;
 pub mod fusion;
 pub mod instrument;
 mod linalg;
+pub mod metrics;
 pub mod profile;
 pub mod protocol;
 pub mod rest;

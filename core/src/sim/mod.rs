@@ -23,7 +23,8 @@ mod sensor;
 use glam::{DQuat, DVec3};
 
 pub use motion::{
-    minimum_jerk, Activity, InstrumentGeometry, MotionPlan, TaskSettings, TipPose, TREMOR_FADE_S,
+    minimum_jerk, Activity, Cohort, InstrumentGeometry, MotionPlan, Skill, TaskSettings, TipPose,
+    TREMOR_FADE_S,
 };
 pub use sensor::{
     AnalogErrors, AnalogImu, AnalogNoise, AnalogReads, Mpu6050Imu, MpuErrors, MpuNoise,

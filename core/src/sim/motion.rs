@@ -98,6 +98,116 @@ pub struct TaskSettings {
     pub sway_rms_rad: f64,
     /// RMS of the sway along the shaft, metres.
     pub sway_depth_rms_m: f64,
+    /// If > 0, exactly this many objects are transferred and [`Self::task_s`] is ignored
+    /// (a fixed task, so that its time tells a slow trainee from a quick one).
+    pub objects: u32,
+    /// How the trainee moves ([`Skill::AS_PLANNED`]: the plan's own timings, no
+    /// hesitations or corrections).
+    pub skill: Skill,
+}
+
+/// How skilled the simulated trainee is: the knobs that turn the planned task into a
+/// novice-like or expert-like execution. The validation literature's novices take longer,
+/// travel longer and more hesitant paths with more sub-movements, correct their depth
+/// more often and sit idle more (Chmarra et al., Surg. Endosc. 21, 2007; Oropesa et al.,
+/// Surg. Endosc. 27(3), 2013; Datta et al., J. Am. Coll. Surg. 193(5), 2001). With
+/// [`Skill::AS_PLANNED`] the plan is exactly the one without these knobs (same random
+/// draws), so every seed keeps its task.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Skill {
+    /// Every move and hold takes this many times its planned duration.
+    pub slowness: f64,
+    /// Chance that a move between targets is made of chained sub-movements: it stops short
+    /// of the target and off to the side, then corrects, without a pause between (a longer
+    /// and jerkier movement).
+    pub submovement_p: f64,
+    /// How far off the side the first sub-movement lands, fraction of the move's length.
+    pub miss_fraction: f64,
+    /// Chance that a move stops midway for a hesitation (held still, hand on the
+    /// instrument) before going on.
+    pub hesitation_p: f64,
+    /// Longest hesitation, seconds (each lasts 0.3 s to this).
+    pub hesitation_s: f64,
+    /// Chance that a descent onto a peg misjudges the depth (too shallow or too deep) and
+    /// corrects it along the shaft.
+    pub depth_correction_p: f64,
+    /// Largest depth misjudgement, metres (each 40-100 % of it).
+    pub depth_error_m: f64,
+}
+
+impl Skill {
+    /// The plan's own execution: no knob turned.
+    pub const AS_PLANNED: Skill = Skill {
+        slowness: 1.0,
+        submovement_p: 0.0,
+        miss_fraction: 0.0,
+        hesitation_p: 0.0,
+        hesitation_s: 0.0,
+        depth_correction_p: 0.0,
+        depth_error_m: 0.0,
+    };
+
+    /// One subject of `cohort`: each knob drawn uniformly from the cohort's range with a
+    /// generator seeded by `subject` (so subjects differ, and cohorts overlap a little in
+    /// single knobs but not in all of them).
+    pub fn of(cohort: Cohort, subject: u64) -> Skill {
+        let mut rng = Rng::new(subject ^ 0x5C11_0000_0000_0007);
+        let mut r = |lo: f64, hi: f64| rng.range(lo, hi);
+        match cohort {
+            Cohort::Expert => Skill {
+                slowness: r(0.8, 1.05),
+                submovement_p: r(0.0, 0.1),
+                miss_fraction: r(0.05, 0.15),
+                hesitation_p: r(0.0, 0.05),
+                hesitation_s: 0.8,
+                depth_correction_p: r(0.0, 0.1),
+                depth_error_m: 0.006,
+            },
+            Cohort::Novice => Skill {
+                slowness: r(1.2, 1.8),
+                submovement_p: r(0.25, 0.6),
+                miss_fraction: r(0.15, 0.3),
+                hesitation_p: r(0.1, 0.3),
+                hesitation_s: 2.0,
+                depth_correction_p: r(0.25, 0.6),
+                depth_error_m: 0.012,
+            },
+        }
+    }
+
+    fn sanitized(&self) -> Self {
+        let clamp = |x: f64, lo: f64, hi: f64, default: f64| {
+            if x.is_finite() {
+                x.clamp(lo, hi)
+            } else {
+                default
+            }
+        };
+        Self {
+            slowness: clamp(self.slowness, 0.2, 5.0, 1.0),
+            submovement_p: clamp(self.submovement_p, 0.0, 1.0, 0.0),
+            miss_fraction: clamp(self.miss_fraction, 0.0, 1.0, 0.0),
+            hesitation_p: clamp(self.hesitation_p, 0.0, 1.0, 0.0),
+            hesitation_s: clamp(self.hesitation_s, 0.3, 60.0, 0.3),
+            depth_correction_p: clamp(self.depth_correction_p, 0.0, 1.0, 0.0),
+            depth_error_m: clamp(self.depth_error_m, 0.0, 0.05, 0.0),
+        }
+    }
+}
+
+impl Default for Skill {
+    fn default() -> Self {
+        Self::AS_PLANNED
+    }
+}
+
+/// A simulated cohort of trainees ([`Skill::of`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Cohort {
+    /// Quick, direct, few corrections.
+    Expert,
+    /// Slow, hesitant, many sub-movements and depth corrections.
+    Novice,
 }
 
 impl Default for TaskSettings {
@@ -114,6 +224,8 @@ impl Default for TaskSettings {
             tremor_depth_rms_m: 2.0e-5,
             sway_rms_rad: 1.5e-3,
             sway_depth_rms_m: 2.0e-4,
+            objects: 0,
+            skill: Skill::AS_PLANNED,
         }
     }
 }
@@ -149,6 +261,8 @@ impl TaskSettings {
             tremor_depth_rms_m: amp(self.tremor_depth_rms_m),
             sway_rms_rad: amp(self.sway_rms_rad),
             sway_depth_rms_m: amp(self.sway_depth_rms_m),
+            objects: self.objects,
+            skill: self.skill.sanitized(),
         }
     }
 }
@@ -306,7 +420,16 @@ impl MotionPlan {
         plan.start(rng, task);
         let task_start_s = plan.t_s;
         let mut object = 0u32;
-        while plan.t_s - task_start_s < task.task_s || object == 0 {
+        let skill = task.skill;
+        let slow = skill.slowness;
+        let more = |plan: &PlanBuilder, object: u32| {
+            if task.objects > 0 {
+                object < task.objects
+            } else {
+                plan.t_s - task_start_s < task.task_s || object == 0
+            }
+        };
+        while more(&plan, object) {
             let side = if (object / 6).is_multiple_of(2) {
                 1.0
             } else {
@@ -324,28 +447,39 @@ impl MotionPlan {
             let (pick_m, place_m) = (peg(-side, rng), peg(side, rng));
             let above = DVec3::new(0.0, 0.0, rng.range(0.02, 0.035));
             let roll = plan.at.roll_rad;
-            plan.move_to(pick_m + above, roll, rng.range(0.8, 1.4));
-            plan.move_to(pick_m, roll, rng.range(0.4, 0.7));
-            plan.hold(rng.range(0.3, 0.8)); // grasp
-            plan.move_to(pick_m + above, roll, rng.range(0.4, 0.7));
+            let d = rng.range(0.8, 1.4);
+            plan.reach(rng, &skill, pick_m + above, roll, d);
+            let d = rng.range(0.4, 0.7);
+            plan.descend(rng, &skill, pick_m, roll, d);
+            let d = rng.range(0.3, 0.8);
+            plan.hold(d * slow); // grasp
+            let d = rng.range(0.4, 0.7);
+            plan.move_to(pick_m + above, roll, d * slow);
             let new_roll = (roll + rng.range(-0.5, 0.5)).clamp(-0.8, 0.8);
             if object % 3 == 2 {
                 // Withdraw the instrument along the shaft and push it back in: a depth
                 // change of several centimetres with little change of direction.
                 let at = plan.at.tip_m;
                 let back = at * (1.0 - rng.range(0.02, 0.05) / at.length());
-                plan.move_to(back, new_roll, rng.range(0.6, 1.0));
-                plan.hold(rng.range(0.2, 0.6));
+                let d = rng.range(0.6, 1.0);
+                plan.move_to(back, new_roll, d * slow);
+                let d = rng.range(0.2, 0.6);
+                plan.hold(d * slow);
             }
-            plan.move_to(place_m + above, new_roll, rng.range(1.0, 1.6));
-            plan.move_to(place_m, new_roll, rng.range(0.4, 0.7));
-            plan.hold(rng.range(0.3, 0.8)); // release
-            plan.move_to(place_m + above, new_roll, rng.range(0.4, 0.7));
+            let d = rng.range(1.0, 1.6);
+            plan.reach(rng, &skill, place_m + above, new_roll, d);
+            let d = rng.range(0.4, 0.7);
+            plan.descend(rng, &skill, place_m, new_roll, d);
+            let d = rng.range(0.3, 0.8);
+            plan.hold(d * slow); // release
+            let d = rng.range(0.4, 0.7);
+            plan.move_to(place_m + above, new_roll, d * slow);
             object += 1;
             if task.rest_every_objects > 0 && object.is_multiple_of(task.rest_every_objects) {
                 plan.rest(rng.range(1.5, 3.0));
             } else {
-                plan.hold(rng.range(0.3, 1.0)); // a pause, hand on the instrument
+                let d = rng.range(0.3, 1.0);
+                plan.hold(d * slow); // a pause, hand on the instrument
             }
         }
         plan.finish(rng, task);
@@ -665,6 +799,79 @@ impl PlanBuilder {
         let to = TipPose { tip_m, roll_rad };
         let path = Path::Line { from: self.at, to };
         self.push(path, duration_s, Activity::Move, to);
+    }
+
+    /// A move between targets as `skill` executes it: [`Skill::slowness`] times longer,
+    /// perhaps in chained sub-movements that miss to the side and correct, perhaps with a
+    /// hesitation midway. With [`Skill::AS_PLANNED`] exactly `move_to` (no random draws).
+    fn reach(
+        &mut self,
+        rng: &mut Rng,
+        skill: &Skill,
+        tip_m: DVec3,
+        roll_rad: f64,
+        duration_s: f64,
+    ) {
+        let duration_s = duration_s * skill.slowness;
+        let from = self.at;
+        let d = tip_m - from.tip_m;
+        let len = d.length();
+        let draw = |p: f64, rng: &mut Rng| p > 0.0 && rng.uniform() < p;
+        let mut duration_s = duration_s;
+        if len > 0.005 && draw(skill.hesitation_p, rng) {
+            let k = rng.range(0.3, 0.7);
+            let roll = from.roll_rad + (roll_rad - from.roll_rad) * k;
+            self.move_to(from.tip_m + k * d, roll, duration_s * k.max(0.4));
+            let pause = rng.range(0.3, skill.hesitation_s.max(0.3));
+            self.hold(pause);
+            duration_s *= (1.0 - k).max(0.4);
+        }
+        let start = self.at;
+        let d = tip_m - start.tip_m;
+        let len = d.length();
+        if len > 0.005 && draw(skill.submovement_p, rng) {
+            let k = rng.range(0.55, 0.85);
+            let side = {
+                let r = DVec3::new(rng.normal(), rng.normal(), rng.normal());
+                (r - r.dot(d) / (len * len) * d).normalize_or_zero()
+            };
+            let miss = side * skill.miss_fraction * len * rng.range(0.5, 1.0);
+            let roll = start.roll_rad + (roll_rad - start.roll_rad) * k;
+            self.move_to(start.tip_m + k * d + miss, roll, duration_s * k);
+            if rng.uniform() < 0.5 {
+                // A second, smaller miss before the target.
+                let off = side.cross(d / len).normalize_or_zero() * 0.3 * miss.length();
+                self.move_to(tip_m + off, roll_rad, duration_s * 0.35 + 0.1);
+            }
+            self.move_to(tip_m, roll_rad, duration_s * (1.0 - k) * 1.3 + 0.15);
+            return;
+        }
+        self.move_to(tip_m, roll_rad, duration_s);
+    }
+
+    /// A descent onto a peg: perhaps to a misjudged depth first (too shallow or too deep),
+    /// then corrected along the shaft. With [`Skill::AS_PLANNED`] exactly `move_to`.
+    fn descend(
+        &mut self,
+        rng: &mut Rng,
+        skill: &Skill,
+        tip_m: DVec3,
+        roll_rad: f64,
+        duration_s: f64,
+    ) {
+        let duration_s = duration_s * skill.slowness;
+        if skill.depth_correction_p > 0.0 && rng.uniform() < skill.depth_correction_p {
+            let u = tip_m.normalize_or_zero();
+            let sign = if rng.uniform() < 0.5 { -1.0 } else { 1.0 };
+            let error_m = sign * skill.depth_error_m * rng.range(0.4, 1.0);
+            self.move_to(tip_m + error_m * u, roll_rad, duration_s);
+            let pause = rng.range(0.1, 0.4);
+            self.hold(pause * skill.slowness);
+            let fix = rng.range(0.3, 0.6);
+            self.move_to(tip_m, roll_rad, fix * skill.slowness);
+            return;
+        }
+        self.move_to(tip_m, roll_rad, duration_s);
     }
 
     fn hold(&mut self, duration_s: f64) {
