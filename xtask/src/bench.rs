@@ -8,7 +8,16 @@
 //! 3. Runs LapTrace (live, offline, and the seed's method) natively and scores everything with
 //!    the same Rust code (`core/benches/broad.rs`, BROAD's error definitions), printing the
 //!    table.
-//! 4. Runs the criterion benchmark of the live tracker's per-sample cost
+//! 4. Prints instrument mode's table on simulated training tasks (issue 4: tip, depth and
+//!    path-length errors per sensor model, for task lengths 1, 2, 5, 10 min at 1 kHz and
+//!    rates 100, 250, 500, 1000 Hz at 5 min, live and offline, free mode beside it; the
+//!    numbers come from `laptrace_core::instrument::eval`, printed by
+//!    `core/examples/instrument_bench.rs`), unless `--no-instrument`. About 2.5 min.
+//! 5. Measures the live tracker natively (`web/examples/bench.rs`) and as wasm in headless
+//!    Chromium (`tests/browser/bench.mjs`) on the same simulated input, and prints the
+//!    wasm throughput as a fraction of native and whether the poses are identical
+//!    (`laptrace_web::bench`), unless `--no-wasm`. Builds the web app first. About 1 min.
+//! 6. Runs the criterion benchmark of the live tracker's per-sample cost
 //!    (`core/benches/tracker.rs`), unless `--no-criterion`.
 //!
 //! The trials are read from `$LAPTRACE_BROAD_DIR`, else `../shared/data/broad` next to the
@@ -19,7 +28,7 @@ use std::process::Command;
 
 use anyhow::{bail, Context, Result};
 
-use crate::sh;
+use crate::{setup, sh, wasm};
 
 const PEER_PACKAGES: &[&str] = &["vqf", "imufusion", "ahrs", "numpy"];
 
@@ -59,16 +68,69 @@ fn ensure_venv() -> Result<PathBuf> {
     Ok(python)
 }
 
-/// `cargo xtask bench [--no-peers] [--no-criterion] [-- ARGS for core/benches/broad.rs]`.
+/// Samples and runs of the native-versus-wasm measurement: a second of tracking per run.
+const WASM_BENCH_SAMPLES: &str = "1000000";
+const WASM_BENCH_RUNS: &str = "5";
+
+/// The native bench's JSON line (`web/examples/bench.rs`), built with `cargo_args` (e.g.
+/// `--release`).
+pub fn native_tracker_bench(cargo_args: &[&str], samples: &str, runs: &str) -> Result<String> {
+    let mut cmd = sh::cargo_command();
+    cmd.args(["run", "-q"]).args(cargo_args).args([
+        "-p",
+        "laptrace-web",
+        "--example",
+        "bench",
+        "--",
+        samples,
+        runs,
+    ]);
+    let shown = format!("{cmd:?}");
+    eprintln!("$ {shown}");
+    let out = cmd
+        .output()
+        .with_context(|| format!("could not start {shown}"))?;
+    if !out.status.success() {
+        bail!(
+            "{shown} failed ({}): {}",
+            out.status,
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let line = String::from_utf8_lossy(&out.stdout).trim().to_string();
+    eprintln!("native: {line}");
+    Ok(line)
+}
+
+/// The live tracker natively and as wasm in headless Chromium, same input, same run.
+fn native_versus_wasm() -> Result<()> {
+    setup::ensure_web_toolchain()?;
+    setup::ensure_browser_test_deps()?;
+    wasm::build_web()?;
+    let native = native_tracker_bench(&["--release"], WASM_BENCH_SAMPLES, WASM_BENCH_RUNS)?;
+    let mut cmd = Command::new("node");
+    cmd.current_dir(sh::root().join("tests/browser"))
+        .arg("bench.mjs")
+        .env("LAPTRACE_NATIVE_BENCH", native)
+        .env("BENCH_RUNS", WASM_BENCH_RUNS);
+    sh::exec(cmd)
+}
+
+/// `cargo xtask bench [--no-peers] [--no-criterion] [--no-instrument] [--no-wasm]
+/// [-- ARGS for core/benches/broad.rs]`.
 pub fn run(args: &[String]) -> Result<()> {
     let mut peers = true;
     let mut criterion = true;
+    let mut instrument = true;
+    let mut wasm_bench = true;
     let mut extra: Vec<String> = Vec::new();
     let mut it = args.iter();
     while let Some(a) = it.next() {
         match a.as_str() {
             "--no-peers" => peers = false,
             "--no-criterion" => criterion = false,
+            "--no-instrument" => instrument = false,
+            "--no-wasm" => wasm_bench = false,
             "--" => extra.extend(it.by_ref().cloned()),
             other => bail!("unknown `cargo xtask bench` argument `{other}`"),
         }
@@ -119,6 +181,28 @@ pub fn run(args: &[String]) -> Result<()> {
         cmd.env("LAPTRACE_BROAD_DIR", &broad);
         sh::exec(cmd)
     })?;
+    if instrument {
+        sh::step(
+            "instrument mode on simulated training tasks (issue 4)",
+            || {
+                sh::cargo(&[
+                    "run",
+                    "--release",
+                    "-q",
+                    "-p",
+                    "laptrace-core",
+                    "--example",
+                    "instrument_bench",
+                ])
+            },
+        )?;
+    }
+    if wasm_bench {
+        sh::step(
+            "live tracker natively and as wasm in headless Chromium",
+            native_versus_wasm,
+        )?;
+    }
     if criterion {
         sh::step("live tracker per-sample cost (criterion)", || {
             let mut cmd = sh::cargo_command();

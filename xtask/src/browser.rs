@@ -7,8 +7,13 @@ use anyhow::{bail, Result};
 
 use crate::sh;
 
-/// The test scripts under `tests/browser`, run in this order.
-const SCRIPTS: &[&str] = &["live.mjs", "replay.mjs"];
+/// The test scripts under `tests/browser`, run in this order (`bench.mjs`: the wasm build's
+/// poses against the native build's, on a short input).
+const SCRIPTS: &[&str] = &["live.mjs", "replay.mjs", "bench.mjs"];
+
+/// Samples and runs of `bench.mjs` in the tests: enough for every phase of the simulated
+/// task (rest, calibration, moves), quick in a debug build.
+const CHECKSUM_SAMPLES: &str = "60000";
 
 /// Runs every browser test script under `tests/browser`; screenshots land in
 /// `target/browser-screenshots/`.
@@ -22,12 +27,17 @@ pub fn run_all() -> Result<()> {
         );
     }
     let screenshots = sh::target_dir().join("browser-screenshots");
+    // The native build's poses (dev profile: Rust floats do not depend on the optimisation
+    // level) for bench.mjs to compare the wasm build's with.
+    let native = crate::bench::native_tracker_bench(&[], CHECKSUM_SAMPLES, "1")?;
     for script in SCRIPTS {
         let mut cmd = Command::new("node");
         cmd.current_dir(sh::root().join("tests/browser"))
             .arg(script)
             .env("LAPTRACE_BIN", &bin)
-            .env("SCREENSHOT_DIR", &screenshots);
+            .env("SCREENSHOT_DIR", &screenshots)
+            .env("LAPTRACE_NATIVE_BENCH", &native)
+            .env("BENCH_RUNS", "1");
         sh::exec(cmd)?;
     }
     eprintln!("screenshots: {}", screenshots.display());

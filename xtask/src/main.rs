@@ -22,10 +22,12 @@ commands:
   test                  everything CI runs: fmt, clippy (native + wasm), cargo tests,
                         shader validation, browser tests in headless Chromium
   build-web             build the wasm app into web/dist/pkg only
-  bench [--no-peers] [--no-criterion]
+  bench [--no-peers] [--no-criterion] [--no-instrument] [--no-wasm]
                         accuracy and throughput on the BROAD trials: LapTrace (live,
                         offline, the seed's method) and peers (VQF, Fusion, Madgwick,
-                        Mahony) in one table, then the tracker's per-sample cost
+                        Mahony) in one table; instrument mode on simulated tasks; the
+                        live tracker natively and as wasm in headless Chromium; then
+                        the tracker's per-sample cost
 ";
 
 fn main() -> std::process::ExitCode {
