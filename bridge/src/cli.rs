@@ -63,6 +63,31 @@ pub struct ServeArgs {
     /// Configuration file [default: ./laptrace.toml if present, else DIR/laptrace.toml].
     #[arg(long, value_name = "PATH")]
     pub config: Option<PathBuf>,
+
+    /// Serve the tracked instruments over OpenIGTLink on this port (18944 is the standard
+    /// one; 0 picks a free one), at the address `--listen` names. Off unless given.
+    #[arg(long, value_name = "PORT")]
+    pub igtl_port: Option<u16>,
+
+    /// Poses per second per instrument for OpenIGTLink and `/ws/poses` [default: 60], at
+    /// most the sample rate.
+    #[arg(long, value_name = "HZ")]
+    pub igtl_rate_hz: Option<f64>,
+
+    /// Track the instruments in the bridge (`/ws/poses`, `/api/tracking`) even without
+    /// `--igtl-port`.
+    #[arg(long)]
+    pub track: bool,
+
+    /// The sensor axis along the shaft towards the tip, every instrument without its own
+    /// `[instrument.ID]` table in laptrace.toml: x, -x, y, -y, z, -z [default: x, the
+    /// simulator's mounting].
+    #[arg(long, value_name = "AXIS")]
+    pub shaft_axis: Option<laptrace_core::instrument::ShaftAxis>,
+
+    /// IMU to tip along the shaft, metres, likewise [default: 0.40, the simulator's].
+    #[arg(long, value_name = "L")]
+    pub sensor_to_tip_m: Option<f64>,
 }
 
 /// Options of `laptrace export`.

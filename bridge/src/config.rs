@@ -7,17 +7,30 @@
 //! port = ["auto"]          # or "/dev/ttyACM0", or a list
 //! baud = 500000
 //! simulate = false
+//! igtl-port = 18944        # OpenIGTLink server (off without it)
+//! igtl-rate-hz = 60
+//! track = false            # track in the bridge without OpenIGTLink (/ws/poses)
+//! shaft-axis = "x"         # every instrument without its own table
+//! sensor-to-tip-m = 0.40
+//!
+//! [instrument.0]           # device id 0
+//! name = "Left"            # OpenIGTLink names: LeftTipToPivot, LeftShaftToPivot
+//! shaft-axis = "x"
+//! sensor-to-tip-m = 0.40
 //! ```
 //!
 //! Relative paths in the file are relative to the file's folder.
 
+use std::collections::BTreeMap;
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context as _};
+use laptrace_core::instrument::ShaftAxis;
 use serde::Deserialize;
 
 use crate::cli::{ExportArgs, ServeArgs};
+use crate::tracking::{InstrumentConfig, TrackingConfig};
 
 /// Name of the configuration file looked for by default.
 pub const CONFIG_FILE: &str = "laptrace.toml";
@@ -34,7 +47,7 @@ enum OneOrMany {
 }
 
 /// The file's keys: the flags' names.
-#[derive(Debug, Clone, Default, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct FileConfig {
     simulate: Option<bool>,
@@ -43,6 +56,28 @@ struct FileConfig {
     listen: Option<String>,
     #[serde(rename = "data-dir", alias = "data_dir")]
     data_dir: Option<PathBuf>,
+    #[serde(rename = "igtl-port")]
+    igtl_port: Option<u16>,
+    #[serde(rename = "igtl-rate-hz")]
+    igtl_rate_hz: Option<f64>,
+    track: Option<bool>,
+    #[serde(rename = "shaft-axis")]
+    shaft_axis: Option<String>,
+    #[serde(rename = "sensor-to-tip-m")]
+    sensor_to_tip_m: Option<f64>,
+    /// `[instrument.ID]` tables, by device id as text.
+    instrument: Option<BTreeMap<String, FileInstrument>>,
+}
+
+/// An `[instrument.ID]` table.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileInstrument {
+    name: Option<String>,
+    #[serde(rename = "shaft-axis")]
+    shaft_axis: Option<String>,
+    #[serde(rename = "sensor-to-tip-m")]
+    sensor_to_tip_m: Option<f64>,
 }
 
 /// A serial source to read.
@@ -65,7 +100,7 @@ impl PortSpec {
 }
 
 /// What `laptrace serve` runs with, every default filled in.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct ServeConfig {
     /// Stream the simulator.
     pub simulate: bool,
@@ -79,6 +114,12 @@ pub struct ServeConfig {
     pub data_dir: Option<PathBuf>,
     /// The configuration file that was read, if any.
     pub config_file: Option<PathBuf>,
+    /// The OpenIGTLink server's address (`--listen`'s IP, `--igtl-port`), if asked for.
+    pub igtl: Option<SocketAddr>,
+    /// Run the tracking service (implied by `igtl`).
+    pub track: bool,
+    /// The instruments and the publishing rate.
+    pub tracking: TrackingConfig,
 }
 
 impl Default for ServeConfig {
@@ -90,6 +131,9 @@ impl Default for ServeConfig {
             listen: SocketAddr::from(([127, 0, 0, 1], 8080)),
             data_dir: None,
             config_file: None,
+            igtl: None,
+            track: false,
+            tracking: TrackingConfig::default(),
         }
     }
 }
@@ -120,7 +164,7 @@ fn load(path: &Path) -> anyhow::Result<FileConfig> {
         .with_context(|| format!("cannot read config file {}", path.display()))?;
     toml::from_str(&text).map_err(|e| {
         anyhow::anyhow!(
-            "config file {}: {}\nIts keys are those of `laptrace serve --help`: simulate, port, baud, listen, data-dir",
+            "config file {}: {}\nIts keys are those of `laptrace serve --help`: simulate, port, baud, listen, data-dir, igtl-port, igtl-rate-hz, track, shaft-axis, sensor-to-tip-m, and [instrument.ID] tables (name, shaft-axis, sensor-to-tip-m)",
             path.display(),
             e.to_string().trim_end()
         )
@@ -158,6 +202,12 @@ pub fn serve_config(args: ServeArgs) -> anyhow::Result<ServeConfig> {
         })?),
         None => None,
     };
+    let file_name = config_file
+        .as_deref()
+        .unwrap_or(Path::new("?"))
+        .display()
+        .to_string();
+    let tracking = tracking_config(&args, &file, &file_name)?;
     let ports = if args.ports.is_empty() {
         match file.port {
             None => Vec::new(),
@@ -173,14 +223,93 @@ pub fn serve_config(args: ServeArgs) -> anyhow::Result<ServeConfig> {
     } else {
         args.ports.into_iter().map(PortSpec::from_path).collect()
     };
+    let listen = args.listen.or(file_listen).unwrap_or(defaults.listen);
+    let igtl = args
+        .igtl_port
+        .or(file.igtl_port)
+        .map(|port| SocketAddr::new(listen.ip(), port));
     Ok(ServeConfig {
         simulate: args.simulate || file.simulate.unwrap_or(defaults.simulate),
         ports,
         baud_bd: args.baud_bd.or(file.baud).unwrap_or(defaults.baud_bd),
-        listen: args.listen.or(file_listen).unwrap_or(defaults.listen),
+        listen,
         data_dir: args.data_dir.or(file.data_dir.map(in_file)),
         config_file,
+        track: igtl.is_some() || args.track || file.track.unwrap_or(false),
+        igtl,
+        tracking,
     })
+}
+
+/// Longest instrument name: `<name>ShaftToPivot` must fit OpenIGTLink's 20-byte names.
+const MAX_INSTRUMENT_NAME_BYTES: usize = 20 - "ShaftToPivot".len();
+
+fn axis(text: &str, whence: &str) -> anyhow::Result<ShaftAxis> {
+    text.parse()
+        .map_err(|e| anyhow::anyhow!("{whence}: shaft-axis: {e}"))
+}
+
+fn sensor_to_tip(m: f64, whence: &str) -> anyhow::Result<f64> {
+    if !(m.is_finite() && m > 0.0 && m < 5.0) {
+        bail!("{whence}: sensor-to-tip-m = {m} must be between 0 and 5 metres (IMU to tip along the shaft)");
+    }
+    Ok(m)
+}
+
+/// The instruments: flags over the file's top-level keys over the simulator's geometry;
+/// `[instrument.ID]` tables over those, per device.
+fn tracking_config(
+    args: &ServeArgs,
+    file: &FileConfig,
+    file_name: &str,
+) -> anyhow::Result<TrackingConfig> {
+    let mut config = TrackingConfig::default();
+    let whence = format!("config file {file_name}");
+    if let Some(a) = &file.shaft_axis {
+        config.default.shaft_axis = axis(a, &whence)?;
+    }
+    if let Some(m) = file.sensor_to_tip_m {
+        config.default.sensor_to_tip_m = sensor_to_tip(m, &whence)?;
+    }
+    if let Some(a) = args.shaft_axis {
+        config.default.shaft_axis = a;
+    }
+    if let Some(m) = args.sensor_to_tip_m {
+        config.default.sensor_to_tip_m = sensor_to_tip(m, "--sensor-to-tip-m")?;
+    }
+    for (id, table) in file.instrument.iter().flatten() {
+        let whence = format!("config file {file_name}: [instrument.{id}]");
+        let device_id: u8 = id.parse().map_err(|_| {
+            anyhow::anyhow!("{whence}: the table's name must be a device id, 0 to 254")
+        })?;
+        let mut i = InstrumentConfig {
+            name: table.name.clone(),
+            ..config.default.clone()
+        };
+        if let Some(name) = &i.name {
+            if name.is_empty()
+                || name.len() > MAX_INSTRUMENT_NAME_BYTES
+                || !name.chars().all(|c| c.is_ascii_alphanumeric())
+            {
+                bail!("{whence}: name = {name:?} must be 1 to {MAX_INSTRUMENT_NAME_BYTES} letters or digits (OpenIGTLink device names are 20 bytes)");
+            }
+        }
+        if let Some(a) = &table.shaft_axis {
+            i.shaft_axis = axis(a, &whence)?;
+        }
+        if let Some(m) = table.sensor_to_tip_m {
+            i.sensor_to_tip_m = sensor_to_tip(m, &whence)?;
+        }
+        config.devices.insert(device_id, i);
+    }
+    let rate_hz = args.igtl_rate_hz.or(file.igtl_rate_hz);
+    if let Some(hz) = rate_hz {
+        if !(hz.is_finite() && hz > 0.0 && hz <= 10_000.0) {
+            bail!("igtl-rate-hz = {hz}: give a rate between 0 and 10000 poses per second (at most the sample rate takes effect)");
+        }
+        config.rate_hz = hz;
+    }
+    Ok(config)
 }
 
 /// The data dir `laptrace export` reads: `--data-dir`, else the configuration file's.
@@ -237,6 +366,7 @@ mod tests {
                 listen: "0.0.0.0:9000".parse().unwrap(),
                 data_dir: Some(dir.join("data")),
                 config_file: Some(path.clone()),
+                ..ServeConfig::default()
             }
         );
         let flags = serve_config(ServeArgs {
@@ -252,6 +382,68 @@ mod tests {
         assert_eq!(flags.baud_bd, 1_000_000);
         assert_eq!(flags.listen, "127.0.0.1:0".parse().unwrap());
         assert_eq!(flags.data_dir, Some("/elsewhere".into()));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn instruments_and_openigtlink_from_the_file_and_flags() {
+        let dir = temp("instruments");
+        let path = write(
+            &dir,
+            "listen = \"0.0.0.0:9000\"\nigtl-port = 18944\nigtl-rate-hz = 30\nshaft-axis = \"-y\"\n\n[instrument.1]\nname = \"Grasper\"\nsensor-to-tip-m = 0.45\n",
+        );
+        let config = serve_config(ServeArgs {
+            config: Some(path.clone()),
+            ..ServeArgs::default()
+        })
+        .unwrap();
+        assert_eq!(config.igtl, Some("0.0.0.0:18944".parse().unwrap()));
+        assert!(config.track);
+        let t = &config.tracking;
+        assert_eq!(t.rate_hz, 30.0);
+        assert_eq!(t.instrument(0).shaft_axis, ShaftAxis::NegY);
+        assert_eq!(t.instrument(0).sensor_to_tip_m, 0.40);
+        assert_eq!(t.name(0), "Left");
+        assert_eq!(t.instrument(1).shaft_axis, ShaftAxis::NegY);
+        assert_eq!(t.instrument(1).sensor_to_tip_m, 0.45);
+        assert_eq!(t.name(1), "Grasper");
+        assert_eq!(t.name(2), "Dev2");
+        // Flags win; the port follows --listen's address.
+        let flags = serve_config(ServeArgs {
+            config: Some(path),
+            listen: Some("127.0.0.1:0".parse().unwrap()),
+            igtl_port: Some(0),
+            shaft_axis: Some(ShaftAxis::PosZ),
+            ..ServeArgs::default()
+        })
+        .unwrap();
+        assert_eq!(flags.igtl, Some("127.0.0.1:0".parse().unwrap()));
+        assert_eq!(flags.tracking.instrument(0).shaft_axis, ShaftAxis::PosZ);
+        // Off unless asked for.
+        let none = serve_config(ServeArgs {
+            config: Some(write(&dir, "simulate = true\n")),
+            ..ServeArgs::default()
+        })
+        .unwrap();
+        assert_eq!((none.igtl, none.track), (None, false));
+        for (bad, says) in [
+            ("shaft-axis = \"w\"\n", "unknown shaft axis"),
+            ("igtl-rate-hz = 0\n", "igtl-rate-hz"),
+            ("[instrument.x]\n", "device id"),
+            (
+                "[instrument.0]\nname = \"AVeryLongName\"\n",
+                "letters or digits",
+            ),
+            ("[instrument.0]\nsensor-to-tip-m = -1\n", "between 0 and 5"),
+        ] {
+            let err = serve_config(ServeArgs {
+                config: Some(write(&dir, bad)),
+                ..ServeArgs::default()
+            })
+            .unwrap_err()
+            .to_string();
+            assert!(err.contains(says), "{bad}: {err}");
+        }
         let _ = std::fs::remove_dir_all(&dir);
     }
 

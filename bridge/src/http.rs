@@ -35,6 +35,10 @@ pub struct AppState {
     /// When set, a request must name a loopback host (`Host: 127.0.0.1:...`, `localhost`):
     /// a bridge listening on loopback is then out of reach of DNS rebinding.
     pub(crate) loopback_hosts_only: bool,
+    /// The bridge's own tracker (`--igtl-port`, `--track`); `None`: `/ws/poses` answers 503.
+    pub(crate) tracking: Option<crate::tracking::Tracking>,
+    /// The OpenIGTLink server's counters, when it runs.
+    pub(crate) igtl: Option<Arc<crate::igtl::IgtlStats>>,
 }
 
 impl AppState {
@@ -46,6 +50,8 @@ impl AppState {
             sessions: None,
             lab_token: None,
             loopback_hosts_only: false,
+            tracking: None,
+            igtl: None,
         }
     }
 
@@ -60,6 +66,19 @@ impl AppState {
     #[must_use]
     pub fn with_sessions(mut self, sessions: Arc<Sessions>) -> Self {
         self.sessions = Some(sessions);
+        self
+    }
+
+    /// With the tracking service (`/ws/poses`, `/api/tracking`) and, if it runs, the
+    /// OpenIGTLink server's counters.
+    #[must_use]
+    pub fn with_tracking(
+        mut self,
+        tracking: crate::tracking::Tracking,
+        igtl: Option<Arc<crate::igtl::IgtlStats>>,
+    ) -> Self {
+        self.tracking = Some(tracking);
+        self.igtl = igtl;
         self
     }
 
@@ -120,6 +139,8 @@ pub fn app(state: AppState) -> Router {
         .route("/", get(index))
         .route("/pkg/{*path}", get(pkg_file))
         .route("/ws", get(ws::upgrade))
+        .route("/ws/poses", get(crate::poses::upgrade))
+        .route("/api/tracking", get(crate::poses::api_tracking))
         .route("/api/health", get(health))
         .merge(api)
         .fallback(fallback)
@@ -216,6 +237,8 @@ pub enum AppError {
     TooLarge,
     /// Started without `--data-dir`.
     NoDataDir,
+    /// Started without what this needs; the sentence says what to pass.
+    Unavailable(String),
     /// Our fault, or the disk's; logged where it is answered.
     Internal(String),
 }
@@ -242,6 +265,7 @@ impl IntoResponse for AppError {
                 StatusCode::SERVICE_UNAVAILABLE,
                 "recording is off: start the bridge with --data-dir to record".to_owned(),
             ),
+            Self::Unavailable(why) => (StatusCode::SERVICE_UNAVAILABLE, why),
             Self::Internal(why) => {
                 tracing::error!("{why}");
                 (StatusCode::INTERNAL_SERVER_ERROR, why)

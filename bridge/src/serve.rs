@@ -12,10 +12,12 @@ use tokio::net::TcpListener;
 
 use crate::config::{PortSpec, ServeConfig};
 use crate::http::{app, AppState};
+use crate::igtl;
 use crate::lab_token;
 use crate::relay::Relay;
 use crate::sessions::Sessions;
 use crate::source;
+use crate::tracking::Tracking;
 
 /// After Ctrl-C, open HTTP connections get this long to finish before the process exits.
 const SHUTDOWN_GRACE: Duration = Duration::from_secs(3);
@@ -30,6 +32,15 @@ pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
     let sessions = match &config.data_dir {
         None => None,
         Some(dir) => Some(Arc::new(open_sessions(dir, &relay)?)),
+    };
+    // Before the sources start, so the tracker sees their first Info.
+    let tracking = if config.track {
+        Some(
+            Tracking::spawn(&relay, config.tracking.clone())
+                .context("starting the tracking thread")?,
+        )
+    } else {
+        None
     };
 
     if config.simulate {
@@ -57,7 +68,33 @@ pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
     let addr = listener
         .local_addr()
         .context("reading the listening address")?;
-    let mut state = AppState::new(relay);
+    let igtl_listener =
+        match config.igtl {
+            None => None,
+            Some(igtl_addr) => Some(igtl::bind(igtl_addr).await.map_err(|e| {
+                bind_error(igtl_addr, e).context("the OpenIGTLink port (--igtl-port)")
+            })?),
+        };
+    let mut state = AppState::new(relay.clone());
+    let mut igtl_line = None;
+    if let Some(tracking) = tracking {
+        let igtl_stats = match igtl_listener {
+            None => None,
+            Some(listener) => {
+                let igtl_addr = listener
+                    .local_addr()
+                    .context("reading the OpenIGTLink address")?;
+                let stats = Arc::new(igtl::IgtlStats::default());
+                igtl::spawn(listener, tracking.clone(), stats.clone());
+                igtl_line = Some(format!(
+                    "OpenIGTLink on {igtl_addr} ({} poses/s per instrument)",
+                    config.tracking.rate_hz
+                ));
+                Some(stats)
+            }
+        };
+        state = state.with_tracking(tracking, igtl_stats);
+    }
     let mut token_line = None;
     if !addr.ip().is_loopback() {
         tracing::warn!("listening on {addr}: other machines on the network can connect");
@@ -90,6 +127,10 @@ pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
     // Tests and scripts read this line to find the port when `--listen` asked for port 0.
     println!("LapTrace is serving on http://{addr}/");
     if let Some(line) = token_line {
+        println!("{line}");
+    }
+    // Tests read this line to find the port when `--igtl-port 0` asked for a free one.
+    if let Some(line) = igtl_line {
         println!("{line}");
     }
     std::io::stdout().flush().context("writing to stdout")?;

@@ -255,6 +255,13 @@ impl StreamTracker {
         }
     }
 
+    /// Device time of `device_id`'s newest sample pushed, seconds (on the poses' clock);
+    /// `None` before its first sample (or its first since its track restarted).
+    pub fn newest_t_s(&self, device_id: u8) -> Option<f64> {
+        let track = self.devices.get(&device_id)?;
+        track.last_t_us.map(|_| track.t_s)
+    }
+
     /// Samples of `device_id` pushed whose poses have not come out yet (instrument mode's
     /// lag, in samples; 0 in free mode).
     pub fn pending_samples(&self, device_id: u8) -> usize {
@@ -424,6 +431,11 @@ mod tests {
             let pending = st.pending_samples(id8);
             assert_eq!(poses.len() + pending, periods, "device {id}");
             let lag_s = pending as f64 / RATE_HZ;
+            let newest = st.newest_t_s(id8).unwrap();
+            assert!(
+                (newest - (periods - 1) as f64 / RATE_HZ).abs() < 1e-6,
+                "{newest}"
+            );
             assert!((0.5..3.0).contains(&lag_s), "device {id}: lag {lag_s} s");
             // Stream order, each pose at its own sample's time.
             for (i, p) in poses.iter().enumerate() {
