@@ -13,6 +13,7 @@ use axum::{Json, Router};
 use serde_json::{json, Value};
 
 use crate::api;
+use crate::assessment::http as assess;
 use crate::assets;
 use crate::ids::Token;
 use crate::relay::Relay;
@@ -135,6 +136,23 @@ pub fn app(state: AppState) -> Router {
             "/api/shared/{token}/export.csv",
             get(api::shared_export_csv),
         );
+    // Skill assessment (issue 7): the handlers are in crate::assessment::http.
+    let assessment = Router::new()
+        .route("/api/sessions/{id}/assessment", get(assess::assessment))
+        .route("/api/sessions/{id}/metrics.csv", get(assess::csv))
+        .route("/api/sessions/{id}/metrics.json", get(assess::json))
+        .route(
+            "/api/shared/{token}/assessment",
+            get(assess::shared_assessment),
+        )
+        .route("/api/shared/{token}/metrics.csv", get(assess::shared_csv))
+        .route("/api/shared/{token}/metrics.json", get(assess::shared_json))
+        .route(
+            "/api/trainees/{name}/progress",
+            get(assess::trainee_progress),
+        )
+        .route("/report/{id}", get(assess::page))
+        .route("/s/{token}/report", get(assess::shared_page));
     Router::new()
         .route("/", get(index))
         .route("/pkg/{*path}", get(pkg_file))
@@ -143,6 +161,7 @@ pub fn app(state: AppState) -> Router {
         .route("/api/tracking", get(crate::poses::api_tracking))
         .route("/api/health", get(health))
         .merge(api)
+        .merge(assessment)
         .fallback(fallback)
         .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
         .layer(middleware::from_fn_with_state(state.clone(), guard))

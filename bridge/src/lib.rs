@@ -5,6 +5,7 @@
 //! The binary is a thin `main` over this library, so tests drive the real router and sources.
 
 mod api;
+pub mod assessment;
 pub mod assets;
 pub mod cli;
 pub mod config;
@@ -21,6 +22,7 @@ pub mod process;
 pub mod process_cli;
 pub mod recorder;
 pub mod relay;
+pub mod report;
 pub mod serve;
 pub mod sessions;
 pub mod source;

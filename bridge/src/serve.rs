@@ -31,7 +31,7 @@ pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
     let relay = Relay::new();
     let sessions = match &config.data_dir {
         None => None,
-        Some(dir) => Some(Arc::new(open_sessions(dir, &relay)?)),
+        Some(dir) => Some(Arc::new(open_sessions(dir, &relay, &config.tracking)?)),
     };
     // Before the sources start, so the tracker sees their first Info.
     let tracking = if config.track {
@@ -160,9 +160,14 @@ pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Opens the library in `dir` and prints what start-up recovery found.
-fn open_sessions(dir: &Path, relay: &Relay) -> anyhow::Result<Sessions> {
-    let (sessions, recovered) = Sessions::open(dir, relay)?;
+/// Opens the library in `dir` and prints what start-up recovery found; sessions' metrics
+/// fall back on `instruments` for geometry.
+fn open_sessions(
+    dir: &Path,
+    relay: &Relay,
+    instruments: &crate::tracking::TrackingConfig,
+) -> anyhow::Result<Sessions> {
+    let (sessions, recovered) = Sessions::open_with(dir, relay, instruments.clone())?;
     tracing::info!("recording into {}", dir.display());
     if !recovered.is_empty() {
         println!(

@@ -13,10 +13,12 @@ use std::sync::{Arc, Mutex};
 use laptrace_core::protocol::{encode, Decoder, Event, Mark, MarkKind, Message};
 use laptrace_core::summary::{summarize, SessionSummary};
 
+use crate::assessment::Assessor;
 use crate::ids::{RngError, SessionId, Token};
 use crate::library::{raw_path, Library, LibraryError, ListFilter, NewSession, Session, Share};
 use crate::recorder::{now_us, Recorder, RecorderCounts};
 use crate::relay::{Relay, ALL_DEVICES};
+use crate::tracking::TrackingConfig;
 
 /// What a session operation can fail with; the HTTP layer maps each to a status.
 #[derive(Debug, thiserror::Error)]
@@ -109,12 +111,24 @@ pub struct Sessions {
     recorder: Recorder,
     /// Starts and stops, one at a time.
     control: tokio::sync::Mutex<()>,
+    /// Computes each closed session's metrics on its own thread (issue 7).
+    assessor: Assessor,
 }
 
 impl Sessions {
     /// Opens the library in `data_dir` (creating it), closes any session a crash left open,
     /// and attaches a recorder to `relay`. Returns what recovery did.
     pub fn open(data_dir: &Path, relay: &Relay) -> Result<(Self, Vec<Recovered>), SessionError> {
+        Self::open_with(data_dir, relay, TrackingConfig::default())
+    }
+
+    /// [`Self::open`], with the instrument settings (laptrace.toml, flags) that sessions'
+    /// metrics fall back on for devices their own settings do not describe.
+    pub fn open_with(
+        data_dir: &Path,
+        relay: &Relay,
+        instruments: TrackingConfig,
+    ) -> Result<(Self, Vec<Recovered>), SessionError> {
         let library = Library::open(data_dir)?;
         let recovered = recover(&library)?;
         let recorder = Recorder::spawn(relay).map_err(|source| SessionError::Io {
@@ -122,12 +136,20 @@ impl Sessions {
             path: data_dir.to_path_buf(),
             source,
         })?;
+        let library = Arc::new(Mutex::new(library));
+        let assessor = Assessor::spawn(library.clone(), data_dir.to_path_buf(), instruments)
+            .map_err(|source| SessionError::Io {
+                what: "cannot start the assessor thread for",
+                path: data_dir.to_path_buf(),
+                source,
+            })?;
         Ok((
             Self {
                 data_dir: data_dir.to_path_buf(),
-                library: Arc::new(Mutex::new(library)),
+                library,
                 recorder,
                 control: tokio::sync::Mutex::new(()),
+                assessor,
             },
             recovered,
         ))
@@ -143,7 +165,12 @@ impl Sessions {
         self.recorder.counts()
     }
 
-    async fn db<R: Send + 'static>(
+    /// The metrics' assessor (issue 7).
+    pub fn assessor(&self) -> &Assessor {
+        &self.assessor
+    }
+
+    pub(crate) async fn db<R: Send + 'static>(
         &self,
         f: impl FnOnce(&Library) -> Result<R, LibraryError> + Send + 'static,
     ) -> Result<R, SessionError> {
@@ -224,6 +251,8 @@ impl Sessions {
             })
             .await?
             .ok_or(SessionError::NotFound)?;
+        // Its metrics, on the assessor's thread: the answer does not wait for them.
+        self.assessor.schedule(id);
         tracing::info!(
             "session {id} stopped: {:.1} s, {} samples, {} frames dropped",
             summary.duration_s,

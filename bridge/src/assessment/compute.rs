@@ -1,0 +1,390 @@
+//! A recording's metrics, computed natively: each device's samples read as `laptrace process`
+//! reads them ([`crate::process::read_raw`]), tracked offline in instrument mode
+//! ([`laptrace_core::instrument::process_batch`], RTS-smoothed: the most accurate poses we
+//! have), then measured by [`laptrace_core::metrics`] over the part after the pivot
+//! calibration (pivoting about the port on purpose is not the task).
+//!
+//! Geometry per device: `shaft_axis` and `sensor_to_tip_m` from the session's device
+//! settings (`devices[].geometry`) when given, else the bridge's instrument settings
+//! (laptrace.toml's `shaft-axis`, `sensor-to-tip-m`, `[instrument.ID]`, or the `serve` flags,
+//! as the tracking service reads them, at the time the metrics are computed), whose default
+//! is the simulator's instrument (`x`, 0.40 m), also the web app's default. A failure (no initial rest, a calibration that did not converge, too short) is
+//! kept as that instrument's `error` sentence; nothing here panics on a recording, and the
+//! recording is only read.
+
+use std::collections::BTreeSet;
+
+use glam::DVec3;
+use laptrace_core::instrument::{self, InstrumentSettings, ShaftAxis};
+use laptrace_core::metrics::{self, Dominant, Kinematics, MetricSettings, TrajectorySample};
+use laptrace_core::protocol::{Decoder, Event, Message, ProfileId};
+use serde_json::Value;
+
+use super::{
+    finite, Assessment, CalibrationSummary, GeometryUsed, InstrumentMetrics, InstrumentTraces,
+    NamedValue, ASSESSMENT_VERSION, PATH_RATE_HZ,
+};
+use crate::process::{read_raw, time_step};
+use crate::tracking::{InstrumentConfig, TrackingConfig};
+
+/// Most points of a plotted time series (speed, depth) per instrument: a 10-minute session
+/// at 10 Hz; longer ones are averaged over wider bins.
+const MAX_PLOT_POINTS: usize = 6000;
+/// Rate of the plotted time series, Hz (the metrics' 6 Hz low-pass leaves nothing above).
+const PLOT_RATE_HZ: f64 = 10.0;
+
+/// Device ids that have samples in `raw`, ascending.
+fn device_ids(raw: &[u8]) -> BTreeSet<u8> {
+    let mut ids = BTreeSet::new();
+    Decoder::new().push(raw, |event| {
+        if let Event::Message(Message::Sample(s)) = event {
+            ids.insert(s.device_id);
+        }
+    });
+    ids
+}
+
+/// The session's settings of `device_id`, if the page sent any.
+fn meta_of(devices: &Value, device_id: u8) -> Option<&Value> {
+    devices
+        .as_array()?
+        .iter()
+        .find(|d| d.get("device_id").and_then(Value::as_u64) == Some(u64::from(device_id)))
+}
+
+/// The geometry to track a device with: each of the session's values, else the bridge's
+/// instrument settings (laptrace.toml, `serve` flags; by default the simulator's).
+fn geometry(meta: Option<&Value>, fallback: &InstrumentConfig) -> Result<GeometryUsed, String> {
+    let geometry = meta.and_then(|m| m.get("geometry"));
+    let axis = geometry
+        .and_then(|g| g.get("shaft_axis"))
+        .and_then(Value::as_str);
+    let length = geometry.and_then(|g| g.get("sensor_to_tip_m"));
+    let shaft_axis = match axis {
+        Some(a) => a.parse::<ShaftAxis>().map_err(|e| e.to_string())?,
+        None => fallback.shaft_axis,
+    };
+    let sensor_to_tip_m = match length {
+        Some(v) => v
+            .as_f64()
+            .filter(|m| m.is_finite() && *m > 0.0 && *m < 5.0)
+            .ok_or_else(|| {
+                format!("geometry.sensor_to_tip_m {v} is not a length in metres (0-5 m)")
+            })?,
+        None => fallback.sensor_to_tip_m,
+    };
+    let bridge = if *fallback == InstrumentConfig::default() {
+        "the simulator's instrument"
+    } else {
+        "laptrace.toml / serve flags"
+    };
+    let source = match (axis.is_some(), length.is_some()) {
+        (true, true) => "session".to_owned(),
+        (false, false) => bridge.to_owned(),
+        _ => format!("session and {bridge}"),
+    };
+    Ok(GeometryUsed {
+        shaft_axis: shaft_axis.to_string(),
+        sensor_to_tip_m,
+        source,
+    })
+}
+
+/// `left`/`right` from the session's `hand`, else by position (two devices: the lower id is
+/// the left hand, as the simulator's), else `instrument`; unique per session.
+fn roles(ids: &[u8], devices: &Value) -> Vec<String> {
+    let hands: Vec<Option<String>> = ids
+        .iter()
+        .map(|&id| {
+            meta_of(devices, id)
+                .and_then(|m| m.get("hand"))
+                .and_then(Value::as_str)
+                .map(|h| h.trim().to_ascii_lowercase())
+                .filter(|h| h == "left" || h == "right")
+        })
+        .collect();
+    let distinct: BTreeSet<&String> = hands.iter().flatten().collect();
+    if hands.iter().all(Option::is_some) && distinct.len() == hands.len() {
+        return hands.into_iter().flatten().collect();
+    }
+    match ids.len() {
+        1 => vec!["instrument".to_owned()],
+        2 => vec!["left".to_owned(), "right".to_owned()],
+        _ => ids.iter().map(|id| format!("device {id}")).collect(),
+    }
+}
+
+/// Everything about one recording; `raw` is only read. `instruments` gives the geometry of
+/// devices the session's settings say nothing about.
+pub fn assess(
+    raw: &[u8],
+    devices: &Value,
+    fallbacks: &TrackingConfig,
+    computed_at_us: i64,
+) -> Assessment {
+    let settings = MetricSettings::default();
+    let ids: Vec<u8> = device_ids(raw).into_iter().collect();
+    let roles = roles(&ids, devices);
+    let mut instruments = Vec::new();
+    let mut trajectories: Vec<(String, Vec<TrajectorySample>)> = Vec::new();
+    for (&id, role) in ids.iter().zip(&roles) {
+        let fallback = fallbacks.instrument(id);
+        let (instrument, trajectory) = assess_device(raw, id, role, devices, fallback, &settings);
+        if let Some(t) = trajectory {
+            trajectories.push((role.clone(), t));
+        }
+        instruments.push(instrument);
+    }
+    let pair = pair(&trajectories, &settings);
+    let error = if ids.is_empty() {
+        Some(format!(
+            "the recording has no samples ({} bytes): was a device streaming while it recorded?",
+            raw.len()
+        ))
+    } else {
+        None
+    };
+    Assessment {
+        version: ASSESSMENT_VERSION,
+        computed_at_us,
+        raw_bytes: raw.len() as u64,
+        error,
+        instruments,
+        pair,
+        processing: processing_note(&settings),
+    }
+}
+
+/// What was done before the numbers, for the report and the JSON export.
+fn processing_note(s: &MetricSettings) -> String {
+    format!(
+        "instrument mode, offline (RTS-smoothed) tracker; the part after the pivot calibration; \
+         zero-phase 2nd-order Butterworth low-pass at {} Hz before differentiating, on a {} Hz grid; \
+         movements: tip speed above {} m/s until below {} m/s",
+        s.lowpass_hz, s.working_rate_hz, s.movement_onset_m_s, s.movement_offset_m_s
+    )
+}
+
+fn failed(
+    device_id: u8,
+    role: &str,
+    geometry: Option<GeometryUsed>,
+    why: String,
+) -> InstrumentMetrics {
+    InstrumentMetrics {
+        device_id,
+        role: role.to_owned(),
+        geometry,
+        calibration: None,
+        samples: 0,
+        samples_lost: 0,
+        error: Some(why),
+        metrics: Vec::new(),
+        traces: None,
+    }
+}
+
+fn assess_device(
+    raw: &[u8],
+    device_id: u8,
+    role: &str,
+    devices: &Value,
+    fallback: &InstrumentConfig,
+    settings: &MetricSettings,
+) -> (InstrumentMetrics, Option<Vec<TrajectorySample>>) {
+    let geometry = match geometry(meta_of(devices, device_id), fallback) {
+        Ok(g) => g,
+        Err(why) => return (failed(device_id, role, None, why), None),
+    };
+    let name = format!("device {device_id}");
+    let rec = match read_raw(raw, &name, Some(device_id)) {
+        Ok(rec) => rec,
+        Err(e) => return (failed(device_id, role, Some(geometry), e.to_string()), None),
+    };
+    let step = time_step(&rec.times_s);
+    let axis: ShaftAxis = geometry.shaft_axis.parse().unwrap_or_default();
+    let profile = rec.profile.unwrap_or(ProfileId::SeedAnalog);
+    let tracker = InstrumentSettings::new(axis, geometry.sensor_to_tip_m, profile);
+    let out = match instrument::process_batch(
+        &rec.samples,
+        step.median_s,
+        &tracker,
+        instrument::Mode::Offline,
+    ) {
+        Ok(out) => out,
+        Err(e) => {
+            let why = format!("instrument tracking: {e}");
+            let mut m = failed(device_id, role, Some(geometry), why);
+            m.samples = rec.samples.len();
+            m.samples_lost = rec.samples_lost;
+            return (m, None);
+        }
+    };
+    let c = out.calibration;
+    let calibration = CalibrationSummary {
+        sensor_to_pivot_m: c.sensor_to_pivot_m,
+        sensor_to_pivot_sigma_m: c.sensor_to_pivot_sigma_m,
+        depth_m: c.depth_m,
+        mean_nis: c.mean_nis,
+        ended_at_s: c.ended_at_s,
+    };
+    // The task: tracked poses after the calibration ended.
+    let trajectory: Vec<TrajectorySample> = rec
+        .times_s
+        .iter()
+        .zip(&out.samples)
+        .filter(|(t, p)| p.tracking && **t > c.ended_at_s)
+        .map(|(&t_s, p)| TrajectorySample {
+            t_s,
+            tip_m: p.tip_m,
+            depth_m: p.depth_m,
+            shaft_unit: p.tip_m.normalize_or_zero(),
+        })
+        .collect();
+    let mut result = InstrumentMetrics {
+        device_id,
+        role: role.to_owned(),
+        geometry: Some(geometry),
+        calibration: Some(calibration),
+        samples: rec.samples.len(),
+        samples_lost: rec.samples_lost,
+        error: None,
+        metrics: Vec::new(),
+        traces: None,
+    };
+    let kinematics = match metrics::kinematics(&trajectory, settings) {
+        Ok(k) => k,
+        Err(e) => {
+            result.error = Some(format!(
+                "metrics: {e} after the pivot calibration (ended at {:.1} s); record the task after calibrating",
+                c.ended_at_s
+            ));
+            return (result, None);
+        }
+    };
+    result.metrics = kinematics
+        .metrics(settings)
+        .named()
+        .into_iter()
+        .map(|(name, value)| NamedValue {
+            name: name.to_owned(),
+            value: finite(value),
+        })
+        .collect();
+    result.traces = Some(traces(&kinematics));
+    (result, Some(trajectory))
+}
+
+/// Averages of `values` over bins of `bin` points.
+fn binned(values: impl Iterator<Item = f64>, bin: usize) -> Vec<f32> {
+    let values: Vec<f64> = values.collect();
+    values
+        .chunks(bin.max(1))
+        .map(|c| (c.iter().sum::<f64>() / c.len() as f64) as f32)
+        .collect()
+}
+
+/// What the report plots: speed and depth over time, idle periods, the tip path.
+fn traces(k: &Kinematics) -> InstrumentTraces {
+    let n = k.len();
+    let per_plot = ((1.0 / (PLOT_RATE_HZ * k.dt_s)).round() as usize).max(1);
+    let bin = per_plot.max(n.div_ceil(MAX_PLOT_POINTS));
+    let (t0, t1) = k.task_span();
+    let idle_s: Vec<[f64; 2]> = k
+        .movements
+        .windows(2)
+        .map(|w| [k.time_s(w[0].active.1), k.time_s(w[1].active.0)])
+        .filter(|[a, b]| b > a)
+        .collect();
+    let per_path = ((1.0 / (PATH_RATE_HZ * k.dt_s)).round() as usize).max(1);
+    let path: Vec<DVec3> = k.tip_m.iter().step_by(per_path).copied().collect();
+    InstrumentTraces {
+        t0_s: k.t0_s,
+        plot_dt_s: bin as f64 * k.dt_s,
+        speed_m_s: binned(k.speed_m_s.iter().copied(), bin),
+        depth_m: binned(k.depth_m.iter().copied(), bin),
+        idle_s,
+        task_span_s: [k.time_s(t0), k.time_s(t1.min(n.saturating_sub(1)))],
+        path_dt_s: per_path as f64 * k.dt_s,
+        tip_m: path
+            .iter()
+            .map(|p| [p.x as f32, p.y as f32, p.z as f32])
+            .collect(),
+    }
+}
+
+/// The pair's metrics, when there are a left and a right instrument. The tips'
+/// distance is left out: each instrument's world has its own pivot and heading.
+fn pair(
+    trajectories: &[(String, Vec<TrajectorySample>)],
+    settings: &MetricSettings,
+) -> Vec<NamedValue> {
+    let find = |role: &str| trajectories.iter().find(|(r, _)| r == role).map(|(_, t)| t);
+    let (Some(left), Some(right)) = (find("left"), find("right")) else {
+        return Vec::new();
+    };
+    match metrics::pair_metrics(left, right, Dominant::Right, settings) {
+        Ok(p) => p
+            .named()
+            .into_iter()
+            .filter(|(name, _)| *name != "mean_tip_distance_m")
+            .map(|(name, value)| NamedValue {
+                name: name.to_owned(),
+                value: finite(value),
+            })
+            .collect(),
+        Err(_) => Vec::new(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    #[test]
+    fn geometry_from_the_session_or_the_simulators() {
+        let sim = InstrumentConfig::default();
+        let g = geometry(None, &sim).unwrap();
+        assert_eq!((g.shaft_axis.as_str(), g.sensor_to_tip_m), ("x", 0.40));
+        assert_eq!(g.source, "the simulator's instrument");
+        let meta =
+            json!({"device_id": 0, "geometry": {"shaft_axis": "-y", "sensor_to_tip_m": 0.35}});
+        let g = geometry(Some(&meta), &sim).unwrap();
+        assert_eq!(
+            (g.shaft_axis.as_str(), g.sensor_to_tip_m, g.source.as_str()),
+            ("-y", 0.35, "session")
+        );
+        // The page's usual settings name only the length: the axis comes from the bridge.
+        let file = InstrumentConfig {
+            shaft_axis: ShaftAxis::NegZ,
+            ..InstrumentConfig::default()
+        };
+        let only_length = json!({"geometry": {"sensor_to_tip_m": 0.38}});
+        let g = geometry(Some(&only_length), &file).unwrap();
+        assert_eq!((g.shaft_axis.as_str(), g.sensor_to_tip_m), ("-z", 0.38));
+        assert_eq!(g.source, "session and laptrace.toml / serve flags");
+        let bad = json!({"geometry": {"sensor_to_tip_m": -1}});
+        assert!(geometry(Some(&bad), &sim)
+            .unwrap_err()
+            .contains("sensor_to_tip_m"));
+    }
+
+    #[test]
+    fn roles_from_hands_or_order() {
+        let none = json!([]);
+        assert_eq!(roles(&[0, 1], &none), ["left", "right"]);
+        assert_eq!(roles(&[3], &none), ["instrument"]);
+        let swapped = json!([{"device_id": 0, "hand": "Right"}, {"device_id": 1, "hand": "left"}]);
+        assert_eq!(roles(&[0, 1], &swapped), ["right", "left"]);
+        let twice = json!([{"device_id": 0, "hand": "right"}, {"device_id": 1, "hand": "right"}]);
+        assert_eq!(roles(&[0, 1], &twice), ["left", "right"]);
+    }
+
+    #[test]
+    fn an_empty_recording_is_a_reason_not_a_panic() {
+        let a = assess(&[], &json!([]), &TrackingConfig::default(), 0);
+        assert!(a.error.unwrap().contains("no samples"));
+        assert!(a.instruments.is_empty());
+    }
+}

@@ -1,0 +1,424 @@
+//! The assessment routes (docs/SESSIONS-API.md, "Assessment"): the report's data, the
+//! metrics exports, a trainee's progress, the report page, and their share-link variants.
+//!
+//! Access follows the session API: reads need no token (writes do, beyond loopback, and
+//! there are none here); a share link opens its one session's report, without the notes,
+//! the other sessions' names and ids, or the trainee's progress over sessions that were
+//! not shared.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use axum::extract::rejection::QueryRejection;
+use axum::extract::{Path, Query, State};
+use axum::http::{header, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use serde::Deserialize;
+use serde_json::Value;
+
+use super::{
+    build_report, progress, AssessError, Assessment, InstrumentTraces, Progress, Report, Viewer,
+    ASSESSMENT_VERSION,
+};
+use crate::http::{AppError, AppState};
+use crate::ids::{SessionId, Token};
+use crate::library::{Session, MAX_NAME_CHARS};
+use crate::recorder::now_us;
+use crate::report::{self, Links};
+use crate::sessions::Sessions;
+
+/// How long a page waits for metrics still being computed before it says so.
+const PAGE_WAIT: Duration = Duration::from_secs(120);
+
+impl From<AssessError> for AppError {
+    fn from(e: AssessError) -> Self {
+        match e {
+            AssessError::NotFound => Self::NotFound("no such session".into()),
+            AssessError::StillOpen(_) => Self::Conflict(e.to_string()),
+            AssessError::Library(_) | AssessError::Stopped => Self::Internal(e.to_string()),
+        }
+    }
+}
+
+fn sessions(state: &AppState) -> Result<Arc<Sessions>, AppError> {
+    state.sessions.clone().ok_or(AppError::NoDataDir)
+}
+
+fn session_id(id: &str) -> Result<SessionId, AppError> {
+    SessionId::parse(id).ok_or_else(|| AppError::NotFound("no such session".into()))
+}
+
+fn token(t: &str) -> Result<Token, AppError> {
+    Token::parse(t).ok_or_else(|| AppError::NotFound("no such share link".into()))
+}
+
+fn json_error(e: serde_json::Error) -> AppError {
+    AppError::Internal(format!("stored metrics are unreadable: {e}"))
+}
+
+/// The report of `session` for `viewer`, computing its metrics first if they are missing.
+pub(crate) async fn report_of(
+    sessions: &Arc<Sessions>,
+    session: Session,
+    viewer: Viewer,
+) -> Result<Report, AppError> {
+    if session.ended_at_us.is_none() {
+        return Err(AssessError::StillOpen(session.id).into());
+    }
+    sessions.assessor().ensure(&session.id).await?;
+    let id = session.id.clone();
+    let task = session.task.clone();
+    let trainee = session.trainee.clone();
+    let lab = viewer == Viewer::Lab;
+    let (stored, traces, experts, history) = sessions
+        .db(move |lib| {
+            let stored = lib.assessment(&id)?;
+            let traces = lib.assessment_traces(&id)?;
+            let experts = lib.expert_assessments(&task, &id, ASSESSMENT_VERSION)?;
+            let mut with_traces = Vec::with_capacity(experts.len());
+            for (k, e) in experts.into_iter().enumerate() {
+                // Only the newest experts are aligned; the rest count in the reference.
+                let t = if k < super::view::MAX_EXPERTS_ALIGNED {
+                    lib.assessment_traces(&e.session.id)?
+                } else {
+                    None
+                };
+                with_traces.push((e, t));
+            }
+            let history = if lab && !trainee.trim().is_empty() {
+                lib.trainee_assessments(&trainee, Some(&task), ASSESSMENT_VERSION)?
+            } else {
+                Vec::new()
+            };
+            Ok((stored, traces, with_traces, history))
+        })
+        .await?;
+    let stored = stored.ok_or(AssessError::NotFound)?;
+    let session_json = session.to_json(now_us(), lab);
+    tokio::task::spawn_blocking(move || {
+        let assessment: Assessment =
+            serde_json::from_str(&stored.metrics_json).map_err(json_error)?;
+        let traces: Vec<(u8, InstrumentTraces)> = match traces {
+            Some(t) => serde_json::from_str(&t).map_err(json_error)?,
+            None => Vec::new(),
+        };
+        let assessment = assessment.join(traces);
+        let experts: Vec<_> = experts
+            .into_iter()
+            .map(|(e, t)| {
+                let t = t
+                    .and_then(|t| serde_json::from_str(&t).ok())
+                    .unwrap_or_default();
+                (e, t)
+            })
+            .collect();
+        let progress = (!history.is_empty())
+            .then(|| progress(&session.trainee, Some(&session.task), &history));
+        Ok(build_report(
+            session_json,
+            &assessment,
+            &experts,
+            progress,
+            viewer,
+        ))
+    })
+    .await
+    .map_err(|e| AppError::Internal(format!("building the report: {e}")))?
+}
+
+async fn own(state: &AppState, id: &str) -> Result<(Arc<Sessions>, Session), AppError> {
+    let sessions = sessions(state)?;
+    let session = sessions.get(&session_id(id)?).await?;
+    Ok((sessions, session))
+}
+
+async fn shared(state: &AppState, t: &str) -> Result<(Arc<Sessions>, Session), AppError> {
+    let sessions = sessions(state)?;
+    let session = sessions.shared(&token(t)?).await?;
+    Ok((sessions, session))
+}
+
+/// `GET /api/sessions/{id}/assessment`
+pub(crate) async fn assessment(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Report>, AppError> {
+    let (sessions, session) = own(&state, &id).await?;
+    Ok(Json(report_of(&sessions, session, Viewer::Lab).await?))
+}
+
+/// `GET /api/shared/{token}/assessment`
+pub(crate) async fn shared_assessment(
+    State(state): State<AppState>,
+    Path(t): Path<String>,
+) -> Result<Json<Report>, AppError> {
+    let (sessions, session) = shared(&state, &t).await?;
+    Ok(Json(report_of(&sessions, session, Viewer::Shared).await?))
+}
+
+fn attachment(
+    body: impl IntoResponse,
+    id: &SessionId,
+    extension: &str,
+    content_type: &str,
+) -> Response {
+    (
+        [
+            (header::CONTENT_TYPE, content_type.to_owned()),
+            (
+                header::CONTENT_DISPOSITION,
+                format!("attachment; filename=\"laptrace-{id}-metrics.{extension}\""),
+            ),
+            (header::CACHE_CONTROL, "no-cache".to_owned()),
+        ],
+        body,
+    )
+        .into_response()
+}
+
+/// The header of `metrics.csv`.
+pub const METRICS_CSV_HEADER: &str = "session_id,trainee,task,expert,instrument,device_id,metric,value,expert_median,expert_min,expert_max,expert_n,ratio_to_expert_median,verdict";
+
+/// A CSV field: quoted when it holds a comma, a quote or a line break.
+fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_owned()
+    }
+}
+
+fn number(x: Option<f64>) -> String {
+    x.filter(|v| v.is_finite())
+        .map_or(String::new(), |v| format!("{v}"))
+}
+
+/// The metrics of `report`, one row per instrument and metric (the pair's as instrument
+/// `pair`), SI units as the names say; `.` decimal, `\n` line ends.
+pub fn metrics_csv(report: &Report) -> String {
+    let s = &report.session;
+    let text = |k: &str| csv_field(s.get(k).and_then(Value::as_str).unwrap_or(""));
+    let expert = s.get("expert").and_then(Value::as_bool).unwrap_or(false);
+    let prefix = format!(
+        "{},{},{},{}",
+        text("id"),
+        text("trainee"),
+        text("task"),
+        u8::from(expert)
+    );
+    let mut out = String::from(METRICS_CSV_HEADER);
+    out.push('\n');
+    let rows = report
+        .instruments
+        .iter()
+        .flat_map(|i| {
+            i.metrics
+                .iter()
+                .map(move |m| (i.role.as_str(), Some(i.device_id), m))
+        })
+        .chain(report.pair.iter().map(|m| ("pair", None, m)));
+    for (role, device, m) in rows {
+        let r = m.reference.as_ref();
+        out.push_str(&format!(
+            "{prefix},{},{},{},{},{},{},{},{},{},{}\n",
+            csv_field(role),
+            device.map_or(String::new(), |d| d.to_string()),
+            m.name,
+            number(m.value),
+            number(r.map(|r| r.median)),
+            number(r.map(|r| r.min)),
+            number(r.map(|r| r.max)),
+            r.map_or(String::new(), |r| r.n.to_string()),
+            number(m.ratio),
+            m.verdict.unwrap_or(""),
+        ));
+    }
+    out
+}
+
+/// The report without what only the plots need (the traces and the overlaid path).
+pub fn metrics_json(mut report: Report) -> Report {
+    for i in &mut report.instruments {
+        i.traces = None;
+        if let Some(e) = &mut i.expert {
+            e.tip_m.clear();
+        }
+    }
+    report
+}
+
+fn csv_response(report: &Report, id: &SessionId) -> Response {
+    attachment(metrics_csv(report), id, "csv", "text/csv; charset=utf-8")
+}
+
+fn json_response(report: Report, id: &SessionId) -> Result<Response, AppError> {
+    let text = serde_json::to_vec_pretty(&metrics_json(report))
+        .map_err(|e| AppError::Internal(format!("metrics of {id}: {e}")))?;
+    Ok(attachment(text, id, "json", "application/json"))
+}
+
+/// `GET /api/sessions/{id}/metrics.csv`
+pub(crate) async fn csv(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response, AppError> {
+    let (sessions, session) = own(&state, &id).await?;
+    let id = session.id.clone();
+    Ok(csv_response(
+        &report_of(&sessions, session, Viewer::Lab).await?,
+        &id,
+    ))
+}
+
+/// `GET /api/sessions/{id}/metrics.json`
+pub(crate) async fn json(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response, AppError> {
+    let (sessions, session) = own(&state, &id).await?;
+    let id = session.id.clone();
+    json_response(report_of(&sessions, session, Viewer::Lab).await?, &id)
+}
+
+/// `GET /api/shared/{token}/metrics.csv`
+pub(crate) async fn shared_csv(
+    State(state): State<AppState>,
+    Path(t): Path<String>,
+) -> Result<Response, AppError> {
+    let (sessions, session) = shared(&state, &t).await?;
+    let id = session.id.clone();
+    Ok(csv_response(
+        &report_of(&sessions, session, Viewer::Shared).await?,
+        &id,
+    ))
+}
+
+/// `GET /api/shared/{token}/metrics.json`
+pub(crate) async fn shared_json(
+    State(state): State<AppState>,
+    Path(t): Path<String>,
+) -> Result<Response, AppError> {
+    let (sessions, session) = shared(&state, &t).await?;
+    let id = session.id.clone();
+    json_response(report_of(&sessions, session, Viewer::Shared).await?, &id)
+}
+
+/// The query of `GET /api/trainees/{name}/progress`.
+#[derive(Debug, Default, Deserialize)]
+pub(crate) struct ProgressQuery {
+    task: Option<String>,
+}
+
+/// `GET /api/trainees/{name}/progress?task=…`
+pub(crate) async fn trainee_progress(
+    State(state): State<AppState>,
+    Path(name): Path<String>,
+    query: Result<Query<ProgressQuery>, QueryRejection>,
+) -> Result<Json<Progress>, AppError> {
+    let sessions = sessions(&state)?;
+    let Query(query) = query.map_err(|e| AppError::BadRequest(e.body_text()))?;
+    let name = name.trim().to_owned();
+    if name.is_empty() || name.chars().count() > MAX_NAME_CHARS {
+        return Err(AppError::BadRequest(format!(
+            "give the trainee's name (1 to {MAX_NAME_CHARS} characters) as it was recorded"
+        )));
+    }
+    let task = query.task.filter(|t| !t.trim().is_empty());
+    let (trainee, task_for_db) = (name.clone(), task.clone());
+    let history = sessions
+        .db(move |lib| {
+            lib.trainee_assessments(&trainee, task_for_db.as_deref(), ASSESSMENT_VERSION)
+        })
+        .await?;
+    Ok(Json(progress(&name, task.as_deref(), &history)))
+}
+
+fn html(status: StatusCode, body: String) -> Response {
+    (
+        status,
+        [
+            (header::CONTENT_TYPE, "text/html; charset=utf-8"),
+            (header::CACHE_CONTROL, "no-cache"),
+        ],
+        body,
+    )
+        .into_response()
+}
+
+fn error_page(e: AppError) -> Response {
+    let (status, title, sentence) = match e {
+        AppError::NotFound(_) => (
+            StatusCode::NOT_FOUND,
+            "No such report",
+            "There is no such session, or the share link was revoked.".to_owned(),
+        ),
+        AppError::Conflict(why) => (StatusCode::CONFLICT, "Still recording", why),
+        AppError::NoDataDir => (
+            StatusCode::SERVICE_UNAVAILABLE,
+            "Recording is off",
+            "Start the bridge with --data-dir to record sessions.".to_owned(),
+        ),
+        other => {
+            let response = other.into_response();
+            return html(
+                response.status(),
+                report::message_page(
+                    "Report failed",
+                    "The bridge could not build this report; its log says why.",
+                ),
+            );
+        }
+    };
+    html(status, report::message_page(title, &sentence))
+}
+
+async fn page_of(
+    sessions: Arc<Sessions>,
+    session: Session,
+    viewer: Viewer,
+    links: Links,
+) -> Response {
+    match tokio::time::timeout(PAGE_WAIT, report_of(&sessions, session, viewer)).await {
+        Ok(Ok(r)) => html(StatusCode::OK, report::page(&r, &links, viewer == Viewer::Shared)),
+        Ok(Err(e)) => error_page(e),
+        Err(_) => html(
+            StatusCode::SERVICE_UNAVAILABLE,
+            report::message_page(
+                "Metrics still being computed",
+                "The bridge is still computing this session's metrics (older sessions are done first after an upgrade); reload this page in a minute.",
+            ),
+        ),
+    }
+}
+
+/// `GET /report/{id}`: the report page.
+pub(crate) async fn page(State(state): State<AppState>, Path(id): Path<String>) -> Response {
+    match own(&state, &id).await {
+        Ok((sessions, session)) => {
+            let id = session.id.clone();
+            let links = Links {
+                csv: format!("/api/sessions/{id}/metrics.csv"),
+                json: format!("/api/sessions/{id}/metrics.json"),
+                replay: format!("/?session={id}"),
+            };
+            page_of(sessions, session, Viewer::Lab, links).await
+        }
+        Err(e) => error_page(e),
+    }
+}
+
+/// `GET /s/{token}/report`: the report page of a share link.
+pub(crate) async fn shared_page(State(state): State<AppState>, Path(t): Path<String>) -> Response {
+    match shared(&state, &t).await {
+        Ok((sessions, session)) => {
+            let links = Links {
+                csv: format!("/api/shared/{t}/metrics.csv"),
+                json: format!("/api/shared/{t}/metrics.json"),
+                replay: format!("/s/{t}"),
+            };
+            page_of(sessions, session, Viewer::Shared, links).await
+        }
+        Err(e) => error_page(e),
+    }
+}
