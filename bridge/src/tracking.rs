@@ -42,6 +42,10 @@ pub const DEFAULT_RATE_HZ: f64 = 60.0;
 /// Poses a slow subscriber may fall behind before it skips ahead (seconds at 60 Hz × 2).
 const POSES_CHANNEL_CAPACITY: usize = 1024;
 
+/// Poses let out by one relay chunk further back than this from its newest are a backlog,
+/// not published (a chunk spans ~10 ms of samples), seconds.
+const MAX_BURST_S: f64 = 0.05;
+
 /// How fast the host-time offset may creep up per second of device time (100 ppm: far
 /// more than a crystal drifts, far less than the jitter of a chunk's arrival).
 const OFFSET_CREEP_PER_S: f64 = 1e-4;
@@ -395,7 +399,17 @@ impl Worker {
         let stats = &self.tracking.stats;
         stats.poses.fetch_add(poses.len() as u64, Ordering::Relaxed);
         let mut latest: BTreeMap<u8, TrackedPose> = BTreeMap::new();
+        // A burst of poses let out at once (the initial rest's whole block, when it is
+        // found) is published from its newest end only: clients get the live stream at
+        // the configured rate, not a fast replay of the last second.
+        let mut newest_t_s: BTreeMap<u8, f64> = BTreeMap::new();
+        for p in &poses {
+            newest_t_s.insert(p.device_id, p.t_s);
+        }
         for p in poses {
+            if p.t_s < newest_t_s[&p.device_id] - MAX_BURST_S {
+                continue;
+            }
             // Poses before the initial rest was found are meaningless (the origin).
             let Some(fix) = p.instrument.filter(|f| f.tracking) else {
                 continue;
