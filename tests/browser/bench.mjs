@@ -11,6 +11,7 @@
 //                          must equal ours, and its samples/s is the ratio's denominator
 //   BENCH_SAMPLES, BENCH_RUNS  what to run [default: the native result's samples, 5 runs]
 //   LAPTRACE_PKG_DIR       the wasm-bindgen output [default: web/dist/pkg]
+//   BENCH_NO_RATIO         set: no ratio line (`cargo xtask bench` prints its own)
 // Prints one `wasm-bench {json}` line for `cargo xtask bench`, and TAP lines.
 import { readFileSync } from 'node:fs';
 import { dirname, join } from 'node:path';
@@ -56,7 +57,7 @@ try {
       assert(native.samples === wasm.samples, `native ran ${native.samples} samples, wasm ${wasm.samples}`);
       assert(native.checksum === wasm.checksum, `checksum native ${native.checksum}, wasm ${wasm.checksum}`);
     });
-    if (wasm) {
+    if (wasm && !process.env.BENCH_NO_RATIO) {
       const ratio = wasm.samples_per_s / native.samples_per_s;
       console.log(`# live tracker: wasm in headless Chromium ${(wasm.samples_per_s / 1e6).toFixed(2)} M samples/s, `
         + `native ${(native.samples_per_s / 1e6).toFixed(2)} M samples/s: wasm at ${(100 * ratio).toFixed(0)} % of native`);

@@ -68,9 +68,11 @@ fn ensure_venv() -> Result<PathBuf> {
     Ok(python)
 }
 
-/// Samples and runs of the native-versus-wasm measurement: a second of tracking per run.
+/// Samples and runs of the native-versus-wasm measurement: 1 M samples (~0.1-0.3 s) per
+/// run, the best of 15 counting (the machine may be shared: the best run is the one least
+/// disturbed).
 const WASM_BENCH_SAMPLES: &str = "1000000";
-const WASM_BENCH_RUNS: &str = "5";
+const WASM_BENCH_RUNS: &str = "15";
 
 /// The native bench's JSON line (`web/examples/bench.rs`), built with `cargo_args` (e.g.
 /// `--release`).
@@ -103,17 +105,54 @@ pub fn native_tracker_bench(cargo_args: &[&str], samples: &str, runs: &str) -> R
 }
 
 /// The live tracker natively and as wasm in headless Chromium, same input, same run.
+/// Native is measured before and after the browser and its better result counts, so a
+/// load that came and went during one of them does not decide the ratio.
 fn native_versus_wasm() -> Result<()> {
     setup::ensure_web_toolchain()?;
     setup::ensure_browser_test_deps()?;
     wasm::build_web()?;
-    let native = native_tracker_bench(&["--release"], WASM_BENCH_SAMPLES, WASM_BENCH_RUNS)?;
+    let bench = || native_tracker_bench(&["--release"], WASM_BENCH_SAMPLES, WASM_BENCH_RUNS);
+    let before = bench()?;
+    // The browser checks the checksum against native's and prints its own result.
     let mut cmd = Command::new("node");
     cmd.current_dir(sh::root().join("tests/browser"))
         .arg("bench.mjs")
-        .env("LAPTRACE_NATIVE_BENCH", native)
-        .env("BENCH_RUNS", WASM_BENCH_RUNS);
-    sh::exec(cmd)
+        .env("LAPTRACE_NATIVE_BENCH", &before)
+        .env("BENCH_RUNS", WASM_BENCH_RUNS)
+        .env("BENCH_NO_RATIO", "1");
+    let shown = format!("{cmd:?}");
+    eprintln!("$ {shown}");
+    let out = cmd
+        .output()
+        .with_context(|| format!("could not start {shown}"))?;
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    print!("{stdout}");
+    eprint!("{}", String::from_utf8_lossy(&out.stderr));
+    if !out.status.success() {
+        bail!("{shown} failed ({})", out.status);
+    }
+    let after = bench()?;
+    let rate = |json: &str| -> f64 {
+        json.split("\"samples_per_s\":")
+            .nth(1)
+            .and_then(|rest| rest.split([',', '}']).next())
+            .and_then(|x| x.parse().ok())
+            .unwrap_or(0.0)
+    };
+    let wasm = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("wasm-bench "))
+        .map_or(0.0, rate);
+    let native = rate(&before).max(rate(&after));
+    println!(
+        "\nlive tracker, {WASM_BENCH_SAMPLES} simulated samples, best of {WASM_BENCH_RUNS} runs: \
+         native {:.2} M samples/s (the better of before and after the browser), wasm in headless \
+         Chromium {:.2} M samples/s: wasm at {:.0} % of native; poses identical (checksum)",
+        native / 1e6,
+        wasm / 1e6,
+        100.0 * wasm / native
+    );
+    Ok(())
 }
 
 /// `cargo xtask bench [--no-peers] [--no-criterion] [--no-instrument] [--no-wasm]
