@@ -26,6 +26,8 @@ pub enum Format {
     Json,
     /// The recording as stored.
     Raw,
+    /// MCAP for Foxglove and Rerun: raw IMU, tracked poses, metrics (`export_mcap`).
+    Mcap,
 }
 
 impl Format {
@@ -35,6 +37,7 @@ impl Format {
             Self::Csv => ("csv", "text/csv; charset=utf-8"),
             Self::Json => ("json", "application/json"),
             Self::Raw => ("ltraw", "application/octet-stream"),
+            Self::Mcap => ("mcap", "application/octet-stream"),
         }
     }
 }

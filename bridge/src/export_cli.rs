@@ -1,4 +1,4 @@
-//! `laptrace export SESSION --format csv|json|raw [--data-dir DIR] [--out FILE]`.
+//! `laptrace export SESSION --format csv|json|raw|mcap [--data-dir DIR] [--out FILE]`.
 
 use std::io::Write as _;
 use std::path::Path;
@@ -33,6 +33,16 @@ pub fn run(args: &ExportArgs) -> anyhow::Result<()> {
     let bytes = match args.format {
         Format::Raw => raw,
         Format::Csv => export::csv(&raw),
+        Format::Mcap => {
+            let metrics = library.assessment(&id)?.map(|a| a.metrics_json);
+            crate::export_mcap::mcap(
+                &session,
+                &raw,
+                metrics.as_deref(),
+                &crate::tracking::TrackingConfig::default(),
+            )
+            .map_err(|e| anyhow::anyhow!("writing the MCAP of session {id}: {e}"))?
+        }
         Format::Json => {
             let mut text = serde_json::to_vec_pretty(&export::json(&session, &raw, now_us()))?;
             text.push(b'\n');

@@ -11,6 +11,7 @@ pub mod cli;
 pub mod config;
 pub mod export;
 pub mod export_cli;
+pub mod export_mcap;
 pub mod http;
 pub mod ids;
 pub mod igtl;
