@@ -24,7 +24,8 @@ pub struct Cli {
 pub enum Command {
     /// Serve the web app, relay live data to every connected browser, record sessions.
     Serve(ServeArgs),
-    /// Write a recorded session as CSV (SI units), JSON (session and summary) or raw frames.
+    /// Write a recorded session as CSV (SI units), JSON (session and summary), raw frames or
+    /// MCAP (Foxglove, Rerun).
     Export(ExportArgs),
     /// List serial ports (name, USB VID:PID, manufacturer, product, serial number).
     Ports,
