@@ -37,7 +37,9 @@ pub fn run_all() -> Result<()> {
             .env("LAPTRACE_BIN", &bin)
             .env("SCREENSHOT_DIR", &screenshots)
             .env("LAPTRACE_NATIVE_BENCH", &native)
-            .env("BENCH_RUNS", "1");
+            .env("BENCH_RUNS", "1")
+            // A debug build's speed says nothing: only the checksums are compared here.
+            .env("BENCH_NO_RATIO", "1");
         sh::exec(cmd)?;
     }
     eprintln!("screenshots: {}", screenshots.display());
