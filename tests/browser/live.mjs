@@ -1,7 +1,8 @@
 // The live view, end to end: `laptrace serve --simulate` → WebSocket → wasm tracker → wgpu,
 // in headless Chromium, once forced to WebGPU and once to WebGL2.
 //
-// Asserts the status line (1000 ± 50 samples/s, 0 frames dropped, the backend asked for),
+// Asserts the status line (2000 ± 100 samples/s: two simulated instruments at 1 kHz each; 0
+// frames dropped; the backend asked for),
 // that the path is drawn (the canvas differs from the empty scene), and that the page
 // reconnects by itself when the bridge restarts. Screenshots go to $SCREENSHOT_DIR.
 import { mkdirSync } from 'node:fs';
@@ -17,6 +18,9 @@ mkdirSync(SCREENSHOT_DIR, { recursive: true });
 
 const { check, counts } = tap();
 
+/// `laptrace serve --simulate` streams two instruments (device ids 0 and 1) at 1 kHz each.
+const SIM_SPS = 2000;
+
 async function runBackend(backend) {
   const bridge = startBridge(['--simulate']);
   const base = await bridge.url;
@@ -27,13 +31,13 @@ async function runBackend(backend) {
   try {
     await page.goto(`${base}/?backend=${backend}`);
 
-    await check(`${backend}: status line reports 1000 ± 50 samples/s, 0 dropped, backend ${backend}`, async () => {
+    await check(`${backend}: status line reports ${SIM_SPS} ± 5 % samples/s, 0 dropped, backend ${backend}`, async () => {
       await waitForStatus(page, (s) => s.connected === 'true', 'connected');
       // Let the meter fill a whole window after ≥ 2 s of data.
       await page.waitForTimeout(3000);
       const s = await status(page);
       const sps = Number(s.sps);
-      assert(Math.abs(sps - 1000) <= 50, `samples/s ${sps} (status: ${s.text})`);
+      assert(Math.abs(sps - SIM_SPS) <= SIM_SPS * 0.05, `samples/s ${sps} (status: ${s.text})`);
       assert(s.dropped === '0', `frames dropped ${s.dropped} (status: ${s.text})`);
       assert(s.backend === backend, `backend ${s.backend}, asked for ${backend}`);
       assert(s.text.includes(backend === 'webgpu' ? 'WebGPU' : 'WebGL2'), `status text names the backend: ${s.text}`);

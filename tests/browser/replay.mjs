@@ -212,7 +212,11 @@ try {
     const listed = (await api(base, 'GET', '/api/sessions')).json;
     const mine = listed.find((s) => s.trainee === 'Panel Trainee');
     assert(mine && mine.task === 'suturing' && mine.expert === true && mine.notes === 'from the panel'
-      && mine.devices.length === 1 && mine.devices[0].device_id === 0, `the bridge has ${JSON.stringify(mine)}`);
+      && mine.devices.length === 2 && mine.devices.map((d) => d.device_id).join() === '0,1'
+      // Each device's mode and geometry as the live view tracked it, for the replay.
+      && mine.devices.every((d) => d.mode === 'instrument' && d.geometry.shaft_axis === 'x'
+        && d.geometry.sensor_to_tip_m === 0.4 && d.geometry.port_m.length === 3),
+    `the bridge has ${JSON.stringify(mine)}`);
     const exports = await first.locator('a[download]').evaluateAll((links) => links.map((a) => a.getAttribute('href')));
     assert(exports.length === 3 && exports.every((href) => href.startsWith(`/api/sessions/${mine.id}/`)), `exports ${exports}`);
     const csv = await fetch(`${base}${exports[0]}`);

@@ -176,6 +176,27 @@ pub fn path_strip(
     }
 }
 
+/// Appends a line strip through `points` of device `device_id`, in its own hue
+/// ([`crate::instrument::device_colour`]), dark (old, `t_range_s.0`) to bright (new,
+/// `t_range_s.1`). One range for every device keeps their brightness comparable.
+pub fn device_path_strip(
+    device_id: u8,
+    points: impl Iterator<Item = PathPoint>,
+    t_range_s: (f64, f64),
+    out: &mut Vec<LineVertex>,
+) {
+    let span_s = t_range_s.1 - t_range_s.0;
+    for point in points {
+        let age = if span_s > 0.0 {
+            ((point.t_s - t_range_s.0) / span_s) as f32
+        } else {
+            1.0
+        };
+        let [r, g, b] = crate::instrument::device_colour(device_id, age);
+        out.push(LineVertex::new(point.position_m.as_vec3(), [r, g, b, 1.0]));
+    }
+}
+
 /// Share of its own colour that a replayed path keeps after the time cursor; the rest is
 /// the background, so the part still to come reads as "not yet" but keeps its shape.
 pub const DIMMED_SHARE: f32 = 0.3;
@@ -297,6 +318,25 @@ mod tests {
         assert_eq!(new, [r, g, b, 1.0]);
         assert!(old.iter().sum::<f32>() < new.iter().sum::<f32>());
         assert!((out[10].position_m.x - 0.1).abs() < 1e-6);
+    }
+
+    #[test]
+    fn device_paths_keep_their_hue_and_brighten_with_time() {
+        let points = (0..=10).map(|i| PathPoint {
+            t_s: i as f64,
+            position_m: DVec3::ZERO,
+        });
+        let mut left = Vec::new();
+        device_path_strip(0, points.clone(), (0.0, 10.0), &mut left);
+        let mut right = Vec::new();
+        device_path_strip(1, points, (0.0, 10.0), &mut right);
+        let [r, g, b] = crate::instrument::device_swatch(1);
+        assert_eq!(right[10].colour_srgba, [r, g, b, 1.0]);
+        assert!(
+            left[0].colour_srgba.iter().sum::<f32>() < left[10].colour_srgba.iter().sum::<f32>()
+        );
+        assert!(left[10].colour_srgba[0] > left[10].colour_srgba[2]);
+        assert!(right[10].colour_srgba[2] > right[10].colour_srgba[0]);
     }
 
     #[test]

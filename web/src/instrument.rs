@@ -368,6 +368,19 @@ impl DeviceModes {
     }
 }
 
+/// Whether a pose's tip is worth drawing and its depth worth showing: once the pivot
+/// calibration is over (done, or failed and tracking on with what the filter has). Before
+/// it, the depth is still the filter's wide prior (centimetres off) and only the shaft's
+/// direction means something, so the shaft is drawn and the path and depth wait.
+pub fn tip_is_known(fix: &InstrumentFix) -> bool {
+    fix.tracking && !matches!(fix.calibration, CalibrationStatus::Pending)
+}
+
+/// The depth to show for a pose ([`tip_is_known`]), metres.
+pub fn shown_depth_m(fix: &InstrumentFix) -> Option<f64> {
+    tip_is_known(fix).then_some(fix.depth_m)
+}
+
 /// The readout's calibration for a device in `mode` whose newest pose carried `fix`;
 /// `sigma_m` is the sensor-to-pivot distance's uncertainty while calibrating, if known.
 pub fn calibration_view(
@@ -730,9 +743,8 @@ impl fmt::Display for Readout {
 }
 
 /// Under the instruments: why the two ports' frames are only translated, not turned.
-pub const HEADING_NOTE: &str = "Each instrument is drawn in its own port's frame, placed at the \
-     port position you entered; its heading (rotation about the vertical) is arbitrary, since \
-     the sensor has no magnetometer.";
+pub const HEADING_NOTE: &str = "Each instrument is drawn in its own port's frame, at the port \
+     position entered (mm); its heading is arbitrary: there is no magnetometer.";
 
 #[cfg(test)]
 mod tests {

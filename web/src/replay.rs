@@ -11,7 +11,7 @@ use glam::DVec3;
 use laptrace_core::instrument::{CalibrationError, CalibrationStatus};
 use laptrace_core::stream::{DevicePose, InstrumentFix, StreamStats, StreamTracker, TrackingMode};
 
-use crate::instrument::{DeviceModes, DeviceSettings, SettingsBook};
+use crate::instrument::{tip_is_known, DeviceModes, DeviceSettings, SettingsBook};
 use crate::path::PathPoint;
 
 /// A point is kept once the tip has moved this far from the last kept one (m): finer than
@@ -439,10 +439,11 @@ impl Sink<'_> {
         match &pose.instrument {
             Some(fix) => {
                 let tip_m = settings.to_scene(fix.tip_m);
-                if fix.tracking {
+                if tip_is_known(fix) {
                     track.push(pose.t_s, tip_m);
                 } else {
-                    // Before the initial rest the pose means nothing: counted, not drawn.
+                    // Before the calibration is over the tip is not known: counted, not
+                    // drawn (the shaft is, from the readings).
                     track.samples += 1;
                 }
                 self.instruments.entry(id).or_default().push(

@@ -5,7 +5,11 @@
 //! answers at once and needs no round trip; a lab's library is hundreds of sessions, not
 //! millions.
 
+use std::collections::BTreeMap;
+
 use serde::{Deserialize, Deserializer, Serialize};
+
+use crate::instrument::{DeviceSettings, ModeChoice, SettingsBook};
 
 /// The tasks offered by the record form, as sent to the bridge and shown (the bridge keeps
 /// the text as it is, so exports read as plain words).
@@ -47,6 +51,74 @@ pub struct Session {
     /// Share links, where the bridge lists them.
     #[serde(default)]
     pub shares: Vec<Share>,
+    /// The devices' setups as the session was started with them.
+    #[serde(default)]
+    pub devices: Vec<SessionDevice>,
+}
+
+/// One device of a session as the bridge lists it (lenient: the setup is the page's own
+/// free-form JSON, and older sessions say less).
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+pub struct SessionDevice {
+    pub device_id: u8,
+    #[serde(default)]
+    pub mode: String,
+    #[serde(default)]
+    pub geometry: serde_json::Value,
+}
+
+impl SessionDevice {
+    /// The settings the session was recorded with, where it says: `mode` free or
+    /// instrument (`trocar` too), geometry fields `shaft_axis`, `sensor_to_tip_m`, `port_m`
+    /// (missing ones take the defaults). `None` for a mode this page does not know, or
+    /// settings that do not pass the form's checks.
+    pub fn settings(&self) -> Option<DeviceSettings> {
+        let mode = match self.mode.trim() {
+            "free" => "free",
+            "instrument" | "trocar" => "instrument",
+            _ => return None,
+        };
+        let defaults = DeviceSettings::default_for(self.device_id);
+        let g = &self.geometry;
+        let axis = g
+            .get("shaft_axis")
+            .and_then(|v| v.as_str())
+            .unwrap_or(defaults.shaft_axis.name());
+        let length_mm = g
+            .get("sensor_to_tip_m")
+            .and_then(|v| v.as_f64())
+            .map_or(defaults.sensor_to_tip_mm, |m| m * 1e3);
+        let port_mm = g
+            .get("port_m")
+            .and_then(|v| v.as_array())
+            .map(|a| {
+                a.iter()
+                    .map(|c| c.as_f64().map_or("x".to_owned(), |m| (m * 1e3).to_string()))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            })
+            .unwrap_or_else(|| defaults.port_text());
+        DeviceSettings::parse(mode, axis, &length_mm.to_string(), &port_mm).ok()
+    }
+}
+
+impl Session {
+    /// The settings to replay this session with: each device's as recorded where the
+    /// session says, else what `remembered` holds for it (this browser's), else free mode
+    /// (a session that does not say was not set up in instrument mode, and free mode is
+    /// also far cheaper to replay: instrument mode costs ~50 µs a sample).
+    pub fn settings_book(&self, remembered: BTreeMap<String, DeviceSettings>) -> SettingsBook {
+        let mut book = SettingsBook {
+            by_key: remembered,
+            ..SettingsBook::with_default_mode(ModeChoice::Free)
+        };
+        for device in &self.devices {
+            if let Some(settings) = device.settings() {
+                book.by_device.insert(device.device_id, settings);
+            }
+        }
+        book
+    }
 }
 
 /// The headline numbers `core::summary` computes when a session closes.
@@ -140,10 +212,17 @@ pub struct DeviceSetup {
     pub geometry: Geometry,
 }
 
-/// The instrument's geometry, as `core::sim::InstrumentGeometry` names it.
-#[derive(Clone, Copy, Debug, Serialize, PartialEq)]
+/// The instrument's geometry, as `core::sim::InstrumentGeometry` names it, plus what
+/// instrument mode needs: the shaft axis and where the port is drawn.
+#[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct Geometry {
     pub sensor_to_tip_m: f64,
+    /// `x`, `-x`, … (instrument mode).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shaft_axis: Option<String>,
+    /// The port's place in the scene, metres (instrument mode).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub port_m: Option<[f64; 3]>,
 }
 
 impl Default for Geometry {
@@ -151,6 +230,8 @@ impl Default for Geometry {
     fn default() -> Self {
         Self {
             sensor_to_tip_m: 0.40,
+            shaft_axis: None,
+            port_m: None,
         }
     }
 }
@@ -164,6 +245,17 @@ impl DeviceSetup {
             mode: "free".to_owned(),
             geometry: Geometry::default(),
         }
+    }
+
+    /// The setup with the mode and geometry the device is tracked with now.
+    pub fn with_settings(mut self, settings: &DeviceSettings) -> Self {
+        self.mode = settings.mode.key().to_owned();
+        self.geometry = Geometry {
+            sensor_to_tip_m: settings.sensor_to_tip_m(),
+            shaft_axis: Some(settings.shaft_axis.name().to_owned()),
+            port_m: Some(settings.port_mm.map(|mm| mm * 1e-3)),
+        };
+        self
     }
 }
 
@@ -628,5 +720,44 @@ mod tests {
         assert_eq!(sorted(SortOrder::TraineeZa), "dbca");
         assert_eq!(SortOrder::from_key("longest"), SortOrder::Longest);
         assert_eq!(SortOrder::from_key("bogus"), SortOrder::Newest);
+    }
+
+    #[test]
+    fn a_session_recorded_in_instrument_mode_replays_in_it() {
+        let settings = DeviceSettings::parse("instrument", "-y", "380", "-40, 10, 0").unwrap();
+        let setup = DeviceSetup::new(1, "grasper", "left").with_settings(&settings);
+        let json = serde_json::to_value(&setup).unwrap();
+        assert_eq!(json["mode"], "instrument");
+        assert_eq!(json["geometry"]["shaft_axis"], "-y");
+        assert!((json["geometry"]["sensor_to_tip_m"].as_f64().unwrap() - 0.38).abs() < 1e-12);
+        // As the bridge sends it back.
+        let session: Session = serde_json::from_value(serde_json::json!({
+            "id": "a",
+            "devices": [
+                json,
+                {"device_id": 0, "mode": "free", "geometry": {"sensor_to_tip_m": 0.4}},
+                {"device_id": 2, "mode": "something new"},
+                {"device_id": 3, "mode": "instrument", "geometry": {"sensor_to_tip_m": 9.0}},
+            ],
+        }))
+        .unwrap();
+        let back = session.devices[0].settings().unwrap();
+        assert_eq!(back.shaft_axis, settings.shaft_axis);
+        assert!((back.sensor_to_tip_mm - 380.0).abs() < 1e-9);
+        assert!((back.port_mm[0] + 40.0).abs() < 1e-9 && (back.port_mm[1] - 10.0).abs() < 1e-9);
+        let free = session.devices[1].settings().unwrap();
+        assert_eq!(free.mode, ModeChoice::Free);
+        assert_eq!(free.port_mm, DeviceSettings::default_for(0).port_mm);
+        assert_eq!(session.devices[2].settings(), None);
+        assert_eq!(session.devices[3].settings(), None, "out of range");
+        let remembered = DeviceSettings::parse("free", "z", "300", "0").unwrap();
+        let book = session.settings_book(BTreeMap::from([("k".to_owned(), remembered)]));
+        assert_eq!(book.by_device.keys().copied().collect::<Vec<_>>(), [0, 1]);
+        assert_eq!(book.by_key["k"], remembered);
+        // Older sessions list no devices.
+        let old: Session = serde_json::from_str(r#"{"id":"b"}"#).unwrap();
+        let book = old.settings_book(BTreeMap::new());
+        assert!(book.by_device.is_empty());
+        assert_eq!(book.resolve(0, None).mode, ModeChoice::Free);
     }
 }

@@ -9,6 +9,7 @@
 mod api;
 mod dom;
 mod input;
+mod instruments;
 mod panel;
 mod replay_view;
 mod socket;
@@ -18,24 +19,27 @@ use std::collections::BTreeMap;
 use std::ops::Range;
 use std::rc::Rc;
 
-use glam::{Vec2, Vec3};
-use laptrace_core::stream::StreamTracker;
+use glam::{DVec3, Vec2, Vec3};
+use laptrace_core::stream::{InstrumentFix, StreamTracker, TrackingMode};
 use thiserror::Error;
 use wasm_bindgen::prelude::*;
 use wasm_bindgen::JsCast;
 use web_sys::{HtmlCanvasElement, HtmlElement, Window};
 
 use self::dom::{SceneLabels, StatusView, TextView};
+use self::instruments::{CardContent, InstrumentsView};
 use self::replay_view::ReplayView;
 use self::socket::LinkEvent;
 use crate::camera::OrbitCamera;
-use crate::colormap::css_gradient;
 use crate::config::{
     autoframe_from_query, connect_from_query, websocket_url, BackendRequest, ConfigError,
 };
 use crate::geometry::{
-    axes_segments, marker_segments, path_strip, scene_labels, GridSpec, LineVertex,
-    PATH_COLOUR_RANGE,
+    axes_segments, device_path_strip, marker_segments, scene_labels, GridSpec, LineVertex,
+};
+use crate::instrument::{
+    calibration_view, css_ramp, port_segments, shaft_segments, shown_depth_m, tip_is_known,
+    DeviceModes, DeviceSettings, ModeChoice, Readout, SettingsBook, HEADING_NOTE,
 };
 use crate::path::PathBuffer;
 use crate::rate::RateMeter;
@@ -51,6 +55,8 @@ const LINE_WIDTH_CSS_PX: f32 = 2.5;
 /// Marker half-size as a fraction of the camera distance: the same size on screen at any
 /// zoom.
 const MARKER_SIZE_PER_DISTANCE: f32 = 0.015;
+/// Radius of a port's ring, as a fraction of the camera distance.
+const PORT_SIZE_PER_DISTANCE: f32 = 0.02;
 
 /// Entry point, run by the module's `init()`.
 #[wasm_bindgen(start)]
@@ -105,13 +111,22 @@ async fn run() -> Result<(), StartError> {
 
     let grid = GridSpec::default();
     dom::element_by_id(&document, "scale")?.set_text_content(Some(&grid.caption()));
+    // Two stripes: device 0's ramp over device 1's, each dark (old) to bright (new).
     dom::element_by_id(&document, "legend-bar")?
         .unchecked_into::<HtmlElement>()
         .style()
-        .set_property("background", &css_gradient(PATH_COLOUR_RANGE))?;
+        .set_property(
+            "background",
+            &format!(
+                "{} top / 100% 50% no-repeat, {} bottom / 100% 50% no-repeat",
+                css_ramp(0),
+                css_ramp(1)
+            ),
+        )?;
+    dom::element_by_id(&document, "heading-note")?.set_text_content(Some(HEADING_NOTE));
     let mut status_view = StatusView::new(dom::element_by_id(&document, "status")?);
     let mut mode = match &page_route {
-        Route::Live => Mode::Live(Box::new(Live::new())),
+        Route::Live => Mode::Live(Box::new(Live::new(instruments::remembered_book()))),
         // The recording starts downloading (and is tracked) while the GPU starts.
         Route::Replay(source) => Mode::Replay(Box::new(ReplayView::new(
             &document,
@@ -167,6 +182,7 @@ async fn run() -> Result<(), StartError> {
         status_view,
         legend: TextView::new(dom::element_by_id(&document, "legend-text")?),
         labels,
+        instruments: InstrumentsView::new(&document, matches!(page_route, Route::Live))?,
         frames_rendered: 0,
         last_frame_ms: None,
         path_vertices: Vec::new(),
@@ -255,6 +271,7 @@ struct App {
     status_view: StatusView,
     legend: TextView,
     labels: SceneLabels,
+    instruments: InstrumentsView,
     frames_rendered: u64,
     last_frame_ms: Option<f64>,
     // Reused every frame (a replay keeps its uploaded vertices here).
@@ -292,9 +309,16 @@ struct Live {
     /// a frame cut by the close must not be glued to the next stream, and frames missed
     /// while disconnected were not lost (the bridge records them).
     tracker: StreamTracker,
+    /// Which settings each device is tracked with (and when to set its mode).
+    modes: DeviceModes,
+    /// Settings set on this page and remembered in this browser.
+    book: SettingsBook,
     /// Frames dropped on earlier connections, so the status shows the page's total.
     dropped_before: u64,
+    /// The drawn path of each device, scene frame: the tip in instrument mode.
     paths: BTreeMap<u8, PathBuffer>,
+    /// The newest instrument-mode pose of each device.
+    fixes: BTreeMap<u8, LatestFix>,
     paths_changed: bool,
     paths_bounds_m: Option<(Vec3, Vec3)>,
     path_span_s: f64,
@@ -304,12 +328,24 @@ struct Live {
     status: StatusLine,
 }
 
+/// An instrument's newest pose, scene frame.
+#[derive(Clone, Copy, Debug)]
+struct LatestFix {
+    fix: InstrumentFix,
+    tip_m: Vec3,
+    /// The IMU: the shaft's outer end.
+    sensor_m: Vec3,
+}
+
 impl Live {
-    fn new() -> Self {
+    fn new(book: SettingsBook) -> Self {
         Self {
             tracker: StreamTracker::new(),
+            modes: DeviceModes::new(),
+            book,
             dropped_before: 0,
             paths: BTreeMap::new(),
+            fixes: BTreeMap::new(),
             paths_changed: false,
             paths_bounds_m: None,
             path_span_s: 0.0,
@@ -321,10 +357,11 @@ impl Live {
 }
 
 impl App {
-    /// Devices with a path in the live view now (for a new session's setup).
-    fn live_devices(&self) -> Vec<u8> {
+    /// Devices streaming in the live view now, with their settings (for a new session's
+    /// setup).
+    fn live_devices(&self) -> Vec<(u8, DeviceSettings)> {
         match &self.mode {
-            Mode::Live(live) => live.paths.keys().copied().collect(),
+            Mode::Live(live) => live.modes.devices().collect(),
             Mode::Replay(_) => Vec::new(),
         }
     }
@@ -360,11 +397,16 @@ impl App {
             self.renderer.resize((width_px, height_px));
         }
         let aspect = width_px as f32 / height_px as f32;
-        let marker_size_m = self.camera.borrow().distance_m * MARKER_SIZE_PER_DISTANCE;
+        let distance_m = self.camera.borrow().distance_m;
+        let marker_size_m = distance_m * MARKER_SIZE_PER_DISTANCE;
+        let port_size_m = distance_m * PORT_SIZE_PER_DISTANCE;
 
         self.marker_vertices.clear();
         let (bounds_m, legend) = match &mut self.mode {
             Mode::Live(live) => {
+                for (device_id, settings) in self.instruments.take_submitted() {
+                    live.apply(device_id, settings);
+                }
                 if live.paths_changed {
                     live.rebuild_paths(
                         &mut self.renderer,
@@ -372,13 +414,8 @@ impl App {
                         &mut self.path_ranges,
                     );
                 }
-                for latest in live.paths.values().filter_map(PathBuffer::latest) {
-                    marker_segments(
-                        latest.position_m.as_vec3(),
-                        marker_size_m,
-                        &mut self.marker_vertices,
-                    );
-                }
+                live.draw_instruments(marker_size_m, port_size_m, &mut self.marker_vertices);
+                self.instruments.show(&live.cards());
                 live.status.samples_per_s = live.rate.per_second(now_ms);
                 (live.paths_bounds_m, path_legend_text(live.path_span_s))
             }
@@ -393,10 +430,11 @@ impl App {
                 view.frame(
                     f64::from(dt_s),
                     &self.path_vertices,
-                    marker_size_m,
+                    (marker_size_m, port_size_m),
                     &mut self.path_ranges,
                     &mut self.marker_vertices,
                 );
+                self.instruments.show(&view.cards());
                 self.renderer.set_path_ranges(&self.path_ranges);
                 view.sync_controls();
                 (view.bounds_m(), view.legend_text())
@@ -441,19 +479,111 @@ impl Live {
     fn start_stream(&mut self) {
         self.dropped_before += self.tracker.stats().frames_dropped;
         self.tracker = StreamTracker::new();
+        self.modes = DeviceModes::new();
         self.samples_counted = 0;
         self.paths.clear();
+        self.fixes.clear();
         self.paths_changed = true;
     }
 
+    /// Sets `device_id`'s mode now (its track restarts: it looks for a rest again) and
+    /// remembers the settings in this browser under the device's identity.
+    fn apply(&mut self, device_id: u8, settings: DeviceSettings) {
+        let (mode, key) = self.modes.change(device_id, settings, &mut self.book);
+        self.set_mode(device_id, mode);
+        if let Some(key) = key {
+            instruments::remember(&key, &settings);
+        }
+    }
+
+    fn set_mode(&mut self, device_id: u8, mode: TrackingMode) {
+        if self.tracker.set_mode(device_id, mode).is_err() {
+            // Settings this device's sample rate cannot take: free rather than nothing.
+            let _ = self.tracker.set_mode(device_id, TrackingMode::Free);
+        }
+        self.paths.remove(&device_id);
+        self.fixes.remove(&device_id);
+        self.paths_changed = true;
+    }
+
+    /// Ports, shafts and tip markers (instrument mode) or the IMU's marker (free mode).
+    fn draw_instruments(&self, marker_size_m: f32, port_size_m: f32, out: &mut Vec<LineVertex>) {
+        for (device_id, settings) in self.modes.devices() {
+            match settings.mode {
+                ModeChoice::Instrument => {
+                    let port_m = settings.port_m();
+                    port_segments(port_m, port_size_m, out);
+                    if let Some(latest) = self.fixes.get(&device_id).filter(|f| f.fix.tracking) {
+                        shaft_segments(device_id, latest.sensor_m, port_m, latest.tip_m, out);
+                        if tip_is_known(&latest.fix) {
+                            marker_segments(latest.tip_m, marker_size_m, out);
+                        }
+                    }
+                }
+                ModeChoice::Free => {
+                    if let Some(latest) = self.paths.get(&device_id).and_then(PathBuffer::latest) {
+                        marker_segments(latest.position_m.as_vec3(), marker_size_m, out);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Each device's card: settings, depth, calibration.
+    fn cards(&self) -> Vec<(u8, CardContent)> {
+        self.modes
+            .devices()
+            .map(|(device_id, settings)| {
+                let fix = self.fixes.get(&device_id).map(|f| f.fix);
+                let readout = Readout {
+                    device_id,
+                    mode: settings.mode,
+                    depth_m: fix.as_ref().and_then(shown_depth_m),
+                    calibration: calibration_view(settings.mode, fix.as_ref(), None),
+                };
+                (device_id, CardContent { settings, readout })
+            })
+            .collect()
+    }
+
     fn ingest(&mut self, bytes: &[u8], now_ms: f64) {
-        let paths = &mut self.paths;
+        // Modes first, so a device's first sample is tracked in its own.
+        for (device_id, mode) in self.modes.before_push(bytes, &self.book) {
+            self.set_mode(device_id, mode);
+        }
+        let Self {
+            tracker,
+            modes,
+            paths,
+            fixes,
+            ..
+        } = self;
         let mut any_pose = false;
-        self.tracker.push_bytes(bytes, |pose| {
-            paths
-                .entry(pose.device_id)
-                .or_default()
-                .push(pose.t_s, pose.position_m);
+        tracker.push_bytes(bytes, |pose| {
+            let id = pose.device_id;
+            let settings = modes
+                .settings(id)
+                .unwrap_or_else(|| DeviceSettings::default_for(id));
+            match pose.instrument {
+                Some(fix) => {
+                    let tip_m = settings.to_scene(fix.tip_m);
+                    if tip_is_known(&fix) {
+                        paths.entry(id).or_default().push(pose.t_s, tip_m);
+                    }
+                    fixes.insert(
+                        id,
+                        LatestFix {
+                            fix,
+                            tip_m: tip_m.as_vec3(),
+                            sensor_m: settings.to_scene(pose.position_m).as_vec3(),
+                        },
+                    );
+                }
+                None => paths
+                    .entry(id)
+                    .or_default()
+                    .push(pose.t_s, settings.to_scene(pose.position_m)),
+            }
             any_pose = true;
         });
         self.paths_changed |= any_pose;
@@ -480,17 +610,27 @@ impl Live {
             .unwrap_or((0.0, 0.0));
         vertices.clear();
         ranges.clear();
-        for path in self.paths.values() {
+        for (&device_id, path) in &self.paths {
             let start = vertices.len() as u32;
-            path_strip(path.points(), t_range_s, vertices);
+            device_path_strip(device_id, path.points(), t_range_s, vertices);
             ranges.push(start..vertices.len() as u32);
         }
         renderer.set_paths(vertices, ranges);
 
+        // The paths and the ports, so both instruments stay in view.
+        let ports = self
+            .modes
+            .devices()
+            .filter(|(_, s)| s.mode == ModeChoice::Instrument)
+            .map(|(_, s)| {
+                let port = s.to_scene(DVec3::ZERO);
+                (port, port)
+            });
         self.paths_bounds_m = self
             .paths
             .values()
             .filter_map(PathBuffer::bounds_m)
+            .chain(ports)
             .map(|(lo, hi)| (lo.as_vec3(), hi.as_vec3()))
             .reduce(|(a_lo, a_hi), (b_lo, b_hi)| (a_lo.min(b_lo), a_hi.max(b_hi)));
         self.path_span_s = t_range_s.1 - t_range_s.0;

@@ -14,6 +14,7 @@ use web_sys::{
 
 use super::api::{self, ApiError};
 use super::dom;
+use crate::instrument::DeviceSettings;
 use crate::route::session_page_url;
 use crate::sessions::{
     format_clock, format_start, headline, task_label, Day, DeviceSetup, ListFilter, NewSession,
@@ -67,7 +68,7 @@ pub struct Panel {
     share_notes: BTreeMap<String, String>,
     shown_devices: Option<Vec<u8>>,
     /// The devices streaming in the live view now.
-    devices: Box<dyn Fn() -> Vec<u8>>,
+    devices: Box<dyn Fn() -> Vec<(u8, DeviceSettings)>>,
     busy: bool,
     ticks: u32,
 }
@@ -89,7 +90,7 @@ pub fn attach(
     document: &Document,
     search: &str,
     record_enabled: bool,
-    devices: impl Fn() -> Vec<u8> + 'static,
+    devices: impl Fn() -> Vec<(u8, DeviceSettings)> + 'static,
 ) -> Result<Shared, JsValue> {
     let body = document
         .body()
@@ -526,6 +527,7 @@ impl Panel {
 
     /// The devices of the new session, from the rows of the form.
     fn device_setups(&self) -> Vec<DeviceSetup> {
+        let settings = (self.devices)();
         let rows = self.devices_box.query_selector_all("[data-device]");
         let Ok(rows) = rows else { return Vec::new() };
         (0..rows.length())
@@ -540,7 +542,12 @@ impl Panel {
                         .map(|s| s.value())
                         .unwrap_or_default()
                 };
-                Some(DeviceSetup::new(id, &pick("instrument"), &pick("hand")))
+                let setup = DeviceSetup::new(id, &pick("instrument"), &pick("hand"));
+                // The mode and geometry it is tracked with now, so the replay uses them.
+                Some(match settings.iter().find(|(d, _)| *d == id) {
+                    Some((_, s)) => setup.with_settings(s),
+                    None => setup,
+                })
             })
             .collect()
     }
@@ -585,7 +592,7 @@ impl Panel {
     /// One row (instrument, hand) per device streaming now; rebuilt only when that set
     /// changes, keeping the choices made.
     fn render_devices(&mut self) {
-        let mut devices = (self.devices)();
+        let mut devices: Vec<u8> = (self.devices)().into_iter().map(|(id, _)| id).collect();
         devices.sort_unstable();
         if self.shown_devices.as_ref() == Some(&devices) {
             return;

@@ -15,8 +15,13 @@ use web_sys::{
 
 use super::api::{self, ApiError};
 use super::dom;
+use super::instruments::{self, CardContent};
 use super::{App, Mode};
-use crate::geometry::{dimmed, marker_segments, path_strip, LineVertex};
+use crate::geometry::{device_path_strip, dimmed, marker_segments, LineVertex};
+use crate::instrument::{
+    calibration_view, port_segments, shaft_segments, shown_depth_m, CalibrationView, ModeChoice,
+    Readout,
+};
 use crate::path::PathPoint;
 use crate::playback::{speed_label, Playback, SHORT_STEP_S, SPEEDS};
 use crate::replay::{Recording, RecordingBuilder};
@@ -253,7 +258,12 @@ impl ReplayView {
         self.layouts.clear();
         for (&device_id, track) in &recording.tracks {
             let coloured = vertices.len() as u32;
-            path_strip(track.points().iter().copied(), self.t_range_s, vertices);
+            device_path_strip(
+                device_id,
+                track.points().iter().copied(),
+                self.t_range_s,
+                vertices,
+            );
             let len = vertices.len() as u32 - coloured;
             let dimmed_start = vertices.len() as u32;
             vertices.extend_from_within(coloured as usize..);
@@ -324,7 +334,7 @@ impl ReplayView {
         &mut self,
         dt_s: f64,
         vertices: &[LineVertex],
-        marker_size_m: f32,
+        (marker_size_m, port_size_m): (f32, f32),
         ranges: &mut Vec<Range<u32>>,
         markers: &mut Vec<LineVertex>,
     ) {
@@ -350,7 +360,8 @@ impl ReplayView {
             let cursor = position.as_vec3();
             if k > 0 {
                 let mut head = Vec::with_capacity(1);
-                path_strip(
+                device_path_strip(
+                    layout.device_id,
                     std::iter::once(PathPoint {
                         t_s,
                         position_m: position,
@@ -367,9 +378,75 @@ impl ReplayView {
             }
             marker_segments(cursor, marker_size_m, markers);
         }
+        // Ports and shafts at the cursor.
+        for (&device_id, settings) in &recording.settings {
+            if settings.mode != ModeChoice::Instrument {
+                continue;
+            }
+            let port_m = settings.port_m();
+            port_segments(port_m, port_size_m, markers);
+            let at = recording
+                .instruments
+                .get(&device_id)
+                .and_then(|i| i.at(t_s));
+            if let Some((fix, _)) = at.filter(|(f, _)| f.tracking) {
+                shaft_segments(
+                    device_id,
+                    fix.outer_m.as_vec3(),
+                    port_m,
+                    fix.tip_m.as_vec3(),
+                    markers,
+                );
+            }
+        }
         self.status.t_s = self.playback.position_s();
         self.status.playing = self.playback.is_playing();
         self.status.speed = self.playback.speed();
+    }
+
+    /// Each device's card at the cursor.
+    pub fn cards(&self) -> Vec<(u8, CardContent)> {
+        let Some(recording) = &self.recording else {
+            return Vec::new();
+        };
+        let t_s = self.t0_s + self.playback.position_s();
+        recording
+            .settings
+            .iter()
+            .map(|(&device_id, &settings)| {
+                let at = recording
+                    .instruments
+                    .get(&device_id)
+                    .and_then(|i| i.at(t_s));
+                let readout = match (settings.mode, at) {
+                    (ModeChoice::Instrument, Some((fix, calibration))) => {
+                        let as_fix = laptrace_core::stream::InstrumentFix {
+                            tip_m: fix.tip_m,
+                            depth_m: fix.depth_m,
+                            calibration,
+                            tracking: fix.tracking,
+                        };
+                        Readout {
+                            device_id,
+                            mode: settings.mode,
+                            depth_m: shown_depth_m(&as_fix),
+                            calibration: calibration_view(settings.mode, Some(&as_fix), None),
+                        }
+                    }
+                    (mode, _) => Readout {
+                        device_id,
+                        mode,
+                        depth_m: None,
+                        calibration: if mode == ModeChoice::Free {
+                            CalibrationView::Free
+                        } else {
+                            CalibrationView::WaitingForRest
+                        },
+                    },
+                };
+                (device_id, CardContent { settings, readout })
+            })
+            .collect()
     }
 
     /// After a frame was drawn: the first one with the whole path says so (for the
@@ -453,12 +530,15 @@ async fn load(inbox: &Rc<RefCell<Inbox>>, source: &ReplaySource) -> Result<Recor
     let meta = api::start("GET", &source.meta_url(), None);
     let raw = api::start("GET", &source.raw_url(), None);
     let meta = api::response(meta?).await?;
-    inbox.borrow_mut().session = Some(api::json_of(&meta).await?);
+    let session: Session = api::json_of(&meta).await?;
+    // Each device as the session recorded it, else as this browser remembers it.
+    let book = session.settings_book(instruments::remembered());
+    inbox.borrow_mut().session = Some(session);
     let raw = api::response(raw?).await?;
     let bytes = api::bytes_of(&raw).await?;
     let fetched_ms = dom::now_ms();
 
-    let mut builder = RecordingBuilder::new();
+    let mut builder = RecordingBuilder::new(book);
     let mut slice_start_ms = dom::now_ms();
     let mut done = 0;
     for piece in bytes.chunks(PIECE_BYTES) {

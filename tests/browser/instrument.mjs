@@ -1,0 +1,254 @@
+// Instrument mode in the live view, end to end: `laptrace serve --simulate` streams two
+// simulated instruments (device ids 0 and 1, ports 10 cm apart) → WebSocket → the wasm
+// tracker in instrument mode → wgpu, in headless Chromium (WebGL2).
+//
+// Asserts: two instrument cards, both in instrument mode by default; both calibrated within
+// CALIBRATED_WITHIN_S of the page connecting; every depth they show afterwards within the
+// simulator's range (117-177 mm for its default seed, DEPTH_RANGE_MM with margin); both
+// devices' colours on the canvas (screenshot instruments-*.png); and the settings form:
+// a bad length is refused with a message, free mode is applied to device 1 at once,
+// remembered across a reload (localStorage), and instrument mode comes back the same way.
+// Then the replay: a session recorded from the bridge's first moment (so it holds the
+// initial rest and the pivoting) in instrument mode replays with both instruments
+// calibrated, depths in range, both colours drawn (instruments-replay-webgl2.png).
+import { mkdirSync, mkdtempSync, rmSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import { join } from 'node:path';
+import { launch } from './chromium.mjs';
+import { startBridge, stopBridge } from './bridge.mjs';
+import { assert, status, tap, waitForFrames, waitForStatus } from './page.mjs';
+
+const SCREENSHOT_DIR = process.env.SCREENSHOT_DIR || 'screenshots';
+mkdirSync(SCREENSHOT_DIR, { recursive: true });
+
+/// The simulator's default task: an initial rest (3 s), pivoting (6 s), a rest, the task.
+/// Calibration ends at the first rest after the pivoting, ~9-11 s into the stream; the page
+/// joins a second or two late. A page that misses the initial rest calibrates on the next
+/// rest of the task instead, so this leaves room for one.
+const CALIBRATED_WITHIN_S = 40;
+/// The simulator's truth is 117-177 mm (default seed, both hands); the tracker's live
+/// depth may stray a few millimetres beyond, and not more.
+const DEPTH_RANGE_MM = [105, 190];
+
+/// Colours of the two devices' paths at their newest (instrument.rs `DEVICE_RAMPS`): a
+/// pixel counts for a device when it is near its hue, bright enough to be the path and not
+/// the grid.
+const DEVICE_HUE = [
+  ([r, g, b]) => r > 170 && r - b > 90 && g > 60 && g < r - 30,  // orange
+  ([r, g, b]) => b > 170 && b - r > 90 && g > 90,                  // blue
+];
+
+const { check, counts } = tap();
+
+const cards = (page) => page.evaluate(() => [...document.querySelectorAll('#instrument-list .instrument')]
+  .map((el) => ({ ...el.dataset, text: el.textContent })));
+
+async function waitForCards(page, pred, what, timeoutMs) {
+  const t0 = Date.now();
+  let last;
+  while (Date.now() - t0 < timeoutMs) {
+    last = await cards(page);
+    if (pred(last)) return last;
+    await page.waitForTimeout(100);
+  }
+  throw new Error(`timed out waiting for ${what}; cards were ${JSON.stringify(last)}`);
+}
+
+/// Pixels of each device's colour in a PNG screenshot.
+async function devicePixels(page, png) {
+  return page.evaluate(async ([b64, tests]) => {
+    const hues = tests.map((t) => new Function(`return ${t}`)());
+    const img = new Image();
+    img.src = `data:image/png;base64,${b64}`;
+    await img.decode();
+    const c = new OffscreenCanvas(img.width, img.height);
+    const ctx = c.getContext('2d');
+    ctx.drawImage(img, 0, 0);
+    const d = ctx.getImageData(0, 0, img.width, img.height).data;
+    const n = hues.map(() => 0);
+    for (let i = 0; i < d.length; i += 4) {
+      const px = [d[i], d[i + 1], d[i + 2]];
+      hues.forEach((hue, k) => { if (hue(px)) n[k] += 1; });
+    }
+    return n;
+  }, [png.toString('base64'), DEVICE_HUE.map(String)]);
+}
+
+async function api(base, method, path, body) {
+  const res = await fetch(`${base}${path}`, {
+    method,
+    headers: body ? { 'content-type': 'application/json' } : {},
+    body: body ? JSON.stringify(body) : undefined,
+  });
+  const text = await res.text();
+  return { status: res.status, json: text ? JSON.parse(text) : null };
+}
+
+const dataDir = mkdtempSync(join(tmpdir(), 'laptrace-instruments-'));
+const bridge = startBridge(['--simulate', '--data-dir', dataDir]);
+const consoleLines = [];
+let context;
+try {
+  const base = await bridge.url;
+  // Recording from the start, as the live view sets the devices up by default.
+  const geometry = (x) => ({ sensor_to_tip_m: 0.4, shaft_axis: 'x', port_m: [x, 0, 0] });
+  const session = await api(base, 'POST', '/api/sessions', {
+    trainee: 'Instrument Trainee',
+    task: 'peg transfer',
+    devices: [
+      { device_id: 0, instrument: 'grasper', hand: 'left', mode: 'instrument', geometry: geometry(-0.05) },
+      { device_id: 1, instrument: 'grasper', hand: 'right', mode: 'instrument', geometry: geometry(0.05) },
+    ],
+  });
+  assert(session.status === 201, `recording: ${session.status} ${JSON.stringify(session.json)}`);
+  context = await launch('webgl2');
+  const page = await context.newPage();
+  page.on('console', (m) => consoleLines.push(`[${m.type()}] ${m.text()}`));
+  await page.goto(`${base}/?backend=webgl2`);
+  await waitForStatus(page, (s) => s.connected === 'true', 'connected');
+  const connectedAt = Date.now();
+
+  await check('two devices, both in instrument mode, each with its port', async () => {
+    const found = await waitForCards(page, (c) => c.length === 2, 'two instrument cards', 10000);
+    assert(found.map((c) => c.device).join() === '0,1', `devices ${found.map((c) => c.device)}`);
+    assert(found.every((c) => c.mode === 'instrument'), `modes ${found.map((c) => c.mode)}`);
+    const note = await page.evaluate(() => document.getElementById('heading-note').textContent);
+    assert(/heading/.test(note) && /magnetometer/.test(note), `heading note: ${note}`);
+    const summaries = await page.evaluate(() => [...document.querySelectorAll('.instrument-settings summary')]
+      .map((s) => s.textContent));
+    assert(/port -50, 0, 0/.test(summaries[0]) && /port 50, 0, 0/.test(summaries[1]), `ports: ${summaries}`);
+  });
+
+  await check(`both instruments calibrate within ${CALIBRATED_WITHIN_S} s, saying so while they do`, async () => {
+    const states = new Set();
+    const t0 = Date.now();
+    let last;
+    while (Date.now() - t0 < CALIBRATED_WITHIN_S * 1000) {
+      last = await cards(page);
+      last.forEach((c) => states.add(`${c.device}:${c.calibration}`));
+      if (last.length === 2 && last.every((c) => c.calibration === 'calibrated')) break;
+      const calibrating = last.find((c) => c.calibration === 'calibrating');
+      if (calibrating) {
+        assert(/pivot about the port to calibrate/.test(calibrating.text), `while calibrating: ${calibrating.text}`);
+      }
+      await page.waitForTimeout(100);
+    }
+    const took = (Date.now() - connectedAt) / 1000;
+    console.log(`  calibrated ${took.toFixed(1)} s after connecting; states seen: ${[...states].join(' ')}`);
+    assert(last.every((c) => c.calibration === 'calibrated'), `not calibrated: ${JSON.stringify(last)}`);
+    assert([...states].some((s) => s.endsWith(':calibrating')), `never showed the calibration: ${[...states]}`);
+    for (const c of last) {
+      const sigma = Number(c.sigmaMm);
+      assert(c.sigmaMm !== '' && sigma > 0 && sigma < 5, `device ${c.device}: uncertainty ${c.sigmaMm} mm`);
+      assert(/calibrated ±\d+\.\d mm/.test(c.text), `device ${c.device}: ${c.text}`);
+    }
+  });
+
+  await check(`depths stay within the simulator's range (${DEPTH_RANGE_MM.join('-')} mm) for 8 s`, async () => {
+    const seen = [[], []];
+    const t0 = Date.now();
+    while (Date.now() - t0 < 8000) {
+      for (const c of await cards(page)) {
+        assert(c.depthMm !== '', `device ${c.device} shows no depth: ${c.text}`);
+        seen[Number(c.device)].push(Number(c.depthMm));
+        assert(new RegExp(`depth ${Math.round(Number(c.depthMm))} mm`).test(c.text)
+          || new RegExp(`depth ${Math.round(Number(c.depthMm) + 0.5)} mm`).test(c.text)
+          || new RegExp(`depth ${Math.round(Number(c.depthMm) - 0.5)} mm`).test(c.text), `depth text: ${c.text}`);
+      }
+      await page.waitForTimeout(200);
+    }
+    seen.forEach((depths, id) => {
+      const lo = Math.min(...depths);
+      const hi = Math.max(...depths);
+      console.log(`  device ${id}: depth ${lo.toFixed(1)}-${hi.toFixed(1)} mm over ${depths.length} readings`);
+      assert(lo >= DEPTH_RANGE_MM[0] && hi <= DEPTH_RANGE_MM[1], `device ${id}: depth ${lo}-${hi} mm`);
+    });
+  });
+
+  await check('both instruments are drawn in their own colours (instruments-webgl2.png)', async () => {
+    await waitForFrames(page, 30);
+    await page.screenshot({ path: join(SCREENSHOT_DIR, 'instruments-page-webgl2.png') });
+    // The canvas alone: the cards' colour swatches must not count.
+    const style = await page.addStyleTag({
+      content: 'header, footer, #labels, #instruments { visibility: hidden !important; }',
+    });
+    const frames = Number(await page.evaluate(() => document.getElementById('view').dataset.framesRendered));
+    await waitForFrames(page, frames + 3);
+    const png = await page.locator('#view').screenshot({ path: join(SCREENSHOT_DIR, 'instruments-webgl2.png') });
+    await style.evaluate((el) => el.remove());
+    const [orange, blue] = await devicePixels(page, png);
+    console.log(`  ${orange} pixels of device 0's colour, ${blue} of device 1's`);
+    assert(orange > 150 && blue > 150, `device colours on the canvas: ${orange} orange, ${blue} blue`);
+  });
+
+  await check('the settings form refuses a bad length, applies free mode, remembers it per device', async () => {
+    const form = page.locator('.instrument[data-device="1"] .instrument-settings');
+    await form.locator('summary').focus();
+    await page.keyboard.press('Enter');
+    const length = form.locator('input[name="length"]');
+    await length.fill('12');
+    await length.press('Enter');
+    const message = await form.locator('.message').textContent();
+    assert(/out of range/.test(message), `message for 12 mm: ${message}`);
+    assert((await cards(page))[1].mode === 'instrument', 'a refused form changed nothing');
+    await length.fill('400');
+    await form.locator('select[name="mode"]').selectOption('free');
+    await length.press('Enter');
+    await waitForCards(page, (c) => c[1] && c[1].mode === 'free' && c[1].calibration === 'free', 'device 1 free', 5000);
+    assert((await cards(page))[0].mode === 'instrument', 'device 0 kept its mode');
+    const stored = await page.evaluate(() => localStorage.getItem('laptrace.device.v1.seed-analog.1'));
+    assert(stored && JSON.parse(stored).mode === 'free', `stored: ${stored}`);
+    await page.reload();
+    await waitForStatus(page, (s) => s.connected === 'true', 'connected after reload');
+    const after = await waitForCards(page, (c) => c.length === 2, 'two cards after reload', 10000);
+    assert(after[1].mode === 'free' && after[0].mode === 'instrument', `after reload: ${after.map((c) => c.mode)}`);
+    // And back, for the next run in this profile.
+    const again = page.locator('.instrument[data-device="1"] .instrument-settings');
+    await again.locator('summary').click();
+    await again.locator('select[name="mode"]').selectOption('instrument');
+    await again.locator('button[type="submit"]').click();
+    await waitForCards(page, (c) => c[1] && c[1].mode === 'instrument', 'device 1 back in instrument mode', 5000);
+    const s = await status(page);
+    assert(s.dropped === '0', `frames dropped: ${s.dropped}`);
+  });
+
+  await check('the recorded session replays both instruments through their ports, calibrated', async () => {
+    const stopped = await api(base, 'POST', `/api/sessions/${session.json.id}/stop`);
+    assert(stopped.status === 200, `stop: ${stopped.status}`);
+    assert(stopped.json.duration_s > 15, `recorded ${stopped.json.duration_s} s`);
+    const p = await context.newPage();
+    p.on('console', (m) => consoleLines.push(`[replay ${m.type()}] ${m.text()}`));
+    await p.goto(`${base}/?session=${session.json.id}&backend=webgl2`);
+    await waitForStatus(p, (s) => s.state === 'ready', 'replay ready', 60000);
+    // The replay opens at its end.
+    const end = await waitForCards(p, (c) => c.length === 2 && c.every((x) => x.depthMm !== ''), 'replay cards', 10000);
+    assert(end.every((c) => c.mode === 'instrument' && c.calibration === 'calibrated'), `at the end: ${JSON.stringify(end)}`);
+    end.forEach((c) => {
+      const d = Number(c.depthMm);
+      assert(d >= DEPTH_RANGE_MM[0] && d <= DEPTH_RANGE_MM[1], `device ${c.device}: depth ${d} mm`);
+    });
+    assert(await p.locator('.instrument-settings').count() === 0, 'a replay shows its settings, no form');
+    await waitForFrames(p, 5);
+    await p.screenshot({ path: join(SCREENSHOT_DIR, 'instruments-replay-page-webgl2.png') });
+    const style = await p.addStyleTag({ content: 'header, footer, #labels, #instruments { visibility: hidden !important; }' });
+    await waitForFrames(p, Number(await p.evaluate(() => document.getElementById('view').dataset.framesRendered)) + 3);
+    const png = await p.locator('#view').screenshot({ path: join(SCREENSHOT_DIR, 'instruments-replay-webgl2.png') });
+    const [orange, blue] = await devicePixels(p, png);
+    console.log(`  replay: ${orange} pixels of device 0's colour, ${blue} of device 1's`);
+    assert(orange > 150 && blue > 150, `device colours in the replay: ${orange} orange, ${blue} blue`);
+    await style.evaluate((el) => el.remove());
+    // Early in the recording, before the calibration was over: no depth yet.
+    await p.locator('#rp-seek').fill('500');
+    const early = await waitForCards(p, (c) => c.length === 2
+      && c.every((x) => x.calibration === 'waiting' || x.calibration === 'calibrating'), 'not calibrated at 0.5 s', 5000);
+    assert(early.every((c) => c.depthMm === '' && /depth —/.test(c.text)), `no depth before the calibration: ${JSON.stringify(early)}`);
+    await p.close();
+  });
+} finally {
+  if (counts.failed) console.log(consoleLines.slice(-30).join('\n'));
+  if (context) await context.close();
+  await stopBridge(bridge.child);
+  rmSync(dataDir, { recursive: true, force: true });
+}
+console.log(`\nbrowser tests: ${counts.passed} passed, ${counts.failed} failed`);
+process.exit(counts.failed ? 1 : 0);
