@@ -5,13 +5,14 @@
 //! "one algorithm, one crate"). Rust does not contract `a * b + c` into a fused multiply-add
 //! nor reorder float operations, so the two builds agree exactly unless a math function
 //! (`sin`, `exp`, …) differs between the platform's libm and the one compiled to wasm; the
-//! checksum tells. `cargo xtask bench` runs [`run`] natively (`examples/bench.rs`) and in
+//! checksum tells. The instrument-mode tracker's poses are compared too (not timed). `cargo xtask bench` runs [`run`] natively (`examples/bench.rs`) and in
 //! headless Chromium (`tests/browser/bench.mjs`, through [`bench_live_tracker`]) and prints
 //! the wasm throughput as a fraction of native; the browser tests assert the checksums equal.
 //!
 //! Only the tracking is timed (the simulator runs before the clock starts): one
 //! [`Tracker::update`] per sample, as the live view runs it for each sample it receives.
 
+use laptrace_core::instrument::{InstrumentSettings, InstrumentTracker};
 use laptrace_core::profile::{ImuSample, SensorProfile};
 use laptrace_core::sim::{SimConfig, Simulator};
 use laptrace_core::tracker::{Pose, Tracker, TrackerSettings};
@@ -77,6 +78,31 @@ pub fn track(samples: &[ImuSample]) -> u64 {
     h.finish()
 }
 
+/// The live instrument-mode tracker (what the view runs for a device in instrument mode,
+/// default geometry: the simulator's) over `samples`: the checksum of its poses (tip,
+/// depth, orientation), 0 if the settings are refused. Not timed: it is here so that the
+/// comparison covers instrument mode's code too.
+pub fn track_instrument(samples: &[ImuSample]) -> u64 {
+    let Ok(mut tracker) = InstrumentTracker::new(InstrumentSettings::default(), DT_S) else {
+        return 0;
+    };
+    let mut h = Fnv1a::default();
+    let mut add = |p: laptrace_core::instrument::InstrumentPose| {
+        let q = p.world_from_sensor;
+        for x in [q.w, q.x, q.y, q.z, p.depth_m] {
+            h.f64(x);
+        }
+        for x in p.tip_m.to_array() {
+            h.f64(x);
+        }
+    };
+    for s in samples {
+        tracker.push(s, DT_S, &mut add);
+    }
+    tracker.finish(&mut add);
+    h.finish()
+}
+
 /// One measurement.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BenchResult {
@@ -86,14 +112,16 @@ pub struct BenchResult {
     pub samples_per_s: f64,
     /// [`track`]'s checksum (the same on every run).
     pub checksum: u64,
+    /// [`track_instrument`]'s checksum.
+    pub instrument_checksum: u64,
 }
 
 impl BenchResult {
     /// As one line of JSON, the checksum as 16 hex digits (a JS number cannot hold 64 bits).
     pub fn to_json(&self) -> String {
         format!(
-            "{{\"samples\":{},\"samples_per_s\":{:.1},\"checksum\":\"{:016x}\"}}",
-            self.samples, self.samples_per_s, self.checksum
+            "{{\"samples\":{},\"samples_per_s\":{:.1},\"checksum\":\"{:016x}\",\"instrument_checksum\":\"{:016x}\"}}",
+            self.samples, self.samples_per_s, self.checksum, self.instrument_checksum
         )
     }
 }
@@ -114,6 +142,7 @@ pub fn run(n: usize, runs: u32, now_s: impl Fn() -> f64) -> BenchResult {
         samples: n,
         samples_per_s: n as f64 / best_s.max(1e-9),
         checksum,
+        instrument_checksum: track_instrument(&samples),
     }
 }
 
@@ -144,15 +173,28 @@ mod tests {
     }
 
     #[test]
+    fn instrument_checksum_sees_the_tracking() {
+        // 12 s: the initial rest and the calibration, so poses are emitted and tracked.
+        let samples = simulated_samples(12_000);
+        let a = track_instrument(&samples);
+        assert_ne!(a, 0);
+        assert_eq!(a, track_instrument(&samples));
+        let mut changed = samples.clone();
+        changed[8000].acc_m_s2.y += 1e-6;
+        assert_ne!(a, track_instrument(&changed));
+    }
+
+    #[test]
     fn json_line() {
         let r = BenchResult {
             samples: 10,
             samples_per_s: 1.5e6,
             checksum: 0xab,
+            instrument_checksum: 0x1,
         };
         assert_eq!(
             r.to_json(),
-            "{\"samples\":10,\"samples_per_s\":1500000.0,\"checksum\":\"00000000000000ab\"}"
+            "{\"samples\":10,\"samples_per_s\":1500000.0,\"checksum\":\"00000000000000ab\",\"instrument_checksum\":\"0000000000000001\"}"
         );
     }
 }

@@ -144,10 +144,19 @@ fn native_versus_wasm() -> Result<()> {
         .find_map(|l| l.strip_prefix("wasm-bench "))
         .map_or(0.0, rate);
     let native = rate(&before).max(rate(&after));
+    let instrument = if stdout
+        .contains("ok - wasm and native give identical poses in instrument mode")
+        && !stdout.contains("not ok - wasm and native give identical poses in instrument mode")
+    {
+        "identical too"
+    } else {
+        "not bit-identical (the TODO line above)"
+    };
     println!(
         "\nlive tracker, {WASM_BENCH_SAMPLES} simulated samples, best of {WASM_BENCH_RUNS} runs: \
          native {:.2} M samples/s (the better of before and after the browser), wasm in headless \
-         Chromium {:.2} M samples/s: wasm at {:.0} % of native; poses identical (checksum)",
+         Chromium {:.2} M samples/s: wasm at {:.0} % of native; free-mode poses identical \
+         (checksum), instrument mode {instrument}",
         native / 1e6,
         wasm / 1e6,
         100.0 * wasm / native
