@@ -170,6 +170,9 @@ pub struct TrackedPose {
     pub pivot_from_sensor: DQuat,
     /// Whether the instrument was at rest.
     pub at_rest: bool,
+    /// How far behind the newest sample this pose came out (the tracker's smoothing lag),
+    /// seconds of device time.
+    pub lag_s: f64,
     /// The pivot calibration, as of when the pose came out.
     pub calibration: Calibration,
     /// When the relay chunk that let this pose out reached the tracker (for latency).
@@ -426,7 +429,12 @@ impl Worker {
             } else {
                 clock.next_publish_t_s + self.period_s
             };
+            let lag_s = self
+                .tracker
+                .newest_t_s(p.device_id)
+                .map_or(0.0, |newest| newest - p.t_s);
             let pose = TrackedPose {
+                lag_s,
                 device_id: p.device_id,
                 t_s: p.t_s,
                 host_time_s: p.t_s + offset_s,

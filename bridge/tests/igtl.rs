@@ -182,13 +182,14 @@ async fn five_clients_cost_and_latency() {
     );
     let r: Value = serde_json::from_slice(&out.stdout).unwrap();
     eprintln!(
-        "bridge CPU (--simulate, two instruments tracked): {:.1} % of a core with 0 OpenIGTLink clients, {:.1} % with 5; {:.0} TRANSFORMs/s received in all; latency relay chunk → TRANSFORM sent: p50 {} µs, p99 {} µs ({} pairs)",
+        "bridge CPU (--simulate, two instruments tracked): {:.1} % of a core with 0 OpenIGTLink clients, {:.1} % with 5; {:.0} TRANSFORMs/s received in all; latency relay chunk → TRANSFORM sent: p50 {} µs, p99 {} µs ({} pairs), after the tracker's smoothing lag of {} s",
         r["cpu_0_clients"].as_f64().unwrap() * 100.0,
         r["cpu_n_clients"].as_f64().unwrap() * 100.0,
         r["transforms_per_s_all_clients"].as_f64().unwrap(),
         r["latency_us"]["p50"],
         r["latency_us"]["p99"],
         r["latency_us"]["count"],
+        r["lag_s"],
     );
     // Five clients, four transforms at 60 Hz each.
     let per_s = r["transforms_per_s_all_clients"].as_f64().unwrap();

@@ -30,6 +30,8 @@ use crate::tracker::{Tracker, TrackerSettings};
 const MAX_INTEGRATION_GAP_S: f64 = 0.1;
 
 /// How a device is tracked.
+// Set once per device and copied, never moved per sample: `Copy` matters more than size.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub enum TrackingMode {
     /// The IMU alone: orientation, and a position that drifts within seconds of motion.
@@ -88,6 +90,8 @@ pub struct StreamStats {
     pub decoder: DecoderStats,
 }
 
+// Lives in its device's track for the whole stream; never moved per sample.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 enum Engine {
     Free(Tracker),

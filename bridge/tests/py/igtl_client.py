@@ -284,8 +284,10 @@ def cost(port, http_url, pid, clients, seconds):
     busy = (cpu_s(pid) - c1) / (time.time() - t1)
     received = (sum(counts) - n1) / (time.time() - t1)
     stop.set()
-    latency = http_json(f"{http_url}api/tracking")["igtl"]["latency_us"]
+    tracking = http_json(f"{http_url}api/tracking")
+    latency = tracking["igtl"]["latency_us"]
     print(json.dumps({
+        "lag_s": [d["lag_s"] for d in tracking["devices"]],
         "cpu_0_clients": idle, "cpu_n_clients": busy, "clients": clients,
         "transforms_per_s_all_clients": received, "latency_us": latency,
     }))
