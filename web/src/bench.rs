@@ -9,8 +9,9 @@
 //! headless Chromium (`tests/browser/bench.mjs`, through [`bench_live_tracker`]) and prints
 //! the wasm throughput as a fraction of native; the browser tests assert the checksums equal.
 //!
-//! Only the tracking is timed (the simulator runs before the clock starts): one
-//! [`Tracker::update`] per sample, as the live view runs it for each sample it receives.
+//! Only the tracking is timed (the simulator runs before the clock starts, the checksums
+//! after it stops): one [`Tracker::update`] per sample, as the live view runs it for each
+//! sample it receives.
 
 use laptrace_core::instrument::{InstrumentSettings, InstrumentTracker};
 use laptrace_core::profile::{ImuSample, SensorProfile};
@@ -103,6 +104,11 @@ pub fn track_instrument(samples: &[ImuSample]) -> u64 {
     h.finish()
 }
 
+/// Samples the instrument-mode checksum covers at most: a minute (initial rest,
+/// calibration, the task's moves and rests); the instrument tracker costs several times
+/// the free one, and a million of its samples would take longer than the timed runs.
+pub const INSTRUMENT_SAMPLES: usize = 60_000;
+
 /// One measurement.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BenchResult {
@@ -110,9 +116,9 @@ pub struct BenchResult {
     pub samples: usize,
     /// Samples per second of the fastest run.
     pub samples_per_s: f64,
-    /// [`track`]'s checksum (the same on every run).
+    /// [`track`]'s checksum.
     pub checksum: u64,
-    /// [`track_instrument`]'s checksum.
+    /// [`track_instrument`]'s checksum over the first [`INSTRUMENT_SAMPLES`].
     pub instrument_checksum: u64,
 }
 
@@ -126,23 +132,32 @@ impl BenchResult {
     }
 }
 
+/// The live tracker over `samples`, poses discarded (what is timed: hashing a pose costs
+/// about as much as making it, and would be measured with it).
+fn track_poses_discarded(samples: &[ImuSample]) {
+    let mut tracker = Tracker::new(TrackerSettings::default());
+    for s in samples {
+        std::hint::black_box(tracker.update(s, DT_S));
+    }
+}
+
 /// Tracks `n` simulated samples `runs` times (at least once), timing each run with
-/// `now_s` (a clock in seconds: `Instant` natively, `performance.now()` in the browser).
-/// The best run counts: the others lost time to something else on the machine.
+/// `now_s` (a clock in seconds: `Instant` natively, `performance.now()` in the browser);
+/// the checksums come from one more, untimed run of each tracker. The best run counts:
+/// the others lost time to something else on the machine.
 pub fn run(n: usize, runs: u32, now_s: impl Fn() -> f64) -> BenchResult {
     let samples = simulated_samples(n);
     let mut best_s = f64::INFINITY;
-    let mut checksum = 0;
     for _ in 0..runs.max(1) {
         let t0 = now_s();
-        checksum = std::hint::black_box(track(std::hint::black_box(&samples)));
+        track_poses_discarded(std::hint::black_box(&samples));
         best_s = best_s.min(now_s() - t0);
     }
     BenchResult {
         samples: n,
         samples_per_s: n as f64 / best_s.max(1e-9),
-        checksum,
-        instrument_checksum: track_instrument(&samples),
+        checksum: track(&samples),
+        instrument_checksum: track_instrument(&samples[..n.min(INSTRUMENT_SAMPLES)]),
     }
 }
 
