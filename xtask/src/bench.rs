@@ -12,11 +12,12 @@
 //!    path-length errors per sensor model, for task lengths 1, 2, 5, 10 min at 1 kHz and
 //!    rates 100, 250, 500, 1000 Hz at 5 min, live and offline, free mode beside it; the
 //!    numbers come from `laptrace_core::instrument::eval`, printed by
-//!    `core/examples/instrument_bench.rs`), unless `--no-instrument`. About 2.5 min.
+//!    `core/examples/instrument_bench.rs`), unless `--no-instrument`. 2.5-5 min here (two
+//!    cores shared with other builds).
 //! 5. Measures the live tracker natively (`web/examples/bench.rs`) and as wasm in headless
 //!    Chromium (`tests/browser/bench.mjs`) on the same simulated input, and prints the
 //!    wasm throughput as a fraction of native and whether the poses are identical
-//!    (`laptrace_web::bench`), unless `--no-wasm`. Builds the web app first. About 1 min.
+//!    (`laptrace_web::bench`), unless `--no-wasm`. Builds the web app first; ~1.2 min.
 //! 6. Runs the criterion benchmark of the live tracker's per-sample cost
 //!    (`core/benches/tracker.rs`), unless `--no-criterion`.
 //!
