@@ -295,19 +295,23 @@ async fn metrics_at_close_expert_reference_progress_exports_and_access() {
         let ratio = p["ratio"].as_f64().unwrap();
         assert!((ratio - value / (0.5 * (ea + eb))).abs() < 1e-12);
         let sentence = p["sentence"].as_str().unwrap();
+        let (expected, words) = if ratio > 1.05 {
+            (
+                "worse",
+                format!("was {ratio:.1}× the expert median — worse"),
+            )
+        } else if ratio < 0.95 {
+            (
+                "better",
+                format!("was {ratio:.1}× the expert median — better"),
+            )
+        } else {
+            ("similar", "was within 5 % of the expert median".to_owned())
+        };
         assert!(
-            sentence.starts_with(&format!(
-                "Your tip path length was {ratio:.1}× the expert median"
-            )),
+            sentence.starts_with(&format!("Your tip path length {words}")),
             "{sentence}"
         );
-        let expected = if ratio > 1.05 {
-            "worse"
-        } else if ratio < 0.95 {
-            "better"
-        } else {
-            "similar"
-        };
         assert_eq!(p["verdict"], expected, "{sentence}");
         eprintln!("{role}: {sentence}");
         // Every metric with a value has a reference of both experts.

@@ -9,7 +9,13 @@ use crate::sh;
 
 /// The test scripts under `tests/browser`, run in this order (`bench.mjs`: the wasm build's
 /// poses against the native build's, on a short input).
-const SCRIPTS: &[&str] = &["live.mjs", "replay.mjs", "instrument.mjs", "bench.mjs"];
+const SCRIPTS: &[&str] = &[
+    "live.mjs",
+    "replay.mjs",
+    "instrument.mjs",
+    "bench.mjs",
+    "report.mjs",
+];
 
 /// Samples and runs of `bench.mjs` in the tests: enough for every phase of the simulated
 /// task (rest, calibration, moves), quick in a debug build.

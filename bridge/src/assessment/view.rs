@@ -269,10 +269,10 @@ pub fn sentence(
         "similar" => " — about the same",
         _ => "",
     };
-    let comparison = if relation == 0 && ratio.is_some() {
-        "about the expert median".to_owned()
+    let (comparison, judgement) = if relation == 0 {
+        ("within 5 % of the expert median".to_owned(), "")
     } else {
-        comparison
+        (comparison, judgement)
     };
     (
         ratio,
@@ -417,6 +417,9 @@ pub struct Report {
     pub progress: Option<Progress>,
 }
 
+/// Plot traces by device id, as stored.
+pub type StoredTraces = Vec<(u8, InstrumentTraces)>;
+
 fn parse(stored: &StoredAssessment) -> Option<Assessment> {
     serde_json::from_str(&stored.metrics_json).ok()
 }
@@ -493,11 +496,11 @@ fn closest_expert(
 pub fn build_report(
     session_json: Value,
     assessment: &Assessment,
-    experts: &[(StoredAssessment, Vec<(u8, InstrumentTraces)>)],
+    experts: &[(StoredAssessment, StoredTraces)],
     progress: Option<Progress>,
     viewer: Viewer,
 ) -> Report {
-    let parsed: Vec<(&StoredAssessment, Assessment, &Vec<(u8, InstrumentTraces)>)> = experts
+    let parsed: Vec<(&StoredAssessment, Assessment, &StoredTraces)> = experts
         .iter()
         .filter_map(|(s, t)| parse(s).map(|a| (s, a, t)))
         .collect();
@@ -662,7 +665,7 @@ mod tests {
         let (_, verdict, text) = sentence("task_time_s", Some(1.21), Some(&r));
         assert_eq!(verdict, Some("similar"));
         assert!(
-            text.contains("about the expert median") && text.contains("within"),
+            text.contains("was within 5 % of the expert median; within the experts' range"),
             "{text}"
         );
         // LDLJ: negative, said as a difference; more negative is jerkier.

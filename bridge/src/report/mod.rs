@@ -158,6 +158,7 @@ fn time_chart(
         equal_scale: false,
         y_from_zero: from_zero,
         dots: Vec::new(),
+        x_integer: false,
     })
 }
 
@@ -197,6 +198,7 @@ fn path_chart(
         equal_scale: true,
         y_from_zero: false,
         dots,
+        x_integer: false,
     })
 }
 
@@ -267,6 +269,7 @@ fn progress_section(out: &mut String, progress: &Progress, current_id: &str) {
                 equal_scale: false,
                 y_from_zero: false,
                 dots,
+                x_integer: true,
             })
         );
     }

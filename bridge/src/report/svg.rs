@@ -35,6 +35,8 @@ pub struct Chart {
     pub y_from_zero: bool,
     /// Points marked with a dot, with their class.
     pub dots: Vec<((f64, f64), &'static str)>,
+    /// Ticks on x at whole numbers only (session counts).
+    pub x_integer: bool,
 }
 
 const LEFT: f64 = 58.0;
@@ -42,18 +44,27 @@ const RIGHT: f64 = 12.0;
 const TOP: f64 = 10.0;
 const BOTTOM: f64 = 38.0;
 
-/// About `count` round tick values covering `[lo, hi]`.
-pub fn ticks(lo: f64, hi: f64, count: usize) -> Vec<f64> {
-    if !(hi > lo) || !lo.is_finite() || !hi.is_finite() {
-        return vec![lo];
+/// The round step (1, 2 or 5 × 10ⁿ) that puts about `count` ticks on `[lo, hi]`; at
+/// least `min_step`.
+fn tick_step(lo: f64, hi: f64, count: usize, min_step: f64) -> f64 {
+    if hi <= lo || !lo.is_finite() || !hi.is_finite() {
+        return min_step.max(1e-12);
     }
-    let raw = (hi - lo) / count.max(1) as f64;
+    let raw = ((hi - lo) / count.max(1) as f64).max(min_step);
     let magnitude = 10f64.powf(raw.log10().floor());
-    let step = [1.0, 2.0, 5.0, 10.0]
+    [1.0, 2.0, 5.0, 10.0]
         .iter()
         .map(|m| m * magnitude)
-        .find(|s| *s >= raw)
-        .unwrap_or(10.0 * magnitude);
+        .find(|s| *s >= raw * (1.0 - 1e-9))
+        .unwrap_or(10.0 * magnitude)
+}
+
+/// Tick values, multiples of `step` within `[lo, hi]`.
+fn ticks_with(lo: f64, hi: f64, step: f64) -> Vec<f64> {
+    if hi < lo || !lo.is_finite() || !hi.is_finite() {
+        return vec![lo];
+    }
+    let magnitude = 10f64.powf(step.log10().floor());
     let first = (lo / step).ceil() as i64;
     let last = (hi / step).floor() as i64;
     // Rounded, so that 3 × 0.2 is 0.6 and not 0.6000000000000001.
@@ -67,6 +78,11 @@ pub fn ticks(lo: f64, hi: f64, count: usize) -> Vec<f64> {
             }
         })
         .collect()
+}
+
+/// About `count` round tick values covering `[lo, hi]`.
+pub fn ticks(lo: f64, hi: f64, count: usize) -> Vec<f64> {
+    ticks_with(lo, hi, tick_step(lo, hi, count, 0.0))
 }
 
 fn tick_label(v: f64, step: f64) -> String {
@@ -134,10 +150,14 @@ pub fn render(chart: &Chart) -> String {
             );
         }
     }
-    let xt = ticks(x0, x1, ((pw / 70.0) as usize).max(2));
-    let yt = ticks(y0, y1, ((ph / 35.0) as usize).max(2));
-    let step = |t: &[f64]| if t.len() > 1 { t[1] - t[0] } else { 1.0 };
-    let (xs, ys) = (step(&xt), step(&yt));
+    let xs = tick_step(
+        x0,
+        x1,
+        ((pw / 70.0) as usize).max(2),
+        if chart.x_integer { 1.0 } else { 0.0 },
+    );
+    let ys = tick_step(y0, y1, ((ph / 30.0) as usize).max(4), 0.0);
+    let (xt, yt) = (ticks_with(x0, x1, xs), ticks_with(y0, y1, ys));
     for &t in &xt {
         let x = sx(t);
         let _ = write!(
@@ -219,6 +239,12 @@ mod tests {
         assert_eq!(ticks(0.13, 0.61, 4), vec![0.2, 0.4, 0.6]);
         assert_eq!(ticks(-3.0, 31.0, 4), vec![0.0, 10.0, 20.0, 30.0]);
         assert_eq!(ticks(1.0, 1.0, 4), vec![1.0]);
+        // One tick in range still gets a label with the step's decimals.
+        assert_eq!(tick_label(0.4, tick_step(0.29, 0.52, 2, 0.0)), "0.4");
+        assert_eq!(
+            ticks_with(0.8, 3.2, tick_step(0.8, 3.2, 5, 1.0)),
+            vec![1.0, 2.0, 3.0]
+        );
     }
 
     #[test]
@@ -237,6 +263,7 @@ mod tests {
             equal_scale: false,
             y_from_zero: true,
             dots: Vec::new(),
+            x_integer: false,
         });
         assert!(svg.starts_with("<svg id=\"c\""));
         assert_eq!(svg.matches("<rect class=\"idle\"").count(), 1);
