@@ -456,3 +456,53 @@ impl Worker {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn host_time_offset_takes_the_least_delayed_chunk_and_creeps_slowly() {
+        let mut c = DeviceClock::default();
+        // Arrivals 5 ms, 2 ms, 9 ms after the samples were taken (host = device + 1000 s).
+        c.update(0.010, 1000.015);
+        assert!((c.offset_s.unwrap() - 1000.005).abs() < 1e-9);
+        c.update(0.020, 1000.022);
+        assert!((c.offset_s.unwrap() - 1000.002).abs() < 1e-9);
+        c.update(0.030, 1000.039);
+        // Later chunks do not pull it up (only the creep: 100 ppm of 10 ms).
+        assert!((c.offset_s.unwrap() - 1000.002).abs() < 2e-6);
+        // A device clock running 50 ppm slow is followed within the creep.
+        for i in 1..=1000 {
+            let t = 0.030 + f64::from(i);
+            c.update(t, 1000.002 + t * (1.0 + 50e-6) + 0.001);
+        }
+        let drifted = 1000.002 + 1000.03 * 50e-6;
+        assert!(
+            (c.offset_s.unwrap() - drifted).abs() < 2e-3,
+            "{:?}",
+            c.offset_s
+        );
+        // A restarted track (its clock back at 0) starts over.
+        c.update(0.001, 2000.0);
+        assert!((c.offset_s.unwrap() - 1999.999).abs() < 1e-9);
+    }
+
+    #[test]
+    fn names_follow_the_hands_then_the_configuration() {
+        let mut config = TrackingConfig::default();
+        assert_eq!(
+            (config.name(0), config.name(1), config.name(9)),
+            ("Left".to_owned(), "Right".to_owned(), "Dev9".to_owned())
+        );
+        config.devices.insert(
+            1,
+            InstrumentConfig {
+                name: Some("Hook".to_owned()),
+                ..InstrumentConfig::default()
+            },
+        );
+        assert_eq!(config.name(1), "Hook");
+        assert_eq!(config.instrument(0).sensor_to_tip_m, 0.40);
+    }
+}
