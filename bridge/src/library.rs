@@ -844,6 +844,53 @@ mod tests {
     }
 
     #[test]
+    fn assessments_are_stored_listed_and_deleted_with_their_session() {
+        let dir = dir("assessments");
+        let lib = Library::open(&dir).unwrap();
+        let (a, b) = (SessionId::random().unwrap(), SessionId::random().unwrap());
+        let mut expert = new("Ann", "Peg transfer");
+        expert.expert = true;
+        lib.insert(&a, &expert, 1_000).unwrap();
+        lib.close(&a, 2_000, 0, None, false).unwrap();
+        lib.insert(&b, &new("ann", "peg transfer"), 3_000).unwrap();
+        // Only closed sessions wait for an assessment.
+        assert_eq!(lib.unassessed(1).unwrap(), vec![a.clone()]);
+        lib.close(&b, 4_000, 0, None, false).unwrap();
+        lib.store_assessment(&a, 1, 5, "{\"m\":1}", "[]").unwrap();
+        lib.store_assessment(&b, 0, 5, "{}", "[]").unwrap();
+        // An older version counts as missing.
+        assert_eq!(lib.unassessed(1).unwrap(), vec![b.clone()]);
+        lib.store_assessment(&b, 1, 6, "{\"m\":2}", "[1]").unwrap();
+        assert!(lib.unassessed(1).unwrap().is_empty());
+        assert_eq!(
+            lib.assessment(&b).unwrap().unwrap().metrics_json,
+            "{\"m\":2}"
+        );
+        assert_eq!(lib.assessment_traces(&b).unwrap().as_deref(), Some("[1]"));
+        let experts = lib.expert_assessments("PEG TRANSFER", &b, 1).unwrap();
+        assert_eq!(experts.len(), 1);
+        assert_eq!(experts[0].session.id, a);
+        assert!(lib
+            .expert_assessments("peg transfer", &a, 1)
+            .unwrap()
+            .is_empty());
+        let mine = lib
+            .trainee_assessments("ANN", Some("peg transfer"), 1)
+            .unwrap();
+        assert_eq!(
+            mine.iter().map(|s| &s.session.id).collect::<Vec<_>>(),
+            [&a, &b]
+        );
+        assert!(lib.trainee_assessments("An", None, 1).unwrap().is_empty());
+        lib.delete(&a).unwrap();
+        assert!(
+            lib.assessment(&a).unwrap().is_none(),
+            "deleted with its session"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
     fn one_open_session_filters_sorting_and_shares() {
         let dir = dir("rows");
         let lib = Library::open(&dir).unwrap();
