@@ -136,7 +136,7 @@ pub fn low_pass_gain(dt_s: f64, tau_s: f64) -> f64 {
     if tau_s <= 0.0 {
         1.0
     } else {
-        1.0 - (-dt_s / tau_s).exp()
+        1.0 - libm::exp(-dt_s / tau_s)
     }
 }
 

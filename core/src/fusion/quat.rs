@@ -27,7 +27,8 @@ pub fn exp_rotation(rotation_vector_rad: DVec3) -> DQuat {
         (c, s)
     } else {
         let half = half2.sqrt();
-        (half.cos(), half.sin() / half)
+        // libm, not std: the same bits natively and in wasm.
+        (libm::cos(half), libm::sin(half) / half)
     };
     // sin(|v|/2) · v/|v| = (sin(h)/h) · v/2.
     let xyz = rotation_vector_rad * (0.5 * s_over_half);

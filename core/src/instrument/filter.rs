@@ -181,16 +181,8 @@ impl ShaftLine {
     }
 }
 
-/// Rotation by the rotation vector `v` (the exponential map; Solà eq. 101).
-pub fn exp_rotation(v: DVec3) -> DQuat {
-    let angle = v.length();
-    if angle < 1e-12 {
-        // exp(v/2) ≈ (1, v/2), renormalised: exact to well below f64 rounding here.
-        DQuat::from_xyzw(0.5 * v.x, 0.5 * v.y, 0.5 * v.z, 1.0).normalize()
-    } else {
-        DQuat::from_axis_angle(v / angle, angle)
-    }
-}
+/// Rotation by a rotation vector (the exponential map), shared with free mode.
+pub use crate::fusion::quat::exp_rotation;
 
 fn vec3(x: &ErrVec, i: usize) -> DVec3 {
     DVec3::new(x[i], x[i + 1], x[i + 2])

@@ -232,7 +232,7 @@ fn hann(half: usize) -> Vec<f64> {
     (0..=2 * half)
         .map(|i| {
             let k = i as f64 - half as f64;
-            (std::f64::consts::PI * k / n).cos().powi(2)
+            libm::cos(std::f64::consts::PI * k / n).powi(2)
         })
         .collect()
 }
