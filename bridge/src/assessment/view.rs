@@ -254,7 +254,9 @@ pub fn sentence(
         (Direction::Lower, 1) | (Direction::Higher, -1) => "worse",
         _ => "better",
     };
-    let range = if value >= r.min && value <= r.max {
+    let range = if r.n == 1 {
+        "one expert session so far".to_owned()
+    } else if value >= r.min && value <= r.max {
         "within the experts' range".to_owned()
     } else {
         format!(
@@ -661,6 +663,7 @@ mod tests {
             "Your tip path length was 2.1× the expert median — worse; outside the experts' range (1.00 m to 1.40 m)."
         );
         let (_, verdict, text) = sentence("economy_of_motion", Some(0.5), Some(&reference(&[0.8])));
+        assert!(text.ends_with("; one expert session so far."), "{text}");
         assert_eq!(verdict, Some("worse"), "{text}");
         let (_, verdict, text) = sentence("task_time_s", Some(1.21), Some(&r));
         assert_eq!(verdict, Some("similar"));
