@@ -109,7 +109,8 @@ try {
     assert(path && /^\d+(\.\d+)? m$/.test(path.value), `path: ${JSON.stringify(path)}`);
     assert(/^\d+(\.\d+)? m$/.test(path.median) && path.n === '2', `expert columns: ${JSON.stringify(path)}`);
     assert(/ – /.test(path.range), `range: ${path.range}`);
-    assert(/× the expert median/.test(path.sentence), `sentence: ${path.sentence}`);
+    assert(/^Your tip path length was (\d+\.\d× the expert median — (better|worse)|within 5 % of the expert median);/.test(path.sentence),
+      `sentence: ${path.sentence}`);
     const headers = await page.$$eval('#metrics-left thead th', (ths) => ths.map((t) => t.textContent));
     assert(headers.includes('expert median') && headers.includes('expert range'), `headers: ${headers}`);
     assert(await page.locator('#metrics-right tbody tr').count() >= 15, 'the right instrument has its table');
