@@ -518,3 +518,122 @@ fn rejects_bad_input() {
     };
     assert!(instrument_metrics(&samples[..4], &bad).is_err());
 }
+
+/// Relative error of the tracked metric against the truth's, per issue 7's targeted metric.
+fn misses(p: &laptrace_core::metrics::eval::Paired) -> Vec<String> {
+    let targets = [
+        ("task_time_s", 0.05),
+        ("path_length_m", 0.05),
+        ("depth_path_m", 0.05),
+        ("angular_path_rad", 0.05),
+        ("normalized_jerk", 0.10),
+        ("ldlj", 0.10),
+        ("sparc", 0.10),
+    ];
+    let (truth, tracked) = (p.truth.named(), p.tracked.named());
+    let mut out = Vec::new();
+    for (name, target) in targets {
+        let k = truth.iter().position(|(n, _)| *n == name).unwrap();
+        let e = (tracked[k].1 - truth[k].1) / truth[k].1.abs();
+        eprintln!(
+            "{name}: truth {:.4} tracked {:.4} ({:+.2} %)",
+            truth[k].1,
+            tracked[k].1,
+            e * 100.0
+        );
+        if !(e.abs() <= target) {
+            out.push(format!(
+                "{name} {:+.1} % (target ±{:.0} %)",
+                e * 100.0,
+                target * 100.0
+            ));
+        }
+    }
+    out
+}
+
+fn accuracy_case(sensor: laptrace_core::sim::SensorModel) {
+    use laptrace_core::instrument::Mode;
+    use laptrace_core::metrics::eval::{accuracy_config, evaluate};
+    // Seed 15: held out (the bench reports 11-14; nothing was tuned on either).
+    let config = accuracy_config(sensor, 1000.0, 15);
+    let p = evaluate(&config, Mode::Offline, &MetricSettings::default()).unwrap();
+    assert!(p.truth.task_time_s > 290.0, "{:?}", p.truth);
+    let missed = misses(&p);
+    assert!(missed.is_empty(), "{sensor:?}: {}", missed.join("; "));
+}
+
+#[test]
+fn tracker_metrics_meet_the_targets_on_a_held_out_5_minute_task_analog() {
+    accuracy_case(laptrace_core::sim::SensorModel::SeedAnalog);
+}
+
+#[test]
+fn tracker_metrics_meet_the_targets_on_a_held_out_5_minute_task_mpu6050() {
+    accuracy_case(laptrace_core::sim::SensorModel::Mpu6050);
+}
+
+#[test]
+fn expert_and_novice_cohorts_separate_on_tracker_output() {
+    use laptrace_core::instrument::Mode;
+    use laptrace_core::metrics::eval::{auc, cohort_config, evaluate};
+    use laptrace_core::sim::{Cohort, SensorModel};
+    // Held-out subjects (the skill ranges were set on subjects 1-4 and 51-54), MPU-6050 at
+    // 250 Hz to keep this quick; the bench runs 1 kHz and both sensors.
+    let s = MetricSettings::default();
+    let run = |cohort, subject| {
+        evaluate(
+            &cohort_config(cohort, SensorModel::Mpu6050, 250.0, subject),
+            Mode::Offline,
+            &s,
+        )
+        .unwrap()
+        .tracked
+    };
+    let experts: Vec<InstrumentMetrics> = (301..306).map(|k| run(Cohort::Expert, k)).collect();
+    let novices: Vec<InstrumentMetrics> = (401..406).map(|k| run(Cohort::Novice, k)).collect();
+    for (name, get) in [
+        (
+            "task_time_s",
+            (|m: &InstrumentMetrics| m.task_time_s) as fn(&InstrumentMetrics) -> f64,
+        ),
+        ("path_length_m", |m| m.path_length_m),
+        ("depth_path_m", |m| m.depth_path_m),
+    ] {
+        let a: Vec<f64> = experts.iter().map(get).collect();
+        let b: Vec<f64> = novices.iter().map(get).collect();
+        let area = auc(&a, &b);
+        assert!(
+            area >= 0.95,
+            "{name}: AUC {area} (experts {a:?}, novices {b:?})"
+        );
+    }
+}
+
+#[test]
+fn skill_knobs_change_the_execution_not_the_task() {
+    use laptrace_core::sim::rng::Rng;
+    use laptrace_core::sim::{Cohort, InstrumentGeometry, MotionPlan, Skill, TaskSettings};
+    let plan = |skill: Skill, objects: u32| {
+        let task = TaskSettings {
+            objects,
+            skill,
+            ..TaskSettings::default()
+        };
+        MotionPlan::peg_transfer_task(&mut Rng::new(9), InstrumentGeometry::default(), &task)
+    };
+    let six = plan(Skill::AS_PLANNED, 6);
+    let three = plan(Skill::AS_PLANNED, 3);
+    assert!(six.duration_s() > 1.7 * three.duration_s() - 20.0);
+    let expert = plan(Skill::of(Cohort::Expert, 9), 6);
+    let novice = plan(Skill::of(Cohort::Novice, 9), 6);
+    assert!(novice.duration_s() > 1.2 * expert.duration_s());
+    // Same start (rest and calibration) but for the tremor (drawn after the task): the
+    // knobs act on the task only.
+    for t in [0.5, 4.0, 8.0] {
+        assert_eq!(
+            expert.planned_pose_at(t).tip_m,
+            novice.planned_pose_at(t).tip_m
+        );
+    }
+}

@@ -9,6 +9,7 @@
 //! | `segment.rs` | movement segmentation (speed thresholds with hysteresis, as ICSAD) |
 //! | `smoothness.rs` | normalised jerk, LDLJ, SPARC (and the FFT it needs) |
 //! | `hull.rs` | convex-hull volume |
+//! | `eval.rs` | the metrics on the simulator: tracker output against truth, expert vs novice cohorts (effect size, AUC) |
 //!
 //! ## Processing (before any metric)
 //!
@@ -35,6 +36,7 @@
 //! heading the tracker cannot observe) and to a translation; `core/tests/metrics.rs`
 //! checks it. Pair metrics need both instruments in one world frame (one common heading).
 
+pub mod eval;
 mod filter;
 mod hull;
 mod segment;
@@ -109,8 +111,8 @@ impl Default for MetricSettings {
             min_pause_s: 0.1,
             min_movement_s: 0.1,
             max_extension_s: 0.3,
-            speed_event_m_s: 0.3,
-            acceleration_event_m_s2: 3.0,
+            speed_event_m_s: 0.2,
+            acceleration_event_m_s2: 1.0,
             hull_rate_hz: 20.0,
         }
     }
@@ -209,14 +211,14 @@ pub struct InstrumentMetrics {
     pub mean_acceleration_m_s2: f64,
     /// Peak |acceleration|, m/s².
     pub peak_acceleration_m_s2: f64,
-    /// Median over movements of the normalised jerk `√(½∫|j|²dt·T⁵/L²)` (Teulings et al.
+    /// Mean over movements of the normalised jerk `√(½∫|j|²dt·T⁵/L²)` (Teulings et al.
     /// 1997; Hogan & Sternad 2009); 18.97 for minimum-jerk reaches, larger is jerkier.
     pub normalized_jerk: f64,
-    /// Median over movements of the log dimensionless jerk `−ln(T³/v_peak²·∫|j|²dt)`
+    /// Mean over movements of the log dimensionless jerk `−ln(T³/v_peak²·∫|j|²dt)`
     /// (Balasubramanian et al. 2012, 2015; Hogan & Sternad 2009); −5.32 for minimum-jerk
     /// reaches, more negative is jerkier.
     pub ldlj: f64,
-    /// Median over movements of the spectral arc length of the speed profile
+    /// Mean over movements of the spectral arc length of the speed profile
     /// (Balasubramanian et al. 2012, 2015); closer to −1 is smoother.
     pub sparc: f64,
     /// Idle time: within the task span, time outside every movement, seconds (Oropesa et
@@ -448,18 +450,14 @@ fn path(points: &[DVec3]) -> f64 {
     points.windows(2).map(|w| (w[1] - w[0]).length()).sum()
 }
 
-fn median(mut values: Vec<f64>) -> f64 {
-    values.retain(|v| v.is_finite());
-    if values.is_empty() {
+/// Mean of the finite values (NaN if none): smoothness is averaged over movements, as
+/// Balasubramanian et al. (2015) and Oropesa et al. (2013) report it.
+fn mean_of(values: Vec<f64>) -> f64 {
+    let finite: Vec<f64> = values.into_iter().filter(|v| v.is_finite()).collect();
+    if finite.is_empty() {
         return f64::NAN;
     }
-    values.sort_by(f64::total_cmp);
-    let m = values.len() / 2;
-    if values.len() % 2 == 1 {
-        values[m]
-    } else {
-        0.5 * (values[m - 1] + values[m])
-    }
+    finite.iter().sum::<f64>() / finite.len() as f64
 }
 
 /// Excursions above `threshold` (each ends below 80 % of it).
@@ -591,9 +589,9 @@ impl Kinematics {
                 .iter()
                 .map(|a| a.length())
                 .fold(0.0, f64::max),
-            normalized_jerk: median(nj),
-            ldlj: median(ld),
-            sparc: median(sp),
+            normalized_jerk: mean_of(nj),
+            ldlj: mean_of(ld),
+            sparc: mean_of(sp),
             idle_time_s: (task_time_s - moving_s).max(0.0),
             movements: self.movements.len(),
             working_volume_hull_m3: hull_m3,

@@ -165,9 +165,9 @@ impl Skill {
             },
             Cohort::Novice => Skill {
                 slowness: r(1.2, 1.8),
-                submovement_p: r(0.25, 0.6),
-                miss_fraction: r(0.15, 0.3),
-                hesitation_p: r(0.1, 0.3),
+                submovement_p: r(0.4, 0.8),
+                miss_fraction: r(0.25, 0.5),
+                hesitation_p: r(0.15, 0.35),
                 hesitation_s: 2.0,
                 depth_correction_p: r(0.25, 0.6),
                 depth_error_m: 0.012,

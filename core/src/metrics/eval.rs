@@ -1,0 +1,161 @@
+//! The metrics on the simulator: each metric on the tracker's output against the same metric
+//! on the ground truth, and how well each separates simulated expert-like from novice-like
+//! trainees (issue 7's validation; what `examples/metrics_bench.rs` prints). Pure: it
+//! returns numbers.
+
+use super::{
+    instrument_metrics, InstrumentMetrics, MetricSettings, MetricsError, TrajectorySample,
+};
+use crate::instrument::eval::{settings_for, simulate, BenchCase, Recording};
+use crate::instrument::{process_batch, CalibrationError, InstrumentPose, Mode};
+use crate::sim::{AnalogReads, Cohort, SensorModel, SimConfig, Skill, TaskSettings};
+
+/// The truth of `rec` from its task's start (after the pivot calibration) on.
+pub fn truth_trajectory(rec: &Recording) -> Vec<TrajectorySample> {
+    rec.truth
+        .iter()
+        .enumerate()
+        .skip(rec.task_start)
+        .map(|(i, t)| TrajectorySample {
+            t_s: i as f64 * rec.dt_s,
+            tip_m: t.tip_m,
+            depth_m: t.depth_m,
+            shaft_unit: t.tip_m.normalize_or_zero(),
+        })
+        .collect()
+}
+
+/// The tracker's output over the same samples as [`truth_trajectory`] (its world frame
+/// has the pivot at the origin; its heading is its own, which no metric sees).
+pub fn tracked_trajectory(poses: &[InstrumentPose], rec: &Recording) -> Vec<TrajectorySample> {
+    poses
+        .iter()
+        .enumerate()
+        .skip(rec.task_start)
+        .map(|(i, p)| TrajectorySample {
+            t_s: i as f64 * rec.dt_s,
+            tip_m: p.tip_m,
+            depth_m: p.depth_m,
+            shaft_unit: p.tip_m.normalize_or_zero(),
+        })
+        .collect()
+}
+
+/// Why a case gave no metrics.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum EvalError {
+    /// The tracker failed.
+    #[error("tracker: {0}")]
+    Tracker(#[from] CalibrationError),
+    /// The metrics failed.
+    #[error("metrics: {0}")]
+    Metrics(#[from] MetricsError),
+}
+
+/// One simulated recording's metrics on truth and on the tracker's output.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Paired {
+    /// On the ground truth.
+    pub truth: InstrumentMetrics,
+    /// On the tracker's output (offline or live, as asked).
+    pub tracked: InstrumentMetrics,
+}
+
+/// Simulates `config`, tracks it (`mode`) and computes the metrics of both.
+pub fn evaluate(
+    config: &SimConfig,
+    mode: Mode,
+    settings: &MetricSettings,
+) -> Result<Paired, EvalError> {
+    let rec = simulate(config);
+    let case = BenchCase {
+        sensor: config.sensor,
+        analog_reads: config.analog_reads,
+        rate_hz: config.sample_rate_hz,
+        task_s: config.task.task_s,
+        seed: config.seed,
+    };
+    let out = process_batch(
+        &rec.samples,
+        rec.dt_s,
+        &settings_for(&case, rec.sensor_to_tip_m),
+        mode,
+    )?;
+    Ok(Paired {
+        truth: instrument_metrics(&truth_trajectory(&rec), settings)?,
+        tracked: instrument_metrics(&tracked_trajectory(&out.samples, &rec), settings)?,
+    })
+}
+
+/// A 5-minute peg transfer as planned (issue 7's accuracy case).
+pub fn accuracy_config(sensor: SensorModel, rate_hz: f64, seed: u64) -> SimConfig {
+    SimConfig {
+        seed,
+        sample_rate_hz: rate_hz,
+        sensor,
+        analog_reads: AnalogReads::Firmware,
+        task: TaskSettings {
+            task_s: 300.0,
+            ..TaskSettings::default()
+        },
+        ..SimConfig::default()
+    }
+}
+
+/// Objects in a cohort task: both fields of the FLS board, there and back.
+pub const COHORT_OBJECTS: u32 = 12;
+
+/// Subject `subject` of `cohort` doing the fixed cohort task ([`COHORT_OBJECTS`] objects;
+/// the subject's seed fixes both the task's targets and the subject's [`Skill`]).
+pub fn cohort_config(cohort: Cohort, sensor: SensorModel, rate_hz: f64, subject: u64) -> SimConfig {
+    SimConfig {
+        seed: subject,
+        sample_rate_hz: rate_hz,
+        sensor,
+        analog_reads: AnalogReads::Firmware,
+        task: TaskSettings {
+            objects: COHORT_OBJECTS,
+            skill: Skill::of(cohort, subject),
+            ..TaskSettings::default()
+        },
+        ..SimConfig::default()
+    }
+}
+
+/// Cohen's d of `b` against `a`: `(mean_b − mean_a) / pooled σ` (Cohen, "Statistical Power
+/// Analysis for the Behavioral Sciences", 2nd ed., 1988, §2.2).
+pub fn cohen_d(a: &[f64], b: &[f64]) -> f64 {
+    let stats = |x: &[f64]| {
+        let n = x.len() as f64;
+        let m = x.iter().sum::<f64>() / n;
+        (
+            n,
+            m,
+            x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (n - 1.0),
+        )
+    };
+    let (na, ma, va) = stats(a);
+    let (nb, mb, vb) = stats(b);
+    let pooled = (((na - 1.0) * va + (nb - 1.0) * vb) / (na + nb - 2.0)).sqrt();
+    (mb - ma) / pooled
+}
+
+/// Area under the ROC curve of telling `b` from `a` by "larger is `b`": the Mann-Whitney
+/// probability `P(b > a) + ½·P(b = a)` (Hanley & McNeil, "The meaning and use of the area
+/// under a receiver operating characteristic (ROC) curve", Radiology 143, 1982). 0.5 is
+/// chance; below 0.5, `b` is the smaller.
+pub fn auc(a: &[f64], b: &[f64]) -> f64 {
+    let mut wins = 0.0;
+    for x in b {
+        for y in a {
+            wins += if x > y {
+                1.0
+            } else if x == y {
+                0.5
+            } else {
+                0.0
+            };
+        }
+    }
+    wins / (a.len() * b.len()) as f64
+}
