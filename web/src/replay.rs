@@ -295,10 +295,17 @@ impl Recording {
     /// The replay's time range: from the earliest point of any device to the latest (s).
     /// Devices share the time axis; each counts from its own first sample, and in a
     /// recording they all start with it.
+    /// An instrument's readings count too: its path starts only once it is calibrated,
+    /// and the replay still begins with the recording.
     pub fn time_range_s(&self) -> Option<(f64, f64)> {
+        let readings = self.instruments.values().filter_map(|i| {
+            let fixes = i.fixes();
+            Some((fixes.first()?.t_s, fixes.last()?.t_s))
+        });
         self.tracks
             .values()
             .filter_map(|track| Some((track.start_s()?, track.end_s()?)))
+            .chain(readings)
             .reduce(|(a0, a1), (b0, b1)| (a0.min(b0), a1.max(b1)))
     }
 
@@ -679,6 +686,7 @@ mod tests {
             recording.instruments.keys().copied().collect::<Vec<_>>(),
             [0, 1]
         );
+        assert_eq!(recording.time_range_s().unwrap().0, 0.0);
         for id in [0u8, 1] {
             let settings = recording.settings[&id];
             assert_eq!(settings, DeviceSettings::default_for(id));
@@ -687,6 +695,13 @@ mod tests {
             let track = &recording.tracks[&id];
             // Every pose came out (the lag is flushed at the end).
             assert_eq!(track.samples() as usize, periods, "device {id}");
+            // The replay starts with the recording, not with the first drawn point.
+            assert!(
+                track.start_s().unwrap() > 5.0,
+                "device {id}: drawn before calibrating"
+            );
+            let (first, status) = instrument.at(0.0).unwrap();
+            assert_eq!((first.t_s, status), (0.0, CalibrationStatus::Pending));
             let (last, status) = instrument.at(f64::INFINITY).unwrap();
             assert!((last.t_s - (periods - 1) as f64 / RATE_HZ).abs() < 1e-6);
             assert!(
