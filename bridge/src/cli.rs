@@ -31,6 +31,9 @@ pub enum Command {
     Ports,
     /// Track a whole file (a BROAD-layout CSV or a recording) and write the poses as CSV.
     Process(crate::process_cli::ProcessArgs),
+    /// Skill metrics (path, depth, angular path, smoothness, idle time…) of a trajectory CSV
+    /// from `laptrace process --instrument`.
+    Metrics(crate::metrics_cli::MetricsArgs),
 }
 
 /// Options of `laptrace serve`; each can also be set in `laptrace.toml` (same names).

@@ -17,6 +17,7 @@ pub mod ids;
 pub mod igtl;
 pub mod lab_token;
 pub mod library;
+pub mod metrics_cli;
 pub mod ports;
 pub mod poses;
 pub mod process;

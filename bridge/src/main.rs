@@ -29,6 +29,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Export(args) => laptrace_bridge::export_cli::run(&args),
         Command::Process(args) => laptrace_bridge::process::run(&args),
+        Command::Metrics(args) => laptrace_bridge::metrics_cli::run(&args),
         Command::Serve(args) => {
             let config = laptrace_bridge::config::serve_config(args)?;
             tokio::runtime::Runtime::new()?.block_on(laptrace_bridge::serve::serve(config))

@@ -541,7 +541,7 @@ fn misses(p: &laptrace_core::metrics::eval::Paired) -> Vec<String> {
             tracked[k].1,
             e * 100.0
         );
-        if !(e.abs() <= target) {
+        if e.is_nan() || e.abs() > target {
             out.push(format!(
                 "{name} {:+.1} % (target ±{:.0} %)",
                 e * 100.0,

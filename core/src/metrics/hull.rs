@@ -63,7 +63,7 @@ fn hull(points: &[DVec3]) -> Option<(Vec<Face>, DVec3, Vec<DVec3>)> {
             (lo.min(*p), hi.max(*p))
         });
     let extent = (hi - lo).length();
-    if !(extent > 0.0) {
+    if extent.is_nan() || extent <= 0.0 {
         return None;
     }
     let eps = 1e-7 * extent;

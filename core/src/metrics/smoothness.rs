@@ -49,7 +49,7 @@ pub(crate) fn sparc(speed: &[f64], rate_hz: f64) -> f64 {
     let keep = ((MAX_FREQ_HZ / df).floor() as usize + 1).min(nfft);
     let mag: Vec<f64> = (0..nfft).map(|k| re[k].hypot(im[k])).collect();
     let max = mag.iter().copied().fold(0.0, f64::max);
-    if !(max > 0.0) {
+    if max.is_nan() || max <= 0.0 {
         return f64::NAN;
     }
     let sel: Vec<f64> = mag[..keep].iter().map(|m| m / max).collect();
