@@ -35,6 +35,19 @@
 //! times, so all are invariant to a rotation about the vertical through the pivot (the
 //! heading the tracker cannot observe) and to a translation; `core/tests/metrics.rs`
 //! checks it. Pair metrics need both instruments in one world frame (one common heading).
+//!
+//! ## Measured (`examples/metrics_bench.rs`, 5-minute simulated tasks, tracker offline)
+//!
+//! - Tracker output against truth, seeds 11-14, both sensors: task time 0.0 %, path length
+//!   ≤ 2.6 %, depth path ≤ 1.9 %, angular path ≤ 1.5 %, normalised jerk ≤ 2.6 %, LDLJ ≤ 1.1 %,
+//!   SPARC ≤ 0.2 % (issue targets 5 % and 10 %). Hull volume reads 6-16 % large (tracking
+//!   noise widens the hull); the event counts are small numbers and move by several counts.
+//! - 1 mm white noise per axis on the truth: path length +3.3 to +3.7 %.
+//! - Limits: `economy_of_motion` depends on the segmentation (slow chained moves split into
+//!   straight movements), so it does not separate the simulated cohorts; SPARC barely moves
+//!   on the simulator's minimum-jerk sub-movements; the 95 % ellipsoid assumes a normal
+//!   spread (two peg fields make it large). Expert vs novice separation: the bench's
+//!   third table.
 
 pub mod eval;
 mod filter;
