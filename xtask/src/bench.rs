@@ -14,11 +14,15 @@
 //!    numbers come from `laptrace_core::instrument::eval`, printed by
 //!    `core/examples/instrument_bench.rs`), unless `--no-instrument`. 2.5-5 min here (two
 //!    cores shared with other builds).
-//! 5. Measures the live tracker natively (`web/examples/bench.rs`) and as wasm in headless
+//! 5. Prints the skill metrics' tables (issue 7: each metric on tracker output against the
+//!    same metric on the truth, 1 mm of noise on the truth, and expert-versus-novice
+//!    separation as effect size and AUC on held-out simulated subjects; printed by
+//!    `core/examples/metrics_bench.rs`), unless `--no-metrics`. ~2 min here.
+//! 6. Measures the live tracker natively (`web/examples/bench.rs`) and as wasm in headless
 //!    Chromium (`tests/browser/bench.mjs`) on the same simulated input, and prints the
 //!    wasm throughput as a fraction of native and whether the poses are identical
 //!    (`laptrace_web::bench`), unless `--no-wasm`. Builds the web app first; ~1.2 min.
-//! 6. Runs the criterion benchmark of the live tracker's per-sample cost
+//! 7. Runs the criterion benchmark of the live tracker's per-sample cost
 //!    (`core/benches/tracker.rs`), unless `--no-criterion`.
 //!
 //! The trials are read from `$LAPTRACE_BROAD_DIR`, else `../shared/data/broad` next to the
@@ -165,12 +169,13 @@ fn native_versus_wasm() -> Result<()> {
     Ok(())
 }
 
-/// `cargo xtask bench [--no-peers] [--no-criterion] [--no-instrument] [--no-wasm]
+/// `cargo xtask bench [--no-peers] [--no-criterion] [--no-instrument] [--no-metrics] [--no-wasm]
 /// [-- ARGS for core/benches/broad.rs]`.
 pub fn run(args: &[String]) -> Result<()> {
     let mut peers = true;
     let mut criterion = true;
     let mut instrument = true;
+    let mut metrics = true;
     let mut wasm_bench = true;
     let mut extra: Vec<String> = Vec::new();
     let mut it = args.iter();
@@ -179,6 +184,7 @@ pub fn run(args: &[String]) -> Result<()> {
             "--no-peers" => peers = false,
             "--no-criterion" => criterion = false,
             "--no-instrument" => instrument = false,
+            "--no-metrics" => metrics = false,
             "--no-wasm" => wasm_bench = false,
             "--" => extra.extend(it.by_ref().cloned()),
             other => bail!("unknown `cargo xtask bench` argument `{other}`"),
@@ -245,6 +251,19 @@ pub fn run(args: &[String]) -> Result<()> {
                 ])
             },
         )?;
+    }
+    if metrics {
+        sh::step("skill metrics: accuracy and separation (issue 7)", || {
+            sh::cargo(&[
+                "run",
+                "--release",
+                "-q",
+                "-p",
+                "laptrace-core",
+                "--example",
+                "metrics_bench",
+            ])
+        })?;
     }
     if wasm_bench {
         sh::step(

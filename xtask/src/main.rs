@@ -22,7 +22,7 @@ commands:
   test                  everything CI runs: fmt, clippy (native + wasm), cargo tests,
                         shader validation, browser tests in headless Chromium
   build-web             build the wasm app into web/dist/pkg only
-  bench [--no-peers] [--no-criterion] [--no-instrument] [--no-wasm]
+  bench [--no-peers] [--no-criterion] [--no-instrument] [--no-metrics] [--no-wasm]
                         accuracy and throughput on the BROAD trials: LapTrace (live,
                         offline, the seed's method) and peers (VQF, Fusion, Madgwick,
                         Mahony) in one table; instrument mode on simulated tasks; the
