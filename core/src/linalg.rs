@@ -120,24 +120,7 @@ pub fn symmetrize<const N: usize>(m: &mut Mat<N>) {
 /// Inverse of a symmetric positive-definite matrix by Cholesky decomposition; `None` if it
 /// is not positive definite.
 pub fn spd_inverse<const N: usize>(a: &Mat<N>) -> Option<Mat<N>> {
-    // a = L Lᵀ
-    let mut l = zeros::<N>();
-    for i in 0..N {
-        for j in 0..=i {
-            let mut s = a[i][j];
-            for k in 0..j {
-                s -= l[i][k] * l[j][k];
-            }
-            if i == j {
-                if s <= 0.0 || !s.is_finite() {
-                    return None;
-                }
-                l[i][i] = s.sqrt();
-            } else {
-                l[i][j] = s / l[j][j];
-            }
-        }
-    }
+    let l = cholesky(a)?;
     // L⁻¹ (lower triangular), then a⁻¹ = L⁻ᵀ L⁻¹.
     let mut li = zeros::<N>();
     for i in 0..N {
