@@ -57,16 +57,13 @@ try {
       assert(native.samples === wasm.samples, `native ran ${native.samples} samples, wasm ${wasm.samples}`);
       assert(native.checksum === wasm.checksum, `checksum native ${native.checksum}, wasm ${wasm.checksum}`);
     });
-    // Instrument mode is not bit-identical yet: from the first tracked pose its quaternions
-    // and tips differ by one rounding step (≤ 2.2e-16, tip ≤ 1e-16 m over 60 s, measured),
-    // most likely sin/cos through glam's DQuat::from_axis_angle (core/src/instrument/
-    // filter.rs), which call the platform's libm natively and Rust's libm port in wasm.
-    // Reported as a TAP TODO (a known failure that does not fail the run) until core uses
-    // its own exp map there; it turns into a plain `ok` by itself once fixed.
-    const same = wasm && native.instrument_checksum === wasm.instrument_checksum;
-    console.log(same
-      ? 'ok - wasm and native give identical poses in instrument mode (checksum of every pose)'
-      : `not ok - wasm and native give identical poses in instrument mode # TODO libm rounding: checksum native ${native.instrument_checksum}, wasm ${wasm && wasm.instrument_checksum}`);
+    // Instrument mode too: core takes its transcendental functions from libm (pure Rust), not
+    // from the platform, so the same input gives the same bits natively and in wasm.
+    await check('wasm and native give identical poses in instrument mode (checksum of every pose)', async () => {
+      assert(wasm, 'no wasm result');
+      assert(native.instrument_checksum === wasm.instrument_checksum,
+        `checksum native ${native.instrument_checksum}, wasm ${wasm.instrument_checksum}`);
+    });
     if (wasm && !process.env.BENCH_NO_RATIO) {
       const ratio = wasm.samples_per_s / native.samples_per_s;
       console.log(`# live tracker: wasm in headless Chromium ${(wasm.samples_per_s / 1e6).toFixed(2)} M samples/s, `

@@ -155,7 +155,7 @@ fn native_versus_wasm() -> Result<()> {
     {
         "identical too"
     } else {
-        "not bit-identical (the TODO line above)"
+        "not bit-identical (see the failed check above)"
     };
     println!(
         "\nlive tracker, {WASM_BENCH_SAMPLES} simulated samples, best of {WASM_BENCH_RUNS} runs: \

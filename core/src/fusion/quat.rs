@@ -35,6 +35,21 @@ pub fn exp_rotation(rotation_vector_rad: DVec3) -> DQuat {
     DQuat::from_xyzw(xyz.x, xyz.y, xyz.z, c)
 }
 
+/// The rotation vector of a unit quaternion (the logarithmic map, the inverse of
+/// [`exp_rotation`]; Solà 2017, eq. 105): `2·atan2(|v|, w) · v/|v|`, taking the shorter
+/// way round (`w ≥ 0`). libm's `atan2`, so native and wasm agree to the bit.
+pub fn log_rotation(q: DQuat) -> DVec3 {
+    let q = if q.w < 0.0 { -q } else { q };
+    let v = DVec3::new(q.x, q.y, q.z);
+    let n = v.length();
+    if n < 1e-12 {
+        // atan2(n, w)/n → 1/w for small n.
+        v * (2.0 / q.w)
+    } else {
+        v * (2.0 * libm::atan2(n, q.w) / n)
+    }
+}
+
 /// Renormalises a quaternion that is already unit to within rounding: one Newton step of
 /// 1/√(|q|²), without a square root. Exact to second order in the deviation, which per
 /// sample is ~1e-16.
@@ -74,6 +89,22 @@ pub fn level_from_acc(acc_m_s2: DVec3) -> DQuat {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn log_inverts_exp() {
+        for v in [
+            DVec3::new(1e-13, 0.0, 0.0),
+            DVec3::new(0.01, -0.02, 0.005),
+            DVec3::new(0.3, -0.2, 0.1),
+            DVec3::new(2.0, 1.0, -0.5),
+        ] {
+            let back = log_rotation(exp_rotation(v));
+            assert!((back - v).length() < 1e-12, "{v} → {back}");
+            // The same rotation with the other sign of q.
+            assert!((log_rotation(-exp_rotation(v)) - v).length() < 1e-12);
+            assert!((back - exp_rotation(v).to_scaled_axis()).length() < 1e-12);
+        }
+    }
 
     #[test]
     fn exp_matches_axis_angle_on_both_branches() {

@@ -34,6 +34,7 @@ use super::filter::{
     exp_rotation, Cov, ErrVec, Shaft, ShaftLine, SmootherFactors, DIR, N, OFF, P, TH,
 };
 use super::tracker::InstrumentPose;
+use crate::fusion::quat::log_rotation;
 use crate::linalg;
 
 /// The nominal pose of one sample.
@@ -324,12 +325,8 @@ impl OutputSmoother {
         let inv = c.world_from_sensor.inverse();
         let (mut wsum, mut rot) = (0.0, DVec3::ZERO);
         for (w, p) in window(buffer, rotation_weights, i, at_rest) {
-            let mut d = inv * p.world_from_sensor;
-            if d.w < 0.0 {
-                d = -d;
-            }
             wsum += w;
-            rot += w * d.to_scaled_axis();
+            rot += w * log_rotation(inv * p.world_from_sensor);
         }
         let q = (c.world_from_sensor * exp_rotation(rot / wsum)).normalize();
         // Sensor → tip in the world, turned with the orientation, from the crossing.
