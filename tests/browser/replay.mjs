@@ -219,6 +219,8 @@ try {
     `the bridge has ${JSON.stringify(mine)}`);
     const exports = await first.locator('a[download]').evaluateAll((links) => links.map((a) => a.getAttribute('href')));
     assert(exports.length === 3 && exports.every((href) => href.startsWith(`/api/sessions/${mine.id}/`)), `exports ${exports}`);
+    const report = await first.getByRole('link', { name: 'Report' }).getAttribute('href');
+    assert(report === `/report/${mine.id}`, `report link ${report}`);
     const csv = await fetch(`${base}${exports[0]}`);
     assert(csv.status === 200 && (await csv.text()).startsWith('device,time_s,'), `CSV export: ${csv.status}`);
     // Filters.

@@ -768,8 +768,13 @@ impl Panel {
             Ok(b)
         };
         add(&actions, button("Share", "share", "")?)?;
-        // Downloads: the bridge names the files and sends them as attachments.
+        // The skill report (metrics against the expert reference; the bridge computes them
+        // when the session closes), then downloads: the bridge names the files and sends
+        // them as attachments.
         if !s.is_open() {
+            let report = add(&actions, dom::create(d, "a", "button", Some("Report"))?)?;
+            report.set_attribute("href", &format!("/report/{}", s.id))?;
+            report.set_title("skill report: metrics against the expert reference, printable");
             for (label, path, what) in [
                 ("CSV", "export.csv", "one row per sample (MATLAB, pandas)"),
                 ("JSON", "export.json", "settings and summary"),
