@@ -112,6 +112,15 @@ fn broad_truth(dir: &Path) -> (Vec<DQuat>, Vec<bool>) {
 fn broad_trial_tilt_within_the_bench_bounds() {
     let dir = broad_dir();
     let input = dir.join(format!("{TRIAL}.csv.gz"));
+    // As core/tests/broad.rs: the shared trials are data next to the repository, not in it;
+    // a clone elsewhere (or without them) says so and skips, it does not fail.
+    if !input.is_file() {
+        eprintln!(
+            "skipping: BROAD trial {} not available; set LAPTRACE_BROAD_DIR to the folder with the shared trials",
+            input.display()
+        );
+        return;
+    }
     let (truth, motion) = broad_truth(&dir);
     let tmp = temp_dir("broad");
     for (mode, max_deg) in [
