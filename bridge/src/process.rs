@@ -501,10 +501,15 @@ fn instrument_csv(
     };
     let out =
         instrument::process_batch(&rec.samples, step.median_s, &settings, mode).map_err(|e| {
+            // Core's message says what to change; on the command line, which flag that is.
             let at = match &e {
                 instrument::CalibrationError::NonFiniteSample { index } => {
                     format!(" ({})", rec.origin.name(*index))
                 }
+                instrument::CalibrationError::ShaftAxisMismatch {
+                    suggested: Some(axis),
+                    ..
+                } => format!(" (use --shaft-axis {axis})"),
                 _ => String::new(),
             };
             anyhow!("{name}: instrument mode: {e}{at}")

@@ -100,7 +100,7 @@ pub enum CalibrationError {
         "the motion does not fit a shaft along sensor axis {configured} (pivot constraint mean NIS {mean_nis:.0}, \
          ≈1 expected){}",
         match suggested {
-            Some(axis) => format!("; it fits shaft axis {axis}: use --shaft-axis {axis}"),
+            Some(axis) => format!("; it fits shaft axis {axis}: set the shaft axis to {axis}"),
             None => "; check which sensor axis points along the shaft towards the tip".to_owned(),
         }
     )]
@@ -239,7 +239,7 @@ mod tests {
             suggested: Some(ShaftAxis::NegY),
             mean_nis: 812.0,
         };
-        assert!(e.to_string().contains("--shaft-axis -y"), "{e}");
+        assert!(e.to_string().contains("set the shaft axis to -y"), "{e}");
         let e = CalibrationError::NotEnoughMotion {
             sigma_m: 0.012,
             max_sigma_m: 0.003,
