@@ -117,6 +117,20 @@ async fn analog_firmware_streams_60_s_at_1_khz_through_the_bridge() {
         }
     });
 
+    // The handshake completes before the bridge's handler subscribes to the stream; wait
+    // until the bridge counts this client (it subscribes in the same step), so the first
+    // frames are not broadcast before anyone listens.
+    let subscribed_by = Instant::now() + Duration::from_secs(10);
+    while !http_get(&addr, "/api/health")
+        .await
+        .contains("\"clients\":1")
+    {
+        assert!(
+            Instant::now() < subscribed_by,
+            "the bridge did not count the WebSocket client within 10 s"
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
     // Only now does the firmware boot, so nothing it sends is missed.
     harness.go();
     let streaming_since = Instant::now();
