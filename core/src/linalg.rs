@@ -267,27 +267,7 @@ pub fn cholesky<const N: usize>(a: &Mat<N>) -> Option<Mat<N>> {
 /// `b · a⁻¹` for symmetric positive-definite `a` given its Cholesky factor `l`: each row
 /// `x` of the result solves `a xᵀ = bᵀ` (forward, then back substitution).
 pub fn mul_inverse<const N: usize>(b: &Mat<N>, l: &Mat<N>) -> Mat<N> {
-    let mut out = zeros::<N>();
-    for (row, b_row) in out.iter_mut().zip(b.iter()) {
-        // L y = b_row
-        let mut y = [0.0; N];
-        for i in 0..N {
-            let mut s = b_row[i];
-            for k in 0..i {
-                s -= l[i][k] * y[k];
-            }
-            y[i] = s / l[i][i];
-        }
-        // Lᵀ x = y
-        for i in (0..N).rev() {
-            let mut s = y[i];
-            for k in (i + 1)..N {
-                s -= l[k][i] * row[k];
-            }
-            row[i] = s / l[i][i];
-        }
-    }
-    out
+    std::array::from_fn(|i| solve(l, &b[i]))
 }
 
 #[cfg(test)]
