@@ -343,6 +343,22 @@ async fn metrics_at_close_expert_reference_progress_exports_and_access() {
         assert!(
             (1..pairs.len()).all(|k| pair(k, 0) >= pair(k - 1, 0) && pair(k, 1) >= pair(k - 1, 1))
         );
+        // One expert-clock time per overlaid point, rising, spanning the pairs' expert times.
+        let times: Vec<f64> = overlay["time_s"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|t| t.as_f64().unwrap())
+            .collect();
+        assert_eq!(times.len(), overlay["tip_m"].as_array().unwrap().len());
+        assert!(times.windows(2).all(|w| w[1] > w[0]), "expert times rise");
+        let (first, last) = (pair(0, 1), pair(pairs.len() - 1, 1));
+        assert!(
+            (times[0] - first).abs() < 0.5 && (times[times.len() - 1] - last).abs() < 0.5,
+            "expert path {:.1}-{:.1} s, pairs {first:.1}-{last:.1} s",
+            times[0],
+            times[times.len() - 1]
+        );
         let traces = &inst["traces"];
         assert!(traces["speed_m_s"].as_array().unwrap().len() > 100);
         eprintln!(

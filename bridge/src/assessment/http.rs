@@ -243,6 +243,7 @@ pub fn metrics_json(mut report: Report) -> Report {
         i.traces = None;
         if let Some(e) = &mut i.expert {
             e.tip_m.clear();
+            e.time_s.clear();
         }
     }
     report

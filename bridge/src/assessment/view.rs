@@ -332,6 +332,10 @@ pub struct Overlay {
     /// The expert's tip path turned by `heading_rad` (in this session's frame), metres,
     /// at most [`MAX_OVERLAY_POINTS`].
     pub tip_m: Vec<[f32; 3]>,
+    /// The time of each point of `tip_m` on the expert's clock (the second column of
+    /// `pairs_s`), seconds: what the browser's synchronised replay moves the expert's
+    /// cursor along.
+    pub time_s: Vec<f64>,
 }
 
 /// One instrument in a report.
@@ -472,13 +476,15 @@ fn closest_expert(
     let (al, k) = best?;
     let (stored, traces) = &experts[k];
     let turn = DQuat::from_rotation_z(al.heading_rad);
-    let turned: Vec<[f32; 3]> = points(&traces.tip_m)
+    let turned: Vec<([f32; 3], f64)> = points(&traces.tip_m)
         .into_iter()
-        .map(|p| {
+        .zip(traces.path_times_s())
+        .map(|(p, t_s)| {
             let q = turn * p;
-            [q.x as f32, q.y as f32, q.z as f32]
+            ([q.x as f32, q.y as f32, q.z as f32], t_s)
         })
         .collect();
+    let (tip_m, time_s) = downsample(&turned, MAX_OVERLAY_POINTS).into_iter().unzip();
     let pairs: Vec<[f64; 2]> = al.pairs_s.iter().map(|&(a, b)| [a, b]).collect();
     let lab = viewer == Viewer::Lab;
     Some(Overlay {
@@ -488,7 +494,8 @@ fn closest_expert(
         heading_rad: al.heading_rad,
         experts_compared: experts.len(),
         pairs_s: downsample(&pairs, MAX_PAIRS),
-        tip_m: downsample(&turned, MAX_OVERLAY_POINTS),
+        tip_m,
+        time_s,
     })
 }
 
