@@ -16,7 +16,9 @@ import { tmpdir } from 'node:os';
 import { join } from 'node:path';
 import { launch } from './chromium.mjs';
 import { startBridge, stopBridge } from './bridge.mjs';
-import { assert, status, tap, waitForFrames, waitForStatus } from './page.mjs';
+import {
+  assert, colourPixels, DEVICE_HUE, status, tap, waitForFrames, waitForStatus,
+} from './page.mjs';
 
 const SCREENSHOT_DIR = process.env.SCREENSHOT_DIR || 'screenshots';
 mkdirSync(SCREENSHOT_DIR, { recursive: true });
@@ -29,14 +31,6 @@ const CALIBRATED_WITHIN_S = 40;
 /// The simulator's truth is 117-177 mm (default seed, both hands); the tracker's live
 /// depth may stray a few millimetres beyond, and not more.
 const DEPTH_RANGE_MM = [105, 190];
-
-/// Colours of the two devices' paths at their newest (instrument.rs `DEVICE_RAMPS`): a
-/// pixel counts for a device when it is near its hue, bright enough to be the path and not
-/// the grid.
-const DEVICE_HUE = [
-  ([r, g, b]) => r > 170 && r - b > 90 && g > 60 && g < r - 30,  // orange
-  ([r, g, b]) => b > 170 && b - r > 90 && g > 90,                  // blue
-];
 
 const { check, counts } = tap();
 
@@ -54,24 +48,8 @@ async function waitForCards(page, pred, what, timeoutMs) {
   throw new Error(`timed out waiting for ${what}; cards were ${JSON.stringify(last)}`);
 }
 
-/// Pixels of each device's colour in a PNG screenshot.
 async function devicePixels(page, png) {
-  return page.evaluate(async ([b64, tests]) => {
-    const hues = tests.map((t) => new Function(`return ${t}`)());
-    const img = new Image();
-    img.src = `data:image/png;base64,${b64}`;
-    await img.decode();
-    const c = new OffscreenCanvas(img.width, img.height);
-    const ctx = c.getContext('2d');
-    ctx.drawImage(img, 0, 0);
-    const d = ctx.getImageData(0, 0, img.width, img.height).data;
-    const n = hues.map(() => 0);
-    for (let i = 0; i < d.length; i += 4) {
-      const px = [d[i], d[i + 1], d[i + 2]];
-      hues.forEach((hue, k) => { if (hue(px)) n[k] += 1; });
-    }
-    return n;
-  }, [png.toString('base64'), DEVICE_HUE.map(String)]);
+  return (await colourPixels(page, png, DEVICE_HUE))[0];
 }
 
 async function api(base, method, path, body) {

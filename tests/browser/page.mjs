@@ -50,6 +50,42 @@ export async function hideOverlays(page) {
   });
 }
 
+/// Colours of the two devices' paths at their newest (instrument.rs `DEVICE_RAMPS`): a
+/// pixel counts for a device when it is near its hue, bright enough to be the path and not
+/// the grid, and not the red X or blue Z axis (geometry.rs `AXIS_*`: greener, bluer).
+export const DEVICE_HUE = [
+  ([r, g, b]) => r > 170 && r - b > 90 && g > 100 && g < r - 30,          // orange
+  ([r, g, b]) => b > 170 && b - r > 90 && g > 90 && b - g < 85,           // blue
+];
+
+/// The expert's path in a replay's comparison (compare.rs `expert_colour`): ivory, warm
+/// unlike the neutral markers, ports and grid, and far less saturated than the orange path.
+export const EXPERT_IVORY = ([r, g, b]) => r > 150 && r - b >= 30 && r - b < 90
+  && g <= r && g > r - 30;
+
+/// Pixels of a PNG screenshot that pass each of `tests` (functions of `[r, g, b]`), counted
+/// per vertical band: `bands` equal strips left to right, `result[band][test]`.
+export async function colourPixels(page, png, tests, bands = 1) {
+  return page.evaluate(async ([b64, sources, bands]) => {
+    const fns = sources.map((t) => new Function(`return ${t}`)());
+    const img = new Image();
+    img.src = `data:image/png;base64,${b64}`;
+    await img.decode();
+    const c = new OffscreenCanvas(img.width, img.height);
+    const ctx = c.getContext('2d');
+    ctx.drawImage(img, 0, 0);
+    const d = ctx.getImageData(0, 0, img.width, img.height).data;
+    const n = Array.from({ length: bands }, () => fns.map(() => 0));
+    for (let i = 0; i < d.length; i += 4) {
+      const x = (i / 4) % img.width;
+      const band = Math.min(bands - 1, Math.floor((x * bands) / img.width));
+      const px = [d[i], d[i + 1], d[i + 2]];
+      fns.forEach((f, k) => { if (f(px)) n[band][k] += 1; });
+    }
+    return n;
+  }, [png.toString('base64'), tests.map(String), bands]);
+}
+
 /// Counts pixels that differ by more than `tol` (any channel) between two PNG screenshots.
 export async function differingPixels(page, pngA, pngB, tol = 24) {
   return page.evaluate(async ([a, b, tol]) => {

@@ -10,14 +10,18 @@
 // overlaid, that the progress charts are there, that the CSV/JSON links answer, that a
 // share link opens the same report without the other sessions' names or the progress, and
 // that the print layout (print media, and page.pdf) hides the controls.
-// Screenshots: $SCREENSHOT_DIR/report.png, report-print.png, report.pdf.
+// Then the 3-D replay of the same session compares with the expert: overlaid (the expert's
+// path drawn, its cursor at the time the warping pairs match to the trainee's), side by side
+// (trainee left, expert right, one camera), off again with `c`, and behind a share link.
+// Screenshots: $SCREENSHOT_DIR/report.png, report-print.png, report.pdf, compare-overlay.png,
+// compare-side.png.
 import { execFileSync } from 'node:child_process';
 import { existsSync, mkdirSync, mkdtempSync, readFileSync, rmSync, statSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { dirname, join, resolve } from 'node:path';
 import { launch } from './chromium.mjs';
 import { startBridge, stopBridge } from './bridge.mjs';
-import { tap, assert } from './page.mjs';
+import { assert, colourPixels, DEVICE_HUE, EXPERT_IVORY, tap, waitForFrames } from './page.mjs';
 
 const SCREENSHOT_DIR = process.env.SCREENSHOT_DIR || 'screenshots';
 mkdirSync(SCREENSHOT_DIR, { recursive: true });
@@ -57,6 +61,7 @@ let context;
 try {
   const base = await bridge.url;
   let session;
+  let assessment;
 
   await check(`a ${RECORD_S} s session of the simulator is recorded and its metrics computed at close`, async () => {
     // At once: the simulator starts with the instrument at rest in its port.
@@ -76,6 +81,7 @@ try {
     const a = await api(base, 'GET', `/api/sessions/${session.id}/assessment`);
     assert(a.status === 200, `assessment: ${a.status} ${JSON.stringify(a.json)}`);
     console.log(`# assessment answered ${Date.now() - t0} ms after the stop`);
+    assessment = a.json;
     assert(a.json.expert_sessions === 2, `expert sessions: ${a.json.expert_sessions}`);
     for (const inst of a.json.instruments) {
       assert(inst.error === null, `${inst.role}: ${inst.error}`);
@@ -198,6 +204,116 @@ try {
     await api(base, 'DELETE', `/api/shares/${made.json.token}`);
     const gone = await shared.goto(`${base}/s/${made.json.token}/report`);
     assert(gone.status() === 404, `revoked: ${gone.status()}`);
+  });
+
+  // The expert's time matched to trainee time `t` (compare.rs `Warp::expert_time_s`).
+  const expertTime = (pairs, t) => {
+    const k = pairs.findIndex((p) => p[0] > t);
+    if (k === 0) return pairs[0][1];
+    if (k < 0) return pairs[pairs.length - 1][1];
+    const [[t0, e0], [t1, e1]] = [pairs[k - 1], pairs[k]];
+    return e0 + ((e1 - e0) * (t - t0)) / (t1 - t0);
+  };
+  const canvasOnly = 'header, footer, #labels, #instruments, #pane-captions { visibility: hidden !important; }';
+  const replay = await context.newPage();
+  await replay.setViewportSize({ width: 1100, height: 800 });
+  replay.on('console', (m) => { if (m.type() === 'error') consoleErrors.push(`replay: ${m.text()}`); });
+  const data = (p) => p.evaluate(() => ({ ...document.getElementById('view').dataset }));
+  const seekTo = (p, ms) => p.evaluate((ms) => {
+    const seek = document.getElementById('rp-seek');
+    seek.value = String(ms);
+    seek.dispatchEvent(new Event('input'));
+  }, ms);
+  const framesNow = async (p) => Number((await data(p)).framesRendered || 0);
+
+  await check('the replay overlays the closest expert in 3-D, its cursor following the warping pairs (compare-overlay.png)', async () => {
+    await replay.goto(`${base}/?session=${session.id}&compare=overlay`);
+    await replay.waitForFunction(() => {
+      const d = document.getElementById('view').dataset;
+      return d.replayDrawnMs && d.experts === '2' && d.compare === 'overlay' && d.expertCursors;
+    }, null, { timeout: 60000 });
+    const note = await replay.locator('#rp-compare-note').textContent();
+    assert(/left: Expert [AB], \d+ mm apart on average · right: Expert [AB]/.test(note), `note: ${note}`);
+    const pressed = await replay.$$eval('#rp-compare button', (bs) => bs.map((b) => [b.dataset.compare, b.getAttribute('aria-pressed'), b.disabled]));
+    assert(JSON.stringify(pressed) === JSON.stringify([['off', 'false', false], ['overlay', 'true', false], ['side', 'false', false]]), `buttons: ${JSON.stringify(pressed)}`);
+    const duration = Number(await replay.locator('#rp-seek').getAttribute('max'));
+    const byDevice = Object.fromEntries(assessment.instruments.map((i) => [i.device_id, i.expert]));
+    const gaps = { 0: [], 1: [] };
+    for (const f of [0.45, 0.6, 0.75, 0.9]) {
+      await seekTo(replay, Math.round(f * duration));
+      const n = await framesNow(replay);
+      await waitForFrames(replay, n + 2);
+      const cursors = JSON.parse((await data(replay)).expertCursors);
+      assert(cursors.experts.length === 2, `cursors: ${JSON.stringify(cursors)}`);
+      for (const c of cursors.experts) {
+        const expected = expertTime(byDevice[c.device_id].pairs_s, cursors.t_s);
+        assert(Math.abs(c.t_expert_s - expected) < 0.002,
+          `device ${c.device_id} at ${cursors.t_s} s: expert cursor at ${c.t_expert_s} s, the pairs say ${expected.toFixed(3)} s`);
+        assert(c.gap_mm !== null, `device ${c.device_id}: no gap at ${cursors.t_s} s`);
+        gaps[c.device_id].push(c.gap_mm);
+      }
+    }
+    for (const id of [0, 1]) {
+      const mean = gaps[id].reduce((a, b) => a + b, 0) / gaps[id].length;
+      const dtw = byDevice[id].dtw_distance_m * 1e3;
+      console.log(`  device ${id}: trainee-to-expert cursor ${gaps[id].map((g) => g.toFixed(1)).join(', ')} mm (mean ${mean.toFixed(1)}), DTW mean distance ${dtw.toFixed(1)} mm`);
+      // The overlay sits in the trainee's frame: matched points are as near as the
+      // alignment found them, not a heading's turn away.
+      assert(mean < 3 * dtw + 10, `device ${id}: cursors ${mean.toFixed(1)} mm apart, DTW ${dtw.toFixed(1)} mm`);
+    }
+    const style = await replay.addStyleTag({ content: canvasOnly });
+    const png = await replay.locator('#view').screenshot({ path: join(SCREENSHOT_DIR, 'compare-overlay.png') });
+    await style.evaluate((el) => el.remove());
+    const [[orange, blue, ivory]] = await colourPixels(replay, png, [...DEVICE_HUE, EXPERT_IVORY]);
+    console.log(`  overlay: ${orange} orange, ${blue} blue, ${ivory} ivory pixels`);
+    assert(orange > 150 && blue > 150 && ivory > 300, `overlay colours: ${orange} orange, ${blue} blue, ${ivory} ivory`);
+  });
+
+  await check('side by side: the trainee on the left, the expert on the right, then off with `c` (compare-side.png)', async () => {
+    await replay.click('#rp-compare button[data-compare="side"]');
+    await replay.waitForFunction(() => document.getElementById('view').dataset.compare === 'side', null, { timeout: 5000 });
+    await waitForFrames(replay, (await framesNow(replay)) + 3);
+    const captions = await replay.evaluate(() => ({
+      shown: !document.getElementById('pane-captions').hidden,
+      you: document.getElementById('pane-you').textContent,
+      expert: document.getElementById('pane-expert').textContent,
+    }));
+    assert(captions.shown && /^You · Test Trainee · /.test(captions.you), `captions: ${JSON.stringify(captions)}`);
+    assert(/^Expert · Expert [AB].* · aligned: left at .* mm apart · right at /.test(captions.expert), `expert caption: ${captions.expert}`);
+    await replay.screenshot({ path: join(SCREENSHOT_DIR, 'compare-side-page.png') });
+    const style = await replay.addStyleTag({ content: canvasOnly });
+    const png = await replay.locator('#view').screenshot({ path: join(SCREENSHOT_DIR, 'compare-side.png') });
+    await style.evaluate((el) => el.remove());
+    const [left, right] = await colourPixels(replay, png, [...DEVICE_HUE, EXPERT_IVORY], 2);
+    console.log(`  side by side: left ${left[0]} orange, ${left[1]} blue, ${left[2]} ivory; right ${right[0]} orange, ${right[1]} blue, ${right[2]} ivory`);
+    assert(left[0] > 150 && left[1] > 150, `the trainee on the left: ${left}`);
+    assert(right[2] > 300, `the expert on the right: ${right}`);
+    assert(left[2] < right[2] / 20, `no expert on the left: ${left[2]} vs ${right[2]}`);
+    assert(right[0] + right[1] < (left[0] + left[1]) / 20, `no trainee on the right: ${right} vs ${left}`);
+    await replay.keyboard.press('c');
+    await replay.waitForFunction(() => document.getElementById('view').dataset.compare === 'off', null, { timeout: 5000 });
+    await waitForFrames(replay, (await framesNow(replay)) + 3);
+    const hidden = await replay.evaluate(() => document.getElementById('pane-captions').hidden);
+    await replay.addStyleTag({ content: canvasOnly });
+    const off = await replay.locator('#view').screenshot();
+    const [[, , ivoryOff]] = await colourPixels(replay, off, [...DEVICE_HUE, EXPERT_IVORY]);
+    assert(hidden && ivoryOff < right[2] / 20, `off: captions hidden ${hidden}, ${ivoryOff} ivory pixels`);
+  });
+
+  await check('a share link replays the comparison without the experts\' names', async () => {
+    const made = await api(base, 'POST', `/api/sessions/${session.id}/shares`);
+    assert(made.status === 201, `share: ${made.status}`);
+    const shared = await context.newPage();
+    await shared.goto(`${base}/s/${made.json.token}?compare=side`);
+    await shared.waitForFunction(() => {
+      const d = document.getElementById('view').dataset;
+      return d.replayDrawnMs && d.experts === '2' && d.compare === 'side';
+    }, null, { timeout: 60000 });
+    const text = await shared.evaluate(() => document.body.innerText);
+    assert(!/Expert A|Expert B/.test(text), 'no expert names behind a share link');
+    assert(/left: closest expert, \d+ mm apart on average/.test(text), 'the anonymous note');
+    await shared.close();
+    await api(base, 'DELETE', `/api/shares/${made.json.token}`);
   });
 
   await check('no console errors', async () => {

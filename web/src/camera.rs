@@ -123,15 +123,16 @@ fn framing_distance_m(radius_m: f32, aspect: f32) -> f32 {
 }
 
 /// Where `point_m` lands on a canvas of `size_css_px`, in CSS pixels from the top-left, or
-/// `None` if it is behind the camera or outside the depth range. Used to pin DOM labels
-/// (axis names, the cm scale) to the scene.
+/// `None` if it is behind the camera, outside the depth range or outside the view (a label
+/// there would float over the next view or the page). Used to pin DOM labels (axis names,
+/// the cm scale) to the scene.
 pub fn project_to_css_px(clip_from_world: Mat4, point_m: Vec3, size_css_px: Vec2) -> Option<Vec2> {
     let clip = clip_from_world * point_m.extend(1.0);
     if clip.w <= 0.0 {
         return None;
     }
     let ndc = clip.truncate() / clip.w;
-    if !(0.0..=1.0).contains(&ndc.z) {
+    if !(0.0..=1.0).contains(&ndc.z) || ndc.x.abs() > 1.0 || ndc.y.abs() > 1.0 {
         return None;
     }
     Some(Vec2::new(
@@ -179,6 +180,22 @@ mod tests {
         let behind = camera.eye_m() + (camera.eye_m() - camera.target_m);
         let m = camera.clip_from_world(1.0);
         assert_eq!(project_to_css_px(m, behind, SIZE), None);
+    }
+
+    #[test]
+    fn points_beside_the_view_do_not_project() {
+        // A side-by-side view's labels must not float over its neighbour.
+        let camera = OrbitCamera::default();
+        let forward = (camera.target_m - camera.eye_m()).normalize();
+        let right = forward.cross(Vec3::Z).normalize();
+        // As far to the right as the target is ahead: 45° off the axis.
+        let side = camera.target_m + right * camera.distance_m;
+        let narrow = camera.clip_from_world(0.5);
+        assert_eq!(project_to_css_px(narrow, side, SIZE), None);
+        assert!(project_to_css_px(narrow, camera.target_m, SIZE).is_some());
+        let wide = camera.clip_from_world(4.0);
+        let px = project_to_css_px(wide, side, SIZE).unwrap();
+        assert!(px.x > SIZE.x * 0.5 && px.x < SIZE.x, "{px}");
     }
 
     #[test]

@@ -163,17 +163,13 @@ pub fn path_strip(
     t_range_s: (f64, f64),
     out: &mut Vec<LineVertex>,
 ) {
-    let span_s = t_range_s.1 - t_range_s.0;
     let (u_old, u_new) = PATH_COLOUR_RANGE;
-    for point in points {
-        let age = if span_s > 0.0 {
-            ((point.t_s - t_range_s.0) / span_s) as f32
-        } else {
-            1.0
-        };
-        let [r, g, b] = viridis_srgb(u_old + (u_new - u_old) * age.clamp(0.0, 1.0));
-        out.push(LineVertex::new(point.position_m.as_vec3(), [r, g, b, 1.0]));
-    }
+    ramp_path_strip(
+        |age| viridis_srgb(u_old + (u_new - u_old) * age.clamp(0.0, 1.0)),
+        points,
+        t_range_s,
+        out,
+    );
 }
 
 /// Appends a line strip through `points` of device `device_id`, in its own hue
@@ -185,6 +181,22 @@ pub fn device_path_strip(
     t_range_s: (f64, f64),
     out: &mut Vec<LineVertex>,
 ) {
+    ramp_path_strip(
+        |age| crate::instrument::device_colour(device_id, age),
+        points,
+        t_range_s,
+        out,
+    );
+}
+
+/// Appends a line strip through `points`, coloured by `colour_of(age)`: age 0 at
+/// `t_range_s.0`, 1 at `t_range_s.1`.
+pub fn ramp_path_strip(
+    colour_of: impl Fn(f32) -> [f32; 3],
+    points: impl Iterator<Item = PathPoint>,
+    t_range_s: (f64, f64),
+    out: &mut Vec<LineVertex>,
+) {
     let span_s = t_range_s.1 - t_range_s.0;
     for point in points {
         let age = if span_s > 0.0 {
@@ -192,7 +204,7 @@ pub fn device_path_strip(
         } else {
             1.0
         };
-        let [r, g, b] = crate::instrument::device_colour(device_id, age);
+        let [r, g, b] = colour_of(age);
         out.push(LineVertex::new(point.position_m.as_vec3(), [r, g, b, 1.0]));
     }
 }

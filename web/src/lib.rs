@@ -14,6 +14,7 @@ pub mod backoff;
 pub mod bench;
 pub mod camera;
 pub mod colormap;
+pub mod compare;
 pub mod config;
 pub mod geometry;
 pub mod instrument;
@@ -24,6 +25,7 @@ pub mod replay;
 pub mod route;
 pub mod sessions;
 pub mod status;
+pub mod viewport;
 
 #[cfg(target_arch = "wasm32")]
 mod app;

@@ -91,6 +91,23 @@ pub struct Track {
 }
 
 impl Track {
+    /// A path of points already as sparse as they should be drawn (an expert's overlay, at
+    /// most a few thousand points), oldest first; non-finite points are left out.
+    pub fn from_points(points: impl IntoIterator<Item = PathPoint>) -> Self {
+        let mut samples = 0;
+        let points = points
+            .into_iter()
+            .inspect(|_| samples += 1)
+            .filter(|p| p.t_s.is_finite() && p.position_m.is_finite())
+            .collect();
+        Self {
+            points,
+            latest: None,
+            samples,
+            step_m: 0.0,
+        }
+    }
+
     fn push(&mut self, t_s: f64, position_m: DVec3) {
         self.samples += 1;
         if !t_s.is_finite() || !position_m.is_finite() {

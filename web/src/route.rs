@@ -47,6 +47,11 @@ impl ReplaySource {
         format!("{}/raw", self.meta_url())
     }
 
+    /// The skill assessment, with the closest expert's aligned path.
+    pub fn assessment_url(&self) -> String {
+        format!("{}/assessment", self.meta_url())
+    }
+
     /// Share links are read-only: no recording, deleting or sharing from them.
     pub fn read_only(&self) -> bool {
         matches!(self, Self::Shared(_))
@@ -211,6 +216,10 @@ mod tests {
         assert!(!source.read_only());
         assert_eq!(source.meta_url(), format!("/api/sessions/{ID}"));
         assert_eq!(source.raw_url(), format!("/api/sessions/{ID}/raw"));
+        assert_eq!(
+            source.assessment_url(),
+            format!("/api/sessions/{ID}/assessment")
+        );
     }
 
     #[test]
@@ -223,6 +232,10 @@ mod tests {
             assert!(source.read_only());
             assert_eq!(source.meta_url(), format!("/api/shared/{TOKEN}"));
             assert_eq!(source.raw_url(), format!("/api/shared/{TOKEN}/raw"));
+            assert_eq!(
+                source.assessment_url(),
+                format!("/api/shared/{TOKEN}/assessment")
+            );
         }
     }
 

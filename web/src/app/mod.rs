@@ -31,6 +31,7 @@ use self::instruments::{CardContent, InstrumentsView};
 use self::replay_view::ReplayView;
 use self::socket::LinkEvent;
 use crate::camera::OrbitCamera;
+use crate::compare::CompareMode;
 use crate::config::{
     autoframe_from_query, connect_from_query, websocket_url, BackendRequest, ConfigError,
 };
@@ -43,7 +44,7 @@ use crate::instrument::{
 };
 use crate::path::PathBuffer;
 use crate::rate::RateMeter;
-use crate::render::{FixedScene, FrameInput, RenderError, Renderer};
+use crate::render::{FixedScene, FrameInput, RenderError, Renderer, View, Viewport, MAX_VIEWS};
 use crate::route::{live_page_url, route, Route};
 use crate::status::{path_legend_text, Link, StatusLine};
 
@@ -133,12 +134,16 @@ async fn run() -> Result<(), StartError> {
             canvas.clone().into(),
             Some(replay_view::start_loading(source.clone())),
             source.read_only(),
+            crate::config::query_value(&search, "compare")
+                .and_then(CompareMode::from_key)
+                .unwrap_or(CompareMode::Off),
         )?)),
         Route::BadLink => Mode::Replay(Box::new(ReplayView::new(
             &document,
             canvas.clone().into(),
             None,
             true,
+            CompareMode::Off,
         )?)),
     };
     mode.show_status(&mut status_view);
@@ -186,8 +191,7 @@ async fn run() -> Result<(), StartError> {
         frames_rendered: 0,
         last_frame_ms: None,
         path_vertices: Vec::new(),
-        path_ranges: Vec::new(),
-        marker_vertices: Vec::new(),
+        panes: Default::default(),
     }));
     document.set_title(dom::TITLE_RUNNING);
 
@@ -213,8 +217,8 @@ async fn run() -> Result<(), StartError> {
         }
         Route::Replay(source) => {
             dom::element_by_id(&document, "controls-hint")?.set_text_content(Some(
-                "space play/pause · ←/→ 0.1 s · shift+←/→ one frame · drag to rotate · \
-                 wheel to zoom · double-click to reset",
+                "space play/pause · ←/→ 0.1 s · shift+←/→ one frame · c expert comparison · \
+                 drag to rotate · wheel to zoom · double-click to reset",
             ));
             if source.read_only() {
                 dom::set_shown(&dom::element_by_id(&document, "readonly-tag")?, true);
@@ -276,8 +280,17 @@ struct App {
     last_frame_ms: Option<f64>,
     // Reused every frame (a replay keeps its uploaded vertices here).
     path_vertices: Vec<LineVertex>,
-    path_ranges: Vec<Range<u32>>,
-    marker_vertices: Vec<LineVertex>,
+    /// What each view draws; the live view and most replays use the first alone.
+    panes: [Pane; MAX_VIEWS],
+}
+
+/// What one view of the canvas draws besides the grid and axes.
+#[derive(Debug, Default)]
+pub struct Pane {
+    /// Parts of the uploaded path strips.
+    pub ranges: Vec<Range<u32>>,
+    /// Segment pairs: cursors, ports, shafts.
+    pub markers: Vec<LineVertex>,
 }
 
 /// What the page shows: the live stream or a recording.
@@ -396,12 +409,20 @@ impl App {
             self.canvas.set_height(height_px);
             self.renderer.resize((width_px, height_px));
         }
-        let aspect = width_px as f32 / height_px as f32;
+        let view_count = match &self.mode {
+            Mode::Live(_) => 1,
+            Mode::Replay(view) => view.view_count(),
+        };
+        let viewports = Viewport::side_by_side((width_px, height_px), view_count);
+        // Every view looks through the one camera, so they turn and zoom together.
+        let aspect = viewports[0].aspect();
         let distance_m = self.camera.borrow().distance_m;
         let marker_size_m = distance_m * MARKER_SIZE_PER_DISTANCE;
         let port_size_m = distance_m * PORT_SIZE_PER_DISTANCE;
 
-        self.marker_vertices.clear();
+        for pane in &mut self.panes {
+            pane.markers.clear();
+        }
         let (bounds_m, legend) = match &mut self.mode {
             Mode::Live(live) => {
                 for (device_id, settings) in self.instruments.take_submitted() {
@@ -411,17 +432,17 @@ impl App {
                     live.rebuild_paths(
                         &mut self.renderer,
                         &mut self.path_vertices,
-                        &mut self.path_ranges,
+                        &mut self.panes[0].ranges,
                     );
                 }
-                live.draw_instruments(marker_size_m, port_size_m, &mut self.marker_vertices);
+                live.draw_instruments(marker_size_m, port_size_m, &mut self.panes[0].markers);
                 self.instruments.show(&live.cards());
                 live.status.samples_per_s = live.rate.per_second(now_ms);
                 (live.paths_bounds_m, path_legend_text(live.path_span_s))
             }
             Mode::Replay(view) => {
                 if view.take_inbox(&mut self.path_vertices) {
-                    self.renderer.set_paths(&self.path_vertices, &[]);
+                    self.renderer.set_paths(&self.path_vertices);
                     // A long step lands the auto-framing on the whole path at once.
                     self.camera
                         .borrow_mut()
@@ -431,11 +452,9 @@ impl App {
                     f64::from(dt_s),
                     &self.path_vertices,
                     (marker_size_m, port_size_m),
-                    &mut self.path_ranges,
-                    &mut self.marker_vertices,
+                    &mut self.panes,
                 );
                 self.instruments.show(&view.cards());
-                self.renderer.set_path_ranges(&self.path_ranges);
                 view.sync_controls();
                 (view.bounds_m(), view.legend_text())
             }
@@ -447,11 +466,20 @@ impl App {
             camera.clip_from_world(aspect)
         };
 
+        let views: Vec<View<'_>> = viewports
+            .iter()
+            .zip(&self.panes)
+            .map(|(&viewport, pane)| View {
+                viewport,
+                clip_from_world,
+                path_ranges: &pane.ranges,
+                markers: &pane.markers,
+            })
+            .collect();
         let pixel_ratio = self.window.device_pixel_ratio() as f32;
         let drawn = self.renderer.render(&FrameInput {
-            clip_from_world,
             line_width_px: LINE_WIDTH_CSS_PX * pixel_ratio,
-            markers: &self.marker_vertices,
+            views: &views,
         });
         if drawn {
             self.frames_rendered += 1;
@@ -463,8 +491,9 @@ impl App {
             }
         }
 
+        // The labels name the first view's axes and grid.
         let size_css_px = Vec2::new(
-            self.canvas.client_width() as f32,
+            self.canvas.client_width() as f32 / view_count as f32,
             self.canvas.client_height() as f32,
         );
         self.labels.place(clip_from_world, size_css_px);
@@ -615,7 +644,7 @@ impl Live {
             device_path_strip(device_id, path.points(), t_range_s, vertices);
             ranges.push(start..vertices.len() as u32);
         }
-        renderer.set_paths(vertices, ranges);
+        renderer.set_paths(vertices);
 
         // The paths and the ports, so both instruments stay in view.
         let ports = self

@@ -1,9 +1,13 @@
 //! The replay of a recorded session: fetching it, tracking it with `core` in pieces (the
 //! page stays responsive and shows progress), and the controls: play/pause, seek, step,
 //! speed, and the keyboard.
+//!
+//! With an expert session of the same task, the replay also compares
+//! ([`crate::compare`]): the closest expert's tip path, as the bridge aligned it, either
+//! overlaid on the trainee's or in a second view beside it, its cursor moving with the
+//! trainee's along the warping path.
 
 use std::cell::RefCell;
-use std::ops::Range;
 use std::rc::Rc;
 
 use glam::Vec3;
@@ -16,15 +20,16 @@ use web_sys::{
 use super::api::{self, ApiError};
 use super::dom;
 use super::instruments::{self, CardContent};
-use super::{App, Mode};
-use crate::geometry::{device_path_strip, dimmed, marker_segments, LineVertex};
+use super::{App, Mode, Pane};
+use crate::compare::{expert_colour, experts_of, AssessmentAnswer, CompareMode, ExpertPath};
+use crate::geometry::{device_path_strip, dimmed, marker_segments, ramp_path_strip, LineVertex};
 use crate::instrument::{
-    calibration_view, port_segments, shaft_segments, shown_depth_m, CalibrationView, ModeChoice,
-    Readout,
+    calibration_view, port_segments, shaft_segments, shown_depth_m, CalibrationView,
+    DeviceSettings, ModeChoice, Readout,
 };
 use crate::path::PathPoint;
 use crate::playback::{speed_label, Playback, SHORT_STEP_S, SPEEDS};
-use crate::replay::{Recording, RecordingBuilder};
+use crate::replay::{Recording, RecordingBuilder, Track};
 use crate::route::ReplaySource;
 use crate::sessions::{task_label, Session};
 use crate::status::{path_legend_text, replay_legend_text, ReplayState, ReplayStatus};
@@ -46,12 +51,23 @@ pub enum Control {
     Slower,
     /// The user holds the slider: the clock must not move it under them.
     Scrubbing(bool),
+    Compare(CompareMode),
+    /// The next comparison mode (the `c` key).
+    NextCompare,
 }
 
-/// Where one device's strips lie in the uploaded vertices.
+/// Whose path a strip is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Source {
+    Device(u8),
+    /// Index in `ReplayView::experts`.
+    Expert(usize),
+}
+
+/// Where one path's strips lie in the uploaded vertices.
 #[derive(Clone, Copy, Debug)]
 struct Layout {
-    device_id: u8,
+    source: Source,
     /// First vertex of the coloured copy.
     coloured: u32,
     /// First vertex of the dimmed copy.
@@ -66,7 +82,51 @@ pub struct Inbox {
     session: Option<Session>,
     progress: Option<u8>,
     outcome: Option<Result<Recording, ApiError>>,
+    /// The aligned experts, or why there are none.
+    experts: Option<Result<Vec<ExpertPath>, String>>,
 }
+
+/// An expert's path where the replay draws it: at the port of the trainee's instrument it
+/// is aligned with.
+#[derive(Debug)]
+struct SceneExpert {
+    path: ExpertPath,
+    scene: Track,
+}
+
+/// The comparison with an expert, as far as it has come.
+#[derive(Debug)]
+enum Comparison {
+    /// The assessment has not answered yet.
+    Loading,
+    /// Why there is none, in words for the controls' note.
+    Unavailable(String),
+    Ready(Vec<SceneExpert>),
+}
+
+impl Comparison {
+    fn experts(&self) -> &[SceneExpert] {
+        match self {
+            Self::Ready(experts) => experts,
+            Self::Loading | Self::Unavailable(_) => &[],
+        }
+    }
+}
+
+/// Where an expert's cursor is this frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct ExpertCursor {
+    device_id: u8,
+    t_expert_s: f64,
+    /// Between the trainee's tip and the expert's aligned tip, metres.
+    gap_m: Option<f64>,
+}
+
+/// Length of an expert's shaft drawn outside the port, metres (the overlay has the tip
+/// alone; the shaft runs from it through the port).
+const EXPERT_SHAFT_OUTSIDE_M: f32 = 0.15;
+/// Colour of the line joining the trainee's cursor to the expert's aligned one.
+const ALIGNED_LINK_SRGBA: [f32; 4] = [0.80, 0.80, 0.82, 1.0];
 
 /// The replay's state and its part of the page.
 #[derive(Debug)]
@@ -81,6 +141,12 @@ pub struct ReplayView {
     layouts: Vec<Layout>,
     scrubbing: bool,
     drawn_reported: bool,
+    /// The comparison asked for (`compare=` in the URL, the controls, `c`).
+    compare: CompareMode,
+    /// Experts that arrived before the recording (placed once its ports are known).
+    experts_waiting: Option<Vec<ExpertPath>>,
+    comparison: Comparison,
+    cursors: Vec<ExpertCursor>,
     ui: Controls,
 }
 
@@ -94,6 +160,13 @@ struct Controls {
     time: Element,
     duration: Element,
     speeds: Vec<HtmlElement>,
+    compares: Vec<HtmlElement>,
+    compare_note: Element,
+    captions: Element,
+    caption_you: Element,
+    caption_expert: Element,
+    /// What the comparison's captions and data attributes show now.
+    compare_shown: Option<String>,
     notice: Element,
     notice_title: Element,
     notice_text: Element,
@@ -109,20 +182,40 @@ impl ReplayView {
         canvas: Element,
         inbox: Option<Rc<RefCell<Inbox>>>,
         read_only: bool,
+        compare: CompareMode,
     ) -> Result<Self, JsValue> {
-        let speeds_box = dom::element_by_id(document, "rp-speeds")?;
-        let speeds = SPEEDS
-            .iter()
-            .enumerate()
-            .map(|(index, &speed)| {
-                let button = dom::create(document, "button", "", Some(&speed_label(speed)))?;
-                button.set_attribute("type", "button")?;
-                button.set_attribute("data-speed", &index.to_string())?;
-                button.set_attribute("aria-pressed", "false")?;
-                speeds_box.append_child(&button)?;
-                Ok(button)
-            })
-            .collect::<Result<Vec<_>, JsValue>>()?;
+        let segmented = |id: &str, items: Vec<(String, (&'static str, String))>| {
+            let group = dom::element_by_id(document, id)?;
+            items
+                .into_iter()
+                .map(|(label, (attribute, value))| {
+                    let button = dom::create(document, "button", "", Some(&label))?;
+                    button.set_attribute("type", "button")?;
+                    button.set_attribute(attribute, &value)?;
+                    button.set_attribute("aria-pressed", "false")?;
+                    group.append_child(&button)?;
+                    Ok(button)
+                })
+                .collect::<Result<Vec<HtmlElement>, JsValue>>()
+        };
+        let speeds = segmented(
+            "rp-speeds",
+            SPEEDS
+                .iter()
+                .enumerate()
+                .map(|(index, &speed)| (speed_label(speed), ("data-speed", index.to_string())))
+                .collect(),
+        )?;
+        let compares = segmented(
+            "rp-compare",
+            CompareMode::ALL
+                .iter()
+                .map(|m| (m.label().to_owned(), ("data-compare", m.key().to_owned())))
+                .collect(),
+        )?;
+        for button in &compares {
+            button.set_attribute("disabled", "")?;
+        }
         let ui = Controls {
             canvas,
             bar: dom::element_by_id(document, "replay-bar")?,
@@ -131,6 +224,12 @@ impl ReplayView {
             time: dom::element_by_id(document, "rp-time")?,
             duration: dom::element_by_id(document, "rp-duration")?,
             speeds,
+            compares,
+            compare_note: dom::element_by_id(document, "rp-compare-note")?,
+            captions: dom::element_by_id(document, "pane-captions")?,
+            caption_you: dom::element_by_id(document, "pane-you")?,
+            caption_expert: dom::element_by_id(document, "pane-expert")?,
+            compare_shown: None,
             notice: dom::element_by_id(document, "notice")?,
             notice_title: dom::element_by_id(document, "notice-title")?,
             notice_text: dom::element_by_id(document, "notice-text")?,
@@ -148,6 +247,10 @@ impl ReplayView {
             layouts: Vec::new(),
             scrubbing: false,
             drawn_reported: false,
+            compare,
+            experts_waiting: None,
+            comparison: Comparison::Loading,
+            cursors: Vec::new(),
             ui,
         };
         if view.inbox.is_some() {
@@ -164,12 +267,13 @@ impl ReplayView {
         let Some(inbox) = &self.inbox else {
             return false;
         };
-        let (session, progress, outcome) = {
+        let (session, progress, outcome, experts) = {
             let mut inbox = inbox.borrow_mut();
             (
                 inbox.session.take(),
                 inbox.progress.take(),
                 inbox.outcome.take(),
+                inbox.experts.take(),
             )
         };
         if let Some(session) = session {
@@ -178,26 +282,39 @@ impl ReplayView {
         if let Some(percent) = progress {
             self.set_progress(percent);
         }
-        match outcome {
-            None => false,
-            Some(outcome) => {
-                self.inbox = None;
-                match outcome {
-                    Ok(recording) => {
-                        self.set_recording_into(recording, vertices);
-                        true
-                    }
-                    Err(error) if error.not_found() => {
-                        self.set_not_found();
-                        false
-                    }
-                    Err(error) => {
-                        self.set_failed(&error);
-                        false
-                    }
+        let mut changed = false;
+        if let Some(experts) = experts {
+            match experts {
+                Ok(experts) => self.experts_waiting = Some(experts),
+                Err(why) => self.comparison = Comparison::Unavailable(why),
+            }
+            changed = true;
+        }
+        if let Some(outcome) = outcome {
+            match outcome {
+                Ok(recording) => {
+                    self.set_recording(recording);
+                    changed = true;
                 }
+                Err(error) if error.not_found() => self.set_not_found(),
+                Err(error) => self.set_failed(&error),
             }
         }
+        if self.recording.is_none() {
+            return false;
+        }
+        if let Some(experts) = self.experts_waiting.take() {
+            self.place_experts(experts);
+        }
+        if !matches!(self.comparison, Comparison::Loading) {
+            // Both answers are in.
+            self.inbox = None;
+        }
+        if changed {
+            self.lay_out(vertices);
+            self.sync_compare_controls();
+        }
+        changed
     }
 
     fn notice(&self, title: &str, text: &str, progress_percent: Option<u8>) {
@@ -246,35 +363,13 @@ impl ReplayView {
         self.notice("The recording could not be loaded", &error.message, None);
     }
 
-    /// Takes the tracked recording and lays out the vertices to upload into `vertices`: per
-    /// device, the path coloured by time, then the same path dimmed.
-    fn set_recording_into(&mut self, recording: Recording, vertices: &mut Vec<LineVertex>) {
+    /// Takes the tracked recording.
+    fn set_recording(&mut self, recording: Recording) {
         self.t_range_s = recording.time_range_s().unwrap_or((0.0, 0.0));
         self.t0_s = self.t_range_s.0;
         self.playback = Playback::new(recording.duration_s(), recording.frame_s);
         // Opens on the whole path, coloured: play starts it again from the beginning.
         self.playback.seek(self.playback.duration_s());
-        vertices.clear();
-        self.layouts.clear();
-        for (&device_id, track) in &recording.tracks {
-            let coloured = vertices.len() as u32;
-            device_path_strip(
-                device_id,
-                track.points().iter().copied(),
-                self.t_range_s,
-                vertices,
-            );
-            let len = vertices.len() as u32 - coloured;
-            let dimmed_start = vertices.len() as u32;
-            vertices.extend_from_within(coloured as usize..);
-            dim_from(vertices, dimmed_start as usize);
-            self.layouts.push(Layout {
-                device_id,
-                coloured,
-                dimmed: dimmed_start,
-                len,
-            });
-        }
         self.status.duration_s = self.playback.duration_s();
         self.status.state = ReplayState::Ready;
         if recording.stats.samples == 0 {
@@ -294,19 +389,109 @@ impl ReplayView {
         self.recording = Some(recording);
     }
 
+    /// Puts each expert at the port of the trainee's instrument it is aligned with.
+    fn place_experts(&mut self, experts: Vec<ExpertPath>) {
+        let Some(recording) = &self.recording else {
+            return;
+        };
+        let placed = experts
+            .into_iter()
+            .map(|path| {
+                let settings = recording
+                    .settings
+                    .get(&path.device_id)
+                    .copied()
+                    .unwrap_or_else(|| DeviceSettings::default_for(path.device_id));
+                let scene = Track::from_points(path.tip_m.points().iter().map(|p| PathPoint {
+                    t_s: p.t_s,
+                    position_m: settings.to_scene(p.position_m),
+                }));
+                SceneExpert { path, scene }
+            })
+            .collect();
+        self.comparison = Comparison::Ready(placed);
+    }
+
+    fn experts(&self) -> &[SceneExpert] {
+        self.comparison.experts()
+    }
+
+    /// The comparison drawn: the one asked for, when there is an expert.
+    fn compare_mode(&self) -> CompareMode {
+        if self.experts().is_empty() {
+            CompareMode::Off
+        } else {
+            self.compare
+        }
+    }
+
+    /// How many views the canvas is split into.
+    pub fn view_count(&self) -> usize {
+        self.compare_mode().views()
+    }
+
+    /// Lays out the vertices to upload into `vertices`: per path (each device's, then each
+    /// expert's), the path coloured by time, then the same path dimmed.
+    fn lay_out(&mut self, vertices: &mut Vec<LineVertex>) {
+        vertices.clear();
+        self.layouts.clear();
+        let Some(recording) = &self.recording else {
+            return;
+        };
+        let devices = recording
+            .tracks
+            .iter()
+            .map(|(&id, track)| (Source::Device(id), track, self.t_range_s));
+        let experts = self
+            .comparison
+            .experts()
+            .iter()
+            .enumerate()
+            .map(|(k, e)| (Source::Expert(k), &e.scene, e.path.span_s()));
+        let layouts = &mut self.layouts;
+        for (source, track, t_range_s) in devices.chain(experts) {
+            let coloured = vertices.len() as u32;
+            strip(source, track.points().iter().copied(), t_range_s, vertices);
+            let len = vertices.len() as u32 - coloured;
+            let dimmed_start = vertices.len() as u32;
+            vertices.extend_from_within(coloured as usize..);
+            dim_from(vertices, dimmed_start as usize);
+            layouts.push(Layout {
+                source,
+                coloured,
+                dimmed: dimmed_start,
+                len,
+            });
+        }
+    }
+
+    /// What the camera frames: the recording, and the experts when they are drawn.
     pub fn bounds_m(&self) -> Option<(Vec3, Vec3)> {
+        let experts = (self.compare_mode() != CompareMode::Off)
+            .then(|| self.experts().iter().filter_map(|e| e.scene.bounds_m()))
+            .into_iter()
+            .flatten();
         self.recording
             .as_ref()?
             .bounds_m()
+            .into_iter()
+            .chain(experts)
             .map(|(lo, hi)| (lo.as_vec3(), hi.as_vec3()))
+            .reduce(|(a_lo, a_hi), (b_lo, b_hi)| (a_lo.min(b_lo), a_hi.max(b_hi)))
     }
 
     /// The colour legend's caption.
     pub fn legend_text(&self) -> String {
-        if self.recording.is_some() {
-            replay_legend_text(self.playback.duration_s())
-        } else {
-            path_legend_text(0.0)
+        if self.recording.is_none() {
+            return path_legend_text(0.0);
+        }
+        let text = replay_legend_text(self.playback.duration_s());
+        match self.compare_mode() {
+            CompareMode::Off => text,
+            CompareMode::Overlay => {
+                format!("{text} · ivory: the expert, aligned; the grey line joins matched points")
+            }
+            CompareMode::SideBySide => format!("{text} · right: the expert, aligned"),
         }
     }
 
@@ -324,22 +509,132 @@ impl ReplayView {
             Control::Faster => p.faster(),
             Control::Slower => p.slower(),
             Control::Scrubbing(on) => self.scrubbing = on,
+            Control::Compare(mode) => self.compare = mode,
+            Control::NextCompare => self.compare = self.compare.next(),
+        }
+        if matches!(control, Control::Compare(_) | Control::NextCompare) {
+            self.sync_compare_controls();
         }
     }
 
-    /// Advances the clock and lays out this frame: which parts of the uploaded strips to
-    /// draw (`ranges`), and the cursor's markers plus the two short segments that join
-    /// each strip to the exact cursor position (`markers`).
+    /// The comparison's buttons and note, and `data-compare`, `data-experts`.
+    fn sync_compare_controls(&mut self) {
+        let mode = self.compare_mode();
+        let ready = !self.experts().is_empty();
+        for (button, choice) in self.ui.compares.iter().zip(CompareMode::ALL) {
+            let _ = if ready {
+                button.remove_attribute("disabled")
+            } else {
+                button.set_attribute("disabled", "")
+            };
+            let _ = button.set_attribute("aria-pressed", &(choice == mode).to_string());
+        }
+        let note = match &self.comparison {
+            Comparison::Loading => "aligning with the expert…".to_owned(),
+            Comparison::Unavailable(why) => why.clone(),
+            Comparison::Ready(experts) => experts
+                .iter()
+                .map(|e| {
+                    let who = e.path.expert_name.as_deref().unwrap_or("closest expert");
+                    format!(
+                        "{}: {who}, {:.0} mm apart on average",
+                        e.path.role,
+                        e.path.dtw_distance_m * 1e3
+                    )
+                })
+                .collect::<Vec<_>>()
+                .join(" · "),
+        };
+        self.ui.compare_note.set_text_content(Some(&note));
+        let canvas = &self.ui.canvas;
+        let _ = canvas.set_attribute("data-compare", mode.key());
+        let _ = canvas.set_attribute("data-experts", &self.experts().len().to_string());
+        dom::set_shown(&self.ui.captions, mode == CompareMode::SideBySide);
+        self.ui.compare_shown = None;
+    }
+
+    /// Where the expert cursors are: the side-by-side captions, and `data-expert-cursors`
+    /// (JSON: the trainee's time and each expert's matched time and distance) for tests.
+    fn sync_compare_readout(&mut self) {
+        let mode = self.compare_mode();
+        if mode == CompareMode::Off {
+            return;
+        }
+        let t_s = self.t0_s + self.playback.position_s();
+        let readout = serde_json::json!({
+            "t_s": (t_s * 1e3).round() / 1e3,
+            "experts": self.cursors.iter().map(|c| serde_json::json!({
+                "device_id": c.device_id,
+                "t_expert_s": (c.t_expert_s * 1e3).round() / 1e3,
+                "gap_mm": c.gap_m.map(|g| (g * 1e4).round() / 10.0),
+            })).collect::<Vec<_>>(),
+        })
+        .to_string();
+        if self.ui.compare_shown.as_deref() == Some(readout.as_str()) {
+            return;
+        }
+        let _ = self
+            .ui
+            .canvas
+            .set_attribute("data-expert-cursors", &readout);
+        if mode == CompareMode::SideBySide {
+            let you = match self.status.trainee.as_str() {
+                "" => "You".to_owned(),
+                name => format!("You · {name}"),
+            };
+            self.ui.caption_you.set_text_content(Some(&format!(
+                "{you} · {}",
+                crate::sessions::format_seconds(t_s - self.t0_s)
+            )));
+            let names: Vec<&str> = self
+                .experts()
+                .iter()
+                .filter_map(|e| e.path.expert_name.as_deref())
+                .collect();
+            let mut names = names;
+            names.dedup();
+            let who = if names.is_empty() {
+                "Expert".to_owned()
+            } else {
+                format!("Expert · {}", names.join(", "))
+            };
+            let at = self
+                .experts()
+                .iter()
+                .zip(&self.cursors)
+                .map(|(e, c)| {
+                    let gap = c
+                        .gap_m
+                        .map_or(String::new(), |g| format!(", {:.0} mm apart", g * 1e3));
+                    format!(
+                        "{} at {}{gap}",
+                        e.path.role,
+                        crate::sessions::format_seconds(c.t_expert_s)
+                    )
+                })
+                .collect::<Vec<_>>()
+                .join(" · ");
+            self.ui
+                .caption_expert
+                .set_text_content(Some(&format!("{who} · aligned: {at}")));
+        }
+        self.ui.compare_shown = Some(readout);
+    }
+
+    /// Advances the clock and lays out this frame in `panes` (the first, and the second
+    /// side by side): which parts of the uploaded strips to draw, and the cursors' markers
+    /// plus the two short segments that join each strip to the exact cursor position.
     pub fn frame(
         &mut self,
         dt_s: f64,
         vertices: &[LineVertex],
         (marker_size_m, port_size_m): (f32, f32),
-        ranges: &mut Vec<Range<u32>>,
-        markers: &mut Vec<LineVertex>,
+        panes: &mut [Pane],
     ) {
-        ranges.clear();
-        markers.clear();
+        for pane in panes.iter_mut() {
+            pane.ranges.clear();
+        }
+        self.cursors.clear();
         let Some(recording) = &self.recording else {
             return;
         };
@@ -347,38 +642,33 @@ impl ReplayView {
             self.playback.advance(dt_s);
         }
         let t_s = self.t0_s + self.playback.position_s();
+        let mode = self.compare_mode();
+        let experts = self.comparison.experts();
+        let expert_pane = (mode.views() - 1).min(panes.len() - 1);
         for layout in &self.layouts {
-            let Some(track) = recording.tracks.get(&layout.device_id) else {
-                continue;
+            let (track, t_s, t_range_s, pane) = match layout.source {
+                Source::Device(id) => match recording.tracks.get(&id) {
+                    Some(track) => (track, t_s, self.t_range_s, 0),
+                    None => continue,
+                },
+                Source::Expert(_) if mode == CompareMode::Off => continue,
+                Source::Expert(k) => {
+                    let e = &experts[k];
+                    let t_expert_s = e.path.warp.expert_time_s(t_s);
+                    (&e.scene, t_expert_s, e.path.span_s(), expert_pane)
+                }
             };
-            let k = (track.count_until(t_s) as u32).min(layout.len);
-            ranges.push(layout.coloured..layout.coloured + k);
-            ranges.push(layout.dimmed + k..layout.dimmed + layout.len);
-            let Some(position) = track.position_at(t_s) else {
-                continue;
-            };
-            let cursor = position.as_vec3();
-            if k > 0 {
-                let mut head = Vec::with_capacity(1);
-                device_path_strip(
-                    layout.device_id,
-                    std::iter::once(PathPoint {
-                        t_s,
-                        position_m: position,
-                    }),
-                    self.t_range_s,
-                    &mut head,
-                );
-                let before = vertices[(layout.coloured + k - 1) as usize];
-                markers.extend([before, head[0]]);
-            }
-            if k < layout.len {
-                let after = vertices[(layout.dimmed + k) as usize];
-                markers.extend([LineVertex::new(cursor, after.colour_srgba), after]);
-            }
-            marker_segments(cursor, marker_size_m, markers);
+            draw_to_cursor(
+                layout,
+                track,
+                (t_s, t_range_s),
+                vertices,
+                marker_size_m,
+                &mut panes[pane],
+            );
         }
         // Ports and shafts at the cursor.
+        let markers = &mut panes[0].markers;
         for (&device_id, settings) in &recording.settings {
             if settings.mode != ModeChoice::Instrument {
                 continue;
@@ -397,6 +687,50 @@ impl ReplayView {
                     fix.tip_m.as_vec3(),
                     markers,
                 );
+            }
+        }
+        // Each expert's aligned cursor: joined to the trainee's in one view, through the
+        // same port in the second.
+        for e in experts {
+            let t_expert_s = e.path.warp.expert_time_s(t_s);
+            let expert_tip = e.scene.position_at(t_expert_s);
+            let trainee_tip = recording
+                .tracks
+                .get(&e.path.device_id)
+                .and_then(|t| t.position_at(t_s));
+            self.cursors.push(ExpertCursor {
+                device_id: e.path.device_id,
+                t_expert_s,
+                gap_m: expert_tip.zip(trainee_tip).map(|(a, b)| a.distance(b)),
+            });
+            let Some(expert_tip) = expert_tip.map(|p| p.as_vec3()) else {
+                continue;
+            };
+            match mode {
+                CompareMode::Off => {}
+                CompareMode::Overlay => {
+                    if let Some(trainee_tip) = trainee_tip {
+                        panes[0].markers.extend([
+                            LineVertex::new(trainee_tip.as_vec3(), ALIGNED_LINK_SRGBA),
+                            LineVertex::new(expert_tip, ALIGNED_LINK_SRGBA),
+                        ]);
+                    }
+                }
+                CompareMode::SideBySide => {
+                    let markers = &mut panes[expert_pane].markers;
+                    if let Some(settings) = recording.settings.get(&e.path.device_id) {
+                        let port_m = settings.port_m();
+                        port_segments(port_m, port_size_m, markers);
+                        let outward = (port_m - expert_tip).normalize_or_zero();
+                        let [r, g, b] = expert_colour(1.0);
+                        let colour = [r, g, b, 1.0];
+                        let outer_m = port_m + outward * EXPERT_SHAFT_OUTSIDE_M;
+                        markers.extend(
+                            [expert_tip, port_m, port_m, outer_m]
+                                .map(|p| LineVertex::new(p, colour)),
+                        );
+                    }
+                }
             }
         }
         self.status.t_s = self.playback.position_s();
@@ -483,6 +817,7 @@ impl ReplayView {
         if before != now {
             self.sync_all(now);
         }
+        self.sync_compare_readout();
     }
 
     fn sync_all(&mut self, (ms, playing, speed, duration_ms): (i64, bool, usize, i64)) {
@@ -504,6 +839,57 @@ impl ReplayView {
     }
 }
 
+/// Appends the strip of `source`'s `points`, coloured by time over `t_range_s`: each device
+/// in its hue, the experts in ivory.
+fn strip(
+    source: Source,
+    points: impl Iterator<Item = PathPoint>,
+    t_range_s: (f64, f64),
+    out: &mut Vec<LineVertex>,
+) {
+    match source {
+        Source::Device(id) => device_path_strip(id, points, t_range_s, out),
+        Source::Expert(_) => ramp_path_strip(expert_colour, points, t_range_s, out),
+    }
+}
+
+/// Draws `layout`'s path (tracked as `track`) in `pane` as it is at `t_s`: coloured up to
+/// the cursor, dimmed after it, the cursor's marker, and the two short segments that join
+/// the strips to the exact cursor position (between kept points).
+fn draw_to_cursor(
+    layout: &Layout,
+    track: &Track,
+    (t_s, t_range_s): (f64, (f64, f64)),
+    vertices: &[LineVertex],
+    marker_size_m: f32,
+    pane: &mut Pane,
+) {
+    let k = (track.count_until(t_s) as u32).min(layout.len);
+    pane.ranges.push(layout.coloured..layout.coloured + k);
+    pane.ranges
+        .push(layout.dimmed + k..layout.dimmed + layout.len);
+    let Some(position) = track.position_at(t_s) else {
+        return;
+    };
+    let cursor = position.as_vec3();
+    let markers = &mut pane.markers;
+    if k > 0 {
+        let mut head = Vec::with_capacity(1);
+        let point = PathPoint {
+            t_s,
+            position_m: position,
+        };
+        strip(layout.source, std::iter::once(point), t_range_s, &mut head);
+        let before = vertices[(layout.coloured + k - 1) as usize];
+        markers.extend([before, head[0]]);
+    }
+    if k < layout.len {
+        let after = vertices[(layout.dimmed + k) as usize];
+        markers.extend([LineVertex::new(cursor, after.colour_srgba), after]);
+    }
+    marker_segments(cursor, marker_size_m, markers);
+}
+
 /// Makes the tail of `vertices` from `start` the dimmed copy.
 fn dim_from(vertices: &mut [LineVertex], start: usize) {
     for v in &mut vertices[start..] {
@@ -517,12 +903,32 @@ pub fn start_loading(source: ReplaySource) -> Rc<RefCell<Inbox>> {
     let inbox = Rc::new(RefCell::new(Inbox::default()));
     wasm_bindgen_futures::spawn_local({
         let inbox = Rc::clone(&inbox);
+        let source = source.clone();
         async move {
             let outcome = load(&inbox, &source).await;
             inbox.borrow_mut().outcome = Some(outcome);
         }
     });
+    wasm_bindgen_futures::spawn_local({
+        let inbox = Rc::clone(&inbox);
+        async move {
+            let experts = load_experts(&source).await;
+            inbox.borrow_mut().experts = Some(experts);
+        }
+    });
     inbox
+}
+
+/// The experts the bridge aligned this session with, or why there are none.
+async fn load_experts(source: &ReplaySource) -> Result<Vec<ExpertPath>, String> {
+    let answer = async {
+        let response = api::response(api::start("GET", &source.assessment_url(), None)?).await?;
+        api::json_of::<AssessmentAnswer>(&response).await
+    };
+    match answer.await {
+        Ok(answer) => experts_of(answer),
+        Err(error) => Err(format!("no expert comparison: {}", error.message)),
+    }
 }
 
 async fn load(inbox: &Rc<RefCell<Inbox>>, source: &ReplaySource) -> Result<Recording, ApiError> {
@@ -601,6 +1007,11 @@ pub fn attach_controls(app: &Rc<RefCell<App>>, document: &Document) -> Result<()
                 send(Control::StepFrames(n));
             } else if let Some(i) = attribute("data-speed").and_then(|v| v.parse().ok()) {
                 send(Control::Speed(i));
+            } else if let Some(mode) = attribute("data-compare")
+                .as_deref()
+                .and_then(CompareMode::from_key)
+            {
+                send(Control::Compare(mode));
             }
             // Focus goes back to the page, so the space bar plays and pauses rather than
             // pressing this button again.
@@ -659,6 +1070,7 @@ pub fn attach_controls(app: &Rc<RefCell<App>>, document: &Document) -> Result<()
             ("ArrowRight", true) | (".", _) => Control::StepFrames(1),
             ("+" | "]", _) => Control::Faster,
             ("-" | "[", _) => Control::Slower,
+            ("c", _) => Control::NextCompare,
             _ => return,
         };
         event.prevent_default();

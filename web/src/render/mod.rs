@@ -5,6 +5,11 @@
 //! for the axes and markers (a list: vertex pairs). The grid and axes never change and are
 //! uploaded once; the paths are uploaded when they change (a replay then only moves the
 //! ranges it draws), the markers every frame.
+//!
+//! A frame has one or two [`View`]s: rectangles of the canvas, each with its own camera
+//! matrix, path ranges and markers (the replay's side-by-side comparison draws the trainee on
+//! the left and the expert on the right). Each view has its own uniform buffer, since the
+//! thick lines are sized in that view's pixels.
 
 use std::ops::Range;
 use std::sync::Arc;
@@ -15,6 +20,7 @@ use web_sys::HtmlCanvasElement;
 
 use crate::config::{BackendRequest, GraphicsBackend};
 use crate::geometry::{write_vertex_bytes, LineVertex, BACKGROUND_SRGB, LINE_VERTEX_SIZE_BYTES};
+pub use crate::viewport::{Viewport, MAX_VIEWS};
 
 /// Size of the `Globals` uniform in `lines.wgsl`: a mat4x4, a vec2, two f32 and a vec2,
 /// rounded up to the struct's 16-byte alignment.
@@ -59,14 +65,32 @@ pub struct FixedScene<'a> {
     pub axes: &'a [LineVertex],
 }
 
-/// What one frame draws besides the fixed grid and axes.
+/// One view of a frame: where on the canvas, through which camera, and what besides the
+/// grid and axes (which every view draws).
 #[derive(Debug)]
-pub struct FrameInput<'a> {
+pub struct View<'a> {
+    pub viewport: Viewport,
     pub clip_from_world: Mat4,
-    /// Thick-line width in physical pixels.
-    pub line_width_px: f32,
+    /// Which parts of the uploaded path strips ([`Renderer::set_paths`]) to draw.
+    pub path_ranges: &'a [Range<u32>],
     /// Segment pairs marking the current positions.
     pub markers: &'a [LineVertex],
+}
+
+/// What one frame draws.
+#[derive(Debug)]
+pub struct FrameInput<'a> {
+    /// Thick-line width in physical pixels.
+    pub line_width_px: f32,
+    /// At most [`MAX_VIEWS`]; more are not drawn.
+    pub views: &'a [View<'a>],
+}
+
+/// A view's uniform buffer.
+#[derive(Debug)]
+struct Globals {
+    buffer: wgpu::Buffer,
+    bind_group: wgpu::BindGroup,
 }
 
 /// The GPU device, the canvas surface and everything drawn on it.
@@ -81,19 +105,20 @@ pub struct Renderer {
     sample_count: u32,
     grid_fade_m: [f32; 2],
     targets: RenderTargets,
-    globals: wgpu::Buffer,
-    globals_bind_group: wgpu::BindGroup,
+    /// One per view.
+    globals: Vec<Globals>,
     thin_lines: wgpu::RenderPipeline,
     thick_strip: wgpu::RenderPipeline,
     thick_list: wgpu::RenderPipeline,
     grid: VertexBuffer,
     axes: VertexBuffer,
     paths: VertexBuffer,
-    /// Vertex range of each path strip inside `paths`.
-    path_ranges: Vec<Range<u32>>,
+    /// Every view's markers, back to back.
     markers: VertexBuffer,
     /// Reused for every upload.
     scratch_bytes: Vec<u8>,
+    /// Reused for the markers of every frame.
+    scratch_markers: Vec<LineVertex>,
 }
 
 impl Renderer {
@@ -197,12 +222,6 @@ impl Renderer {
             label: Some("lines.wgsl"),
             source: wgpu::ShaderSource::Wgsl(include_str!("lines.wgsl").into()),
         });
-        let globals = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("globals"),
-            size: GLOBALS_SIZE_BYTES,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
         let globals_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("globals"),
             entries: &[wgpu::BindGroupLayoutEntry {
@@ -216,14 +235,25 @@ impl Renderer {
                 count: None,
             }],
         });
-        let globals_bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("globals"),
-            layout: &globals_layout,
-            entries: &[wgpu::BindGroupEntry {
-                binding: 0,
-                resource: globals.as_entire_binding(),
-            }],
-        });
+        let globals = (0..MAX_VIEWS)
+            .map(|_| {
+                let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("globals"),
+                    size: GLOBALS_SIZE_BYTES,
+                    usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                });
+                let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("globals"),
+                    layout: &globals_layout,
+                    entries: &[wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: buffer.as_entire_binding(),
+                    }],
+                });
+                Globals { buffer, bind_group }
+            })
+            .collect();
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("lines"),
             bind_group_layouts: &[Some(&globals_layout)],
@@ -245,9 +275,9 @@ impl Renderer {
             grid: VertexBuffer::new(&device, "grid"),
             axes: VertexBuffer::new(&device, "axes"),
             paths: VertexBuffer::new(&device, "paths"),
-            path_ranges: Vec::new(),
             markers: VertexBuffer::new(&device, "markers"),
             scratch_bytes: Vec::new(),
+            scratch_markers: Vec::new(),
             surface,
             device,
             queue,
@@ -257,7 +287,6 @@ impl Renderer {
             sample_count,
             grid_fade_m: fixed.grid_fade_m,
             globals,
-            globals_bind_group,
         };
         renderer.upload(Slot::Grid, fixed.grid);
         renderer.upload(Slot::Axes, fixed.axes);
@@ -284,24 +313,11 @@ impl Renderer {
         self.reconfigure();
     }
 
-    /// Replaces the drawn paths: `vertices` holds all strips back to back, `ranges` says
-    /// where each one is.
-    pub fn set_paths(&mut self, vertices: &[LineVertex], ranges: &[Range<u32>]) {
+    /// Replaces the path strips, back to back in `vertices`; each frame's views say which
+    /// ranges of them to draw (a replay moves the split between the part before its cursor
+    /// and the part after it every frame, without re-uploading).
+    pub fn set_paths(&mut self, vertices: &[LineVertex]) {
         self.upload(Slot::Paths, vertices);
-        self.path_ranges.clear();
-        self.path_ranges.extend_from_slice(ranges);
-    }
-
-    /// Draws other parts of the uploaded paths (a replay moves the split between the part
-    /// before its cursor and the part after it every frame, without re-uploading).
-    pub fn set_path_ranges(&mut self, ranges: &[Range<u32>]) {
-        let uploaded = self.paths.vertex_count;
-        self.path_ranges.clear();
-        self.path_ranges.extend(
-            ranges
-                .iter()
-                .map(|r| r.start.min(uploaded)..r.end.min(uploaded)),
-        );
     }
 
     /// Draws one frame. Returns false when the surface had no texture to give (the frame is
@@ -320,8 +336,24 @@ impl Renderer {
             | wgpu::CurrentSurfaceTexture::Occluded
             | wgpu::CurrentSurfaceTexture::Validation => return false,
         };
-        self.upload(Slot::Markers, frame.markers);
-        self.write_globals(frame);
+        let views = &frame.views[..frame.views.len().min(MAX_VIEWS)];
+        // Every view's markers in one upload; `marker_ranges[k]` is view k's part.
+        let mut markers = std::mem::take(&mut self.scratch_markers);
+        markers.clear();
+        let marker_ranges: Vec<Range<u32>> = views
+            .iter()
+            .map(|view| {
+                let start = markers.len() as u32;
+                markers.extend_from_slice(view.markers);
+                start..markers.len() as u32
+            })
+            .collect();
+        self.upload(Slot::Markers, &markers);
+        self.scratch_markers = markers;
+        for (k, view) in views.iter().enumerate() {
+            self.write_globals(k, view, frame.line_width_px);
+        }
+        let uploaded_paths = self.paths.vertex_count;
 
         let surface_view = surface_texture
             .texture
@@ -359,36 +391,53 @@ impl Renderer {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
-            pass.set_bind_group(0, &self.globals_bind_group, &[]);
-
-            pass.set_pipeline(&self.thin_lines);
-            pass.set_vertex_buffer(0, self.grid.buffer.slice(..));
-            pass.draw(0..self.grid.vertex_count, 0..1);
-
-            pass.set_pipeline(&self.thick_list);
-            for lines in [&self.axes, &self.markers] {
-                if lines.vertex_count >= 2 {
-                    pass.set_vertex_buffer(0, lines.buffer.slice(..));
-                    pass.draw(0..6, 0..lines.vertex_count / 2);
-                }
-            }
-
-            pass.set_pipeline(&self.thick_strip);
-            for range in &self.path_ranges {
-                if range.len() < 2 {
-                    continue;
-                }
-                // Instance i reads vertex i from slot 0 and vertex i + 1 from slot 1. Offsets
-                // rather than a first-instance, which WebGL2 lacks.
-                let start = u64::from(range.start) * LINE_VERTEX_SIZE_BYTES;
-                let end = u64::from(range.end) * LINE_VERTEX_SIZE_BYTES;
-                pass.set_vertex_buffer(0, self.paths.buffer.slice(start..end));
-                pass.set_vertex_buffer(
-                    1,
-                    self.paths.buffer.slice(start + LINE_VERTEX_SIZE_BYTES..end),
+            for ((view, globals), markers) in views.iter().zip(&self.globals).zip(&marker_ranges) {
+                let v = view.viewport;
+                pass.set_viewport(
+                    v.x_px as f32,
+                    v.y_px as f32,
+                    v.width_px as f32,
+                    v.height_px as f32,
+                    0.0,
+                    1.0,
                 );
-                pass.draw(0..6, 0..range.len() as u32 - 1);
+                pass.set_scissor_rect(v.x_px, v.y_px, v.width_px, v.height_px);
+                pass.set_bind_group(0, &globals.bind_group, &[]);
+
+                pass.set_pipeline(&self.thin_lines);
+                pass.set_vertex_buffer(0, self.grid.buffer.slice(..));
+                pass.draw(0..self.grid.vertex_count, 0..1);
+
+                pass.set_pipeline(&self.thick_list);
+                let axes = 0..self.axes.vertex_count;
+                for (lines, range) in [(&self.axes, axes), (&self.markers, markers.clone())] {
+                    if range.len() >= 2 {
+                        let (start, end) = byte_range(&range);
+                        pass.set_vertex_buffer(0, lines.buffer.slice(start..end));
+                        pass.draw(0..6, 0..range.len() as u32 / 2);
+                    }
+                }
+
+                pass.set_pipeline(&self.thick_strip);
+                for range in view.path_ranges {
+                    let range = range.start.min(uploaded_paths)..range.end.min(uploaded_paths);
+                    if range.len() < 2 {
+                        continue;
+                    }
+                    // Instance i reads vertex i from slot 0 and vertex i + 1 from slot 1.
+                    // Offsets rather than a first-instance, which WebGL2 lacks.
+                    let (start, end) = byte_range(&range);
+                    pass.set_vertex_buffer(0, self.paths.buffer.slice(start..end));
+                    pass.set_vertex_buffer(
+                        1,
+                        self.paths.buffer.slice(start + LINE_VERTEX_SIZE_BYTES..end),
+                    );
+                    pass.draw(0..6, 0..range.len() as u32 - 1);
+                }
             }
+            // WebGL keeps the scissor rectangle as state, and the next frame's clear (of
+            // colour and depth) would only reach the last view's part: leave it whole.
+            pass.set_scissor_rect(0, 0, self.config.width, self.config.height);
         }
         self.queue.submit([encoder.finish()]);
         self.queue.present(surface_texture);
@@ -426,7 +475,8 @@ impl Renderer {
         }
     }
 
-    fn write_globals(&mut self, frame: &FrameInput<'_>) {
+    /// View `index`'s uniforms: its camera, and its size for the thick lines' pixel widths.
+    fn write_globals(&mut self, index: usize, view: &View<'_>, line_width_px: f32) {
         let bytes = &mut self.scratch_bytes;
         bytes.clear();
         let decode_srgb = if self.config.format.is_srgb() {
@@ -434,10 +484,10 @@ impl Renderer {
         } else {
             0.0
         };
-        let values = frame.clip_from_world.to_cols_array().into_iter().chain([
-            self.config.width as f32,
-            self.config.height as f32,
-            frame.line_width_px * 0.5,
+        let values = view.clip_from_world.to_cols_array().into_iter().chain([
+            view.viewport.width_px as f32,
+            view.viewport.height_px as f32,
+            line_width_px * 0.5,
             decode_srgb,
             self.grid_fade_m[0],
             self.grid_fade_m[1],
@@ -447,7 +497,8 @@ impl Renderer {
         for value in values {
             bytes.extend_from_slice(&value.to_le_bytes());
         }
-        self.queue.write_buffer(&self.globals, 0, bytes);
+        self.queue
+            .write_buffer(&self.globals[index].buffer, 0, bytes);
     }
 
     fn upload(&mut self, slot: Slot, vertices: &[LineVertex]) {
@@ -465,6 +516,14 @@ impl Renderer {
             vertices.len(),
         );
     }
+}
+
+/// Byte offsets of a range of line vertices in their buffer.
+fn byte_range(vertices: &Range<u32>) -> (u64, u64) {
+    (
+        u64::from(vertices.start) * LINE_VERTEX_SIZE_BYTES,
+        u64::from(vertices.end) * LINE_VERTEX_SIZE_BYTES,
+    )
 }
 
 fn instance_descriptor(backends: wgpu::Backends) -> wgpu::InstanceDescriptor {
