@@ -82,16 +82,7 @@ fn recording(seed: u64, skill: Skill, seconds: f64, started_at_us: u64) -> Vec<u
     };
     mark(MarkKind::RecordingStarted, started_at_us, &mut bytes);
     let periods = (seconds * 1000.0) as u64;
-    for n in 0..periods {
-        if n % 1000 == 0 {
-            for info in sim.infos() {
-                encode(&Message::Info(info), &mut bytes);
-            }
-        }
-        for _ in 0..sim.samples_per_period() {
-            encode(&Message::Sample(sim.next_sample()), &mut bytes);
-        }
-    }
+    sim.encode_periods(periods as usize, Some(1000), &mut bytes);
     mark(
         MarkKind::RecordingStopped,
         started_at_us + periods * 1000,

@@ -170,17 +170,13 @@ pub fn json(session: &Session, raw: &[u8], now_us: u64) -> Value {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use laptrace_core::protocol::encode;
     use laptrace_core::sim::{SimConfig, Simulator};
 
     #[test]
     fn one_row_per_sample_with_the_header_and_numbers_only() {
         let mut sim = Simulator::new(SimConfig::default());
         let mut raw = Vec::new();
-        encode(&Message::Info(sim.info()), &mut raw);
-        for _ in 0..500 {
-            encode(&Message::Sample(sim.next_sample()), &mut raw);
-        }
+        sim.encode_periods(500, None, &mut raw);
         raw.extend_from_slice(&[1, 2, 3, 0]); // garbage: skipped, not a row
         let text = String::from_utf8(csv(&raw)).unwrap();
         let mut lines = text.split('\n');

@@ -302,12 +302,7 @@ fn two_devices_need_a_device_id() {
         ..SimConfig::default()
     });
     let mut bytes = Vec::new();
-    for info in sim.infos() {
-        encode(&Message::Info(info), &mut bytes);
-    }
-    for _ in 0..4000 {
-        encode(&Message::Sample(sim.next_sample()), &mut bytes);
-    }
+    sim.encode_periods(2000, None, &mut bytes);
     let tmp = temp_dir("two");
     let input = tmp.join("two.ltraw");
     std::fs::write(&input, &bytes).unwrap();
@@ -491,10 +486,7 @@ fn a_recording_that_ends_before_the_calibration_says_what_to_do() {
     // of pivoting already calibrates to ±5 mm.)
     let mut sim = Simulator::new(SimConfig::default());
     let mut bytes = Vec::new();
-    encode(&Message::Info(sim.info()), &mut bytes);
-    for _ in 0..2500 {
-        encode(&Message::Sample(sim.next_sample()), &mut bytes);
-    }
+    sim.encode_periods(2500, None, &mut bytes);
     let tmp = temp_dir("nocal");
     let input = tmp.join("short.ltraw");
     std::fs::write(&input, &bytes).unwrap();

@@ -396,13 +396,7 @@ mod tests {
         let mut sim = Simulator::new(config);
         let truth_sim = sim.clone();
         let mut bytes = Vec::new();
-        for info in sim.infos() {
-            encode(&Message::Info(info), &mut bytes);
-        }
-        let periods = (seconds * rate_hz) as usize;
-        for _ in 0..periods * sim.samples_per_period() {
-            encode(&Message::Sample(sim.next_sample()), &mut bytes);
-        }
+        sim.encode_periods((seconds * rate_hz) as usize, None, &mut bytes);
         (truth_sim, bytes)
     }
 

@@ -1002,12 +1002,7 @@ mod tests {
             ..SimConfig::default()
         });
         let mut bytes = Vec::new();
-        for info in sim.infos() {
-            encode(&Message::Info(info), &mut bytes);
-        }
-        for _ in 0..20 {
-            encode(&Message::Sample(sim.next_sample()), &mut bytes);
-        }
+        sim.encode_periods(10, None, &mut bytes);
         for info in sim.infos() {
             encode(&Message::Info(info), &mut bytes);
         }

@@ -684,16 +684,7 @@ mod tests {
         let truth = sim.clone();
         let mut bytes = Vec::new();
         let periods = (25.0 * RATE_HZ) as usize;
-        for period in 0..periods {
-            if period % 200 == 0 {
-                for info in sim.infos() {
-                    encode(&Message::Info(info), &mut bytes);
-                }
-            }
-            for _ in 0..sim.samples_per_period() {
-                encode(&Message::Sample(sim.next_sample()), &mut bytes);
-            }
-        }
+        sim.encode_periods(periods, Some(200), &mut bytes);
         let mut builder = RecordingBuilder::new(SettingsBook::default());
         for piece in bytes.chunks(4093) {
             builder.push(piece);

@@ -32,7 +32,7 @@ pub use sensor::{
 };
 
 use crate::profile::seed_analog;
-use crate::protocol::{Info, ProfileId, Sample};
+use crate::protocol::{encode, Info, Message, ProfileId, Sample};
 use crate::STANDARD_GRAVITY_M_S2;
 use rng::Rng;
 
@@ -312,6 +312,32 @@ impl Simulator {
         &self.devices[0].plan
     }
 
+    /// Appends the wire frames of the next `periods` sample periods to `out`, each device's
+    /// Info message first and again every `info_every_periods` periods (as the firmware
+    /// repeats it, so a receiver that joins late learns the profile): what a board sends, and
+    /// what a recording holds between its marks. `None` sends the Infos once, at the start.
+    pub fn encode_periods(
+        &mut self,
+        periods: usize,
+        info_every_periods: Option<usize>,
+        out: &mut Vec<u8>,
+    ) {
+        for period in 0..periods {
+            let infos_due = match info_every_periods {
+                None => period == 0,
+                Some(every) => period.is_multiple_of(every),
+            };
+            if infos_due {
+                for info in self.infos() {
+                    encode(&Message::Info(info), out);
+                }
+            }
+            for _ in 0..self.samples_per_period() {
+                encode(&Message::Sample(self.next_sample()), out);
+            }
+        }
+    }
+
     /// The next sample: period by period, each device in turn.
     pub fn next_sample(&mut self) -> Sample {
         let n = self.next_period;
@@ -454,6 +480,35 @@ mod tests {
         let (l, r) = (sim.truth_of(0, 20.0), sim.truth_of(1, 20.0));
         assert!((l.pivot_m.x + 0.05).abs() < 1e-12 && (r.pivot_m.x - 0.05).abs() < 1e-12);
         assert!(((l.tip_position_m - l.pivot_m).length() - l.depth_m).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_stream_of_periods_starts_and_repeats_with_the_infos() {
+        use crate::protocol::{Decoder, Event};
+        let two = SimConfig {
+            instruments: Instruments::Two {
+                pivot_spacing_m: 0.1,
+            },
+            ..SimConfig::default()
+        };
+        let mut sim = Simulator::new(two);
+        let mut bytes = Vec::new();
+        sim.encode_periods(250, Some(100), &mut bytes);
+        // Infos at periods 0, 100 and 200, then both devices' samples in turn.
+        let mut kinds = String::new();
+        Decoder::new().push(&bytes, |event| match event {
+            Event::Message(Message::Info(i)) => kinds.push(char::from(b'I' + i.device_id)),
+            Event::Message(Message::Sample(s)) => kinds.push(char::from(b'a' + s.device_id)),
+            _ => kinds.push('?'),
+        });
+        let period = |k: usize| if k.is_multiple_of(100) { "IJab" } else { "ab" };
+        assert_eq!(kinds, (0..250).map(period).collect::<String>());
+        // The same samples as the simulator gives one by one, and the next call goes on.
+        let mut again = Simulator::new(two);
+        let mut once = Vec::new();
+        again.encode_periods(1, None, &mut once);
+        assert_eq!(once, bytes[..once.len()]);
+        assert_eq!(sim.next_sample().seq, 250);
     }
 
     #[test]
