@@ -63,42 +63,40 @@ export const DEVICE_HUE = [
 export const EXPERT_IVORY = ([r, g, b]) => r > 150 && r - b >= 30 && r - b < 90
   && g <= r && g > r - 30;
 
+/// A PNG (base64) decoded by the browser into its ImageData; run inside the page, so it is
+/// handed over as source text.
+const decodePng = async (b64) => {
+  const img = new Image();
+  img.src = `data:image/png;base64,${b64}`;
+  await img.decode();
+  const c = new OffscreenCanvas(img.width, img.height);
+  const ctx = c.getContext('2d');
+  ctx.drawImage(img, 0, 0);
+  return ctx.getImageData(0, 0, img.width, img.height);
+};
+
 /// Pixels of a PNG screenshot that pass each of `tests` (functions of `[r, g, b]`), counted
 /// per vertical band: `bands` equal strips left to right, `result[band][test]`.
 export async function colourPixels(page, png, tests, bands = 1) {
-  return page.evaluate(async ([b64, sources, bands]) => {
-    const fns = sources.map((t) => new Function(`return ${t}`)());
-    const img = new Image();
-    img.src = `data:image/png;base64,${b64}`;
-    await img.decode();
-    const c = new OffscreenCanvas(img.width, img.height);
-    const ctx = c.getContext('2d');
-    ctx.drawImage(img, 0, 0);
-    const d = ctx.getImageData(0, 0, img.width, img.height).data;
+  return page.evaluate(async ([decodeSrc, b64, sources, bands]) => {
+    const [decode, ...fns] = [decodeSrc, ...sources].map((t) => new Function(`return ${t}`)());
+    const { width, data: d } = await decode(b64);
     const n = Array.from({ length: bands }, () => fns.map(() => 0));
     for (let i = 0; i < d.length; i += 4) {
-      const x = (i / 4) % img.width;
-      const band = Math.min(bands - 1, Math.floor((x * bands) / img.width));
+      const x = (i / 4) % width;
+      const band = Math.min(bands - 1, Math.floor((x * bands) / width));
       const px = [d[i], d[i + 1], d[i + 2]];
       fns.forEach((f, k) => { if (f(px)) n[band][k] += 1; });
     }
     return n;
-  }, [png.toString('base64'), tests.map(String), bands]);
+  }, [String(decodePng), png.toString('base64'), tests.map(String), bands]);
 }
 
 /// Counts pixels that differ by more than `tol` (any channel) between two PNG screenshots.
 export async function differingPixels(page, pngA, pngB, tol = 24) {
-  return page.evaluate(async ([a, b, tol]) => {
-    const load = async (b64) => {
-      const img = new Image();
-      img.src = `data:image/png;base64,${b64}`;
-      await img.decode();
-      const c = new OffscreenCanvas(img.width, img.height);
-      const ctx = c.getContext('2d');
-      ctx.drawImage(img, 0, 0);
-      return ctx.getImageData(0, 0, img.width, img.height);
-    };
-    const [ia, ib] = [await load(a), await load(b)];
+  return page.evaluate(async ([decodeSrc, a, b, tol]) => {
+    const decode = new Function(`return ${decodeSrc}`)();
+    const [ia, ib] = [await decode(a), await decode(b)];
     if (ia.width !== ib.width || ia.height !== ib.height) return -1;
     let n = 0;
     for (let i = 0; i < ia.data.length; i += 4) {
@@ -107,5 +105,5 @@ export async function differingPixels(page, pngA, pngB, tol = 24) {
       }
     }
     return n;
-  }, [pngA.toString('base64'), pngB.toString('base64'), tol]);
+  }, [String(decodePng), pngA.toString('base64'), pngB.toString('base64'), tol]);
 }

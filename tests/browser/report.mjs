@@ -227,6 +227,9 @@ try {
   const framesNow = async (p) => Number((await data(p)).framesRendered || 0);
 
   await check('the replay overlays the closest expert in 3-D, its cursor following the warping pairs (compare-overlay.png)', async () => {
+    await page.goto(`${base}/report/${session.id}`);
+    const compareLink = await page.locator('#compare-link').getAttribute('href');
+    assert(compareLink === `/?session=${session.id}&compare=side`, `the report's 3-D link: ${compareLink}`);
     await replay.goto(`${base}/?session=${session.id}&compare=overlay`);
     await replay.waitForFunction(() => {
       const d = document.getElementById('view').dataset;

@@ -301,9 +301,19 @@ pub fn page(report: &Report, links: &Links, shared: bool) -> String {
         task_t = name_or(&task, "no task"),
         id = escape(&id),
     );
+    // The 3-D replay beside the closest expert, when there is one to align with.
+    let compare = if report.instruments.iter().any(|i| i.expert.is_some()) {
+        let sep = if links.replay.contains('?') { '&' } else { '?' };
+        format!(
+            r#"<a id="compare-link" href="{}{sep}compare=side">compare in 3-D with the expert</a>"#,
+            escape(&links.replay)
+        )
+    } else {
+        String::new()
+    };
     let _ = write!(
         out,
-        r#"<nav class="controls" id="controls"><a href="{csv}" download>metrics CSV</a><a href="{json}" download>metrics JSON</a><a href="{replay}">open the replay</a><span class="hint">print this page (Ctrl+P) for a PDF</span></nav>"#,
+        r#"<nav class="controls" id="controls"><a href="{csv}" download>metrics CSV</a><a href="{json}" download>metrics JSON</a><a href="{replay}">open the replay</a>{compare}<span class="hint">print this page (Ctrl+P) for a PDF</span></nav>"#,
         csv = escape(&links.csv),
         json = escape(&links.json),
         replay = escape(&links.replay),
