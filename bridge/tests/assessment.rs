@@ -335,7 +335,7 @@ async fn metrics_at_close_expert_reference_progress_exports_and_access() {
         assert!(overlay["tip_m"].as_array().unwrap().len() > 50);
         let pairs = overlay["pairs_s"].as_array().unwrap();
         assert!(
-            pairs.len() > 10 && pairs.len() <= 200,
+            pairs.len() > 10 && pairs.len() <= 6000,
             "{} pairs",
             pairs.len()
         );

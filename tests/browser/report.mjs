@@ -253,6 +253,8 @@ try {
         assert(Math.abs(c.t_expert_s - expected) < 0.002,
           `device ${c.device_id} at ${cursors.t_s} s: expert cursor at ${c.t_expert_s} s, the pairs say ${expected.toFixed(3)} s`);
         assert(c.gap_mm !== null, `device ${c.device_id}: no gap at ${cursors.t_s} s`);
+        // The simulated task's depths are 9-15 cm (the expert's, from its pivot-frame path).
+        assert(c.depth_mm > 60 && c.depth_mm < 200, `device ${c.device_id}: expert depth ${c.depth_mm} mm`);
         gaps[c.device_id].push(c.gap_mm);
       }
     }
@@ -282,7 +284,7 @@ try {
       expert: document.getElementById('pane-expert').textContent,
     }));
     assert(captions.shown && /^You · Test Trainee · /.test(captions.you), `captions: ${JSON.stringify(captions)}`);
-    assert(/^Expert · Expert [AB].* · aligned: left at .* mm apart · right at /.test(captions.expert), `expert caption: ${captions.expert}`);
+    assert(/^Expert · Expert [AB].* · aligned: left at [\d.]+ s, \d+ mm deep, \d+ mm apart · right at /.test(captions.expert), `expert caption: ${captions.expert}`);
     await replay.screenshot({ path: join(SCREENSHOT_DIR, 'compare-side-page.png') });
     const style = await replay.addStyleTag({ content: canvasOnly });
     const png = await replay.locator('#view').screenshot({ path: join(SCREENSHOT_DIR, 'compare-side.png') });

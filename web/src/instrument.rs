@@ -559,10 +559,34 @@ pub fn css_rgb([r, g, b]: [f32; 3]) -> String {
 
 /// A CSS gradient of the device's ramp, old to new, for the legend.
 pub fn css_ramp(device_id: u8) -> String {
+    css_gradient_of(|age| device_colour(device_id, age))
+}
+
+/// The legend bar's CSS background: `ramps` (CSS gradients) stacked in equal stripes, the
+/// first on top.
+pub fn legend_stripes(ramps: &[String]) -> String {
+    let n = ramps.len().max(1);
+    ramps
+        .iter()
+        .enumerate()
+        .map(|(k, ramp)| {
+            let y = if n == 1 {
+                0.0
+            } else {
+                k as f64 * 100.0 / (n - 1) as f64
+            };
+            format!("{ramp} 0 {y:.0}% / 100% {:.3}% no-repeat", 100.0 / n as f64)
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// A CSS gradient of a colour ramp (`colour_of(age)`, 0 old to 1 new), left to right.
+pub fn css_gradient_of(colour_of: impl Fn(f32) -> [f32; 3]) -> String {
     format!(
         "linear-gradient(to right, {}, {})",
-        css_rgb(device_colour(device_id, 0.0)),
-        css_rgb(device_colour(device_id, 1.0))
+        css_rgb(colour_of(0.0)),
+        css_rgb(colour_of(1.0))
     )
 }
 
@@ -904,6 +928,18 @@ mod tests {
         assert_ne!(out[0].colour_srgba, out[3].colour_srgba);
         // A tip at the port: the shaft stands upright rather than vanishing.
         assert!((shaft_outer_end(port, port, 0.0, 0.4) - port).z > 0.39);
+    }
+
+    #[test]
+    fn legend_stripes_stack_the_ramps_top_to_bottom() {
+        let two = legend_stripes(&["A".into(), "B".into()]);
+        assert_eq!(
+            two,
+            "A 0 0% / 100% 50.000% no-repeat, B 0 100% / 100% 50.000% no-repeat"
+        );
+        let three = legend_stripes(&["A".into(), "B".into(), "C".into()]);
+        assert!(three.contains("B 0 50% / 100% 33.333%"), "{three}");
+        assert!(three.starts_with("A 0 0%") && three.contains("C 0 100%"));
     }
 
     #[test]

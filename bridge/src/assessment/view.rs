@@ -28,10 +28,11 @@ use crate::library::StoredAssessment;
 
 /// Expert sessions aligned at most per report (DTW of a 5-minute pair is ~0.1 s).
 pub const MAX_EXPERTS_ALIGNED: usize = 20;
-/// Warping pairs kept in a report.
-pub const MAX_PAIRS: usize = 200;
-/// Points of an overlaid expert path kept in a report.
-pub const MAX_OVERLAY_POINTS: usize = 1500;
+/// Warping pairs kept in a report: all of a 20-minute session's at the path's 5 Hz
+/// ([`super::PATH_RATE_HZ`]), so the replay's expert cursor follows every one.
+pub const MAX_PAIRS: usize = 6000;
+/// Points of an overlaid expert path kept in a report: a 20-minute session at 5 Hz.
+pub const MAX_OVERLAY_POINTS: usize = 6000;
 
 /// Which way is better.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]

@@ -39,8 +39,8 @@ use crate::geometry::{
     axes_segments, device_path_strip, marker_segments, scene_labels, GridSpec, LineVertex,
 };
 use crate::instrument::{
-    calibration_view, css_ramp, port_segments, shaft_segments, shown_depth_m, tip_is_known,
-    DeviceModes, DeviceSettings, ModeChoice, Readout, SettingsBook, HEADING_NOTE,
+    calibration_view, css_ramp, legend_stripes, port_segments, shaft_segments, shown_depth_m,
+    tip_is_known, DeviceModes, DeviceSettings, ModeChoice, Readout, SettingsBook, HEADING_NOTE,
 };
 use crate::path::PathBuffer;
 use crate::rate::RateMeter;
@@ -116,14 +116,7 @@ async fn run() -> Result<(), StartError> {
     dom::element_by_id(&document, "legend-bar")?
         .unchecked_into::<HtmlElement>()
         .style()
-        .set_property(
-            "background",
-            &format!(
-                "{} top / 100% 50% no-repeat, {} bottom / 100% 50% no-repeat",
-                css_ramp(0),
-                css_ramp(1)
-            ),
-        )?;
+        .set_property("background", &legend_stripes(&[css_ramp(0), css_ramp(1)]))?;
     dom::element_by_id(&document, "heading-note")?.set_text_content(Some(HEADING_NOTE));
     let mut status_view = StatusView::new(dom::element_by_id(&document, "status")?);
     let mut mode = match &page_route {

@@ -24,8 +24,8 @@ use super::{App, Mode, Pane};
 use crate::compare::{expert_colour, experts_of, AssessmentAnswer, CompareMode, ExpertPath};
 use crate::geometry::{device_path_strip, dimmed, marker_segments, ramp_path_strip, LineVertex};
 use crate::instrument::{
-    calibration_view, port_segments, shaft_segments, shown_depth_m, CalibrationView,
-    DeviceSettings, ModeChoice, Readout,
+    calibration_view, css_gradient_of, css_ramp, legend_stripes, port_segments, shaft_segments,
+    shown_depth_m, CalibrationView, DeviceSettings, ModeChoice, Readout,
 };
 use crate::path::PathPoint;
 use crate::playback::{speed_label, Playback, SHORT_STEP_S, SPEEDS};
@@ -120,6 +120,8 @@ struct ExpertCursor {
     t_expert_s: f64,
     /// Between the trainee's tip and the expert's aligned tip, metres.
     gap_m: Option<f64>,
+    /// The expert's depth there (pivot to tip), metres.
+    depth_m: Option<f64>,
 }
 
 /// Length of an expert's shaft drawn outside the port, metres (the overlay has the tip
@@ -163,6 +165,7 @@ struct Controls {
     compares: Vec<HtmlElement>,
     compare_note: Element,
     captions: Element,
+    legend_bar: HtmlElement,
     caption_you: Element,
     caption_expert: Element,
     /// What the comparison's captions and data attributes show now.
@@ -227,6 +230,7 @@ impl ReplayView {
             compares,
             compare_note: dom::element_by_id(document, "rp-compare-note")?,
             captions: dom::element_by_id(document, "pane-captions")?,
+            legend_bar: dom::typed_by_id(document, "legend-bar")?,
             caption_you: dom::element_by_id(document, "pane-you")?,
             caption_expert: dom::element_by_id(document, "pane-expert")?,
             compare_shown: None,
@@ -550,6 +554,16 @@ impl ReplayView {
         let _ = canvas.set_attribute("data-compare", mode.key());
         let _ = canvas.set_attribute("data-experts", &self.experts().len().to_string());
         dom::set_shown(&self.ui.captions, mode == CompareMode::SideBySide);
+        // The legend gains the expert's ramp while it is drawn.
+        let mut ramps = vec![css_ramp(0), css_ramp(1)];
+        if mode != CompareMode::Off {
+            ramps.push(css_gradient_of(expert_colour));
+        }
+        let _ = self
+            .ui
+            .legend_bar
+            .style()
+            .set_property("background", &legend_stripes(&ramps));
         self.ui.compare_shown = None;
     }
 
@@ -567,6 +581,7 @@ impl ReplayView {
                 "device_id": c.device_id,
                 "t_expert_s": (c.t_expert_s * 1e3).round() / 1e3,
                 "gap_mm": c.gap_m.map(|g| (g * 1e4).round() / 10.0),
+                "depth_mm": c.depth_m.map(|d| (d * 1e4).round() / 10.0),
             })).collect::<Vec<_>>(),
         })
         .to_string();
@@ -603,11 +618,14 @@ impl ReplayView {
                 .iter()
                 .zip(&self.cursors)
                 .map(|(e, c)| {
+                    let depth = c
+                        .depth_m
+                        .map_or(String::new(), |d| format!(", {:.0} mm deep", d * 1e3));
                     let gap = c
                         .gap_m
                         .map_or(String::new(), |g| format!(", {:.0} mm apart", g * 1e3));
                     format!(
-                        "{} at {}{gap}",
+                        "{} at {}{depth}{gap}",
                         e.path.role,
                         crate::sessions::format_seconds(c.t_expert_s)
                     )
@@ -702,6 +720,8 @@ impl ReplayView {
                 device_id: e.path.device_id,
                 t_expert_s,
                 gap_m: expert_tip.zip(trainee_tip).map(|(a, b)| a.distance(b)),
+                // The overlay is in the pivot frame: the tip's distance from the origin.
+                depth_m: e.path.tip_m.position_at(t_expert_s).map(|p| p.length()),
             });
             let Some(expert_tip) = expert_tip.map(|p| p.as_vec3()) else {
                 continue;
