@@ -253,9 +253,46 @@ pub struct OutputSmoother {
     /// Hann weights over the rest window: for where the shaft crosses the port.
     crossing_weights: Vec<f64>,
     half: usize,
-    buffer: VecDeque<InstrumentPose>,
+    buffer: VecDeque<Buffered>,
     /// Poses in `buffer` not emitted yet.
     pending: usize,
+}
+
+/// A pose in the smoother's window, with what every window it falls in reads of it
+/// computed once.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Buffered {
+    pose: InstrumentPose,
+    /// Where the shaft crosses the pivot's depth, world frame, metres.
+    crossing_m: DVec3,
+}
+
+impl Buffered {
+    fn new(pose: InstrumentPose) -> Self {
+        let u = (pose.tip_m - pose.sensor_position_m).normalize_or_zero();
+        Self {
+            pose,
+            crossing_m: pose.tip_m - pose.depth_m * u,
+        }
+    }
+}
+
+/// The poses in the window of `weights` centred on `buffer[i]` with their weights, in
+/// order: those tracked (and at rest, with `rest_only`).
+fn window<'a>(
+    buffer: &'a VecDeque<Buffered>,
+    weights: &'a [f64],
+    i: usize,
+    rest_only: bool,
+) -> impl Iterator<Item = (f64, &'a Buffered)> + 'a {
+    let half = weights.len() / 2;
+    let first = i.saturating_sub(half);
+    let end = (i + half + 1).min(buffer.len());
+    weights[half - (i - first)..]
+        .iter()
+        .zip(buffer.range(first..end))
+        .filter(move |(_, b)| b.pose.tracking && (!rest_only || b.pose.at_rest))
+        .map(|(&w, b)| (w, b))
 }
 
 impl OutputSmoother {
@@ -276,7 +313,7 @@ impl OutputSmoother {
     }
 
     fn smoothed(&self, i: usize) -> InstrumentPose {
-        let c = self.buffer[i];
+        let c = self.buffer[i].pose;
         if !c.tracking {
             return c;
         }
@@ -284,19 +321,6 @@ impl OutputSmoother {
         // At a rest the instrument does not move at all: the mean over the rest's samples
         // near this one (an estimate that jitters there only adds path length).
         let at_rest = c.at_rest;
-        fn window<'a>(
-            buffer: &'a VecDeque<InstrumentPose>,
-            weights: &'a [f64],
-            i: usize,
-            rest_only: bool,
-        ) -> impl Iterator<Item = (f64, &'a InstrumentPose)> + 'a {
-            let half = weights.len() / 2;
-            (0..weights.len()).filter_map(move |k| {
-                let j = (i + k).checked_sub(half)?;
-                let p = buffer.get(j)?;
-                (p.tracking && (!rest_only || p.at_rest)).then_some((weights[k], p))
-            })
-        }
         let (depth_weights, rotation_weights) = if at_rest {
             (&self.rest_weights, &self.rest_weights)
         } else {
@@ -305,9 +329,9 @@ impl OutputSmoother {
         // Depth, and where the shaft crosses the pivot's depth: the pivot plus the filter's
         // lateral wander of the shaft there, which is noise about a fixed port.
         let (mut wsum, mut depth) = (0.0, 0.0);
-        for (w, p) in window(buffer, depth_weights, i, at_rest) {
+        for (w, b) in window(buffer, depth_weights, i, at_rest) {
             wsum += w;
-            depth += w * p.depth_m;
+            depth += w * b.pose.depth_m;
         }
         let depth = depth / wsum;
         let crossing_weights = if at_rest {
@@ -316,17 +340,16 @@ impl OutputSmoother {
             &self.crossing_weights
         };
         let (mut wsum, mut crossing) = (0.0, DVec3::ZERO);
-        for (w, p) in window(buffer, crossing_weights, i, at_rest) {
-            let u = (p.tip_m - p.sensor_position_m).normalize_or_zero();
+        for (w, b) in window(buffer, crossing_weights, i, at_rest) {
             wsum += w;
-            crossing += w * (p.tip_m - p.depth_m * u);
+            crossing += w * b.crossing_m;
         }
         let crossing = crossing / wsum;
         let inv = c.world_from_sensor.inverse();
         let (mut wsum, mut rot) = (0.0, DVec3::ZERO);
-        for (w, p) in window(buffer, rotation_weights, i, at_rest) {
+        for (w, b) in window(buffer, rotation_weights, i, at_rest) {
             wsum += w;
-            rot += w * log_rotation(inv * p.world_from_sensor);
+            rot += w * log_rotation(inv * b.pose.world_from_sensor);
         }
         let q = (c.world_from_sensor * exp_rotation(rot / wsum)).normalize();
         // Sensor → tip in the world, turned with the orientation, from the crossing.
@@ -344,7 +367,7 @@ impl OutputSmoother {
 
     /// Adds a pose (in order); emits the one half a window back.
     pub fn push(&mut self, pose: InstrumentPose, out: &mut impl FnMut(InstrumentPose)) {
-        self.buffer.push_back(pose);
+        self.buffer.push_back(Buffered::new(pose));
         self.pending += 1;
         if self.pending > self.half {
             let i = self.buffer.len() - self.pending;
