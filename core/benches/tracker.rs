@@ -1,6 +1,9 @@
 //! Per-sample cost of the live tracker (criterion): `Tracker::update` over one BROAD trial
 //! (real motion, 285.7 Hz) when the trials are there, and over 20 s of the simulator's
-//! 1 kHz stream (the seed's analog board) always.
+//! 1 kHz stream (the seed's analog board) always. Instrument mode beside it:
+//! `instrument::process_batch`, live (fixed-lag, as the browser and the bridge's native
+//! tracker run it) and offline (RTS, as `laptrace process` and the assessment run it), over
+//! a whole simulated task (rest, pivot calibration, 20 s of peg transfer).
 //!
 //! `cargo bench -p laptrace-core --bench tracker`. VQF's C++ throughput for comparison comes
 //! from `cargo xtask bench` (its `updateBatch` over whole trials, in the same run).
@@ -11,8 +14,10 @@ mod broad;
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use laptrace_core::instrument::{self, eval, InstrumentSettings, Mode, ShaftAxis};
 use laptrace_core::profile::{ImuSample, SensorProfile};
-use laptrace_core::sim::{SimConfig, Simulator};
+use laptrace_core::protocol::ProfileId;
+use laptrace_core::sim::{SimConfig, Simulator, TaskSettings};
 use laptrace_core::tracker::{Algorithm, Tracker, TrackerSettings};
 
 fn run(samples: &[ImuSample], dt_s: f64, settings: TrackerSettings) -> f64 {
@@ -54,6 +59,27 @@ fn bench(c: &mut Criterion) {
                 b.iter(|| run(samples, *dt_s, settings))
             });
         }
+    }
+    group.finish();
+
+    let task = eval::simulate(&SimConfig {
+        task: TaskSettings {
+            task_s: 20.0,
+            ..TaskSettings::default()
+        },
+        ..SimConfig::default()
+    });
+    let settings =
+        InstrumentSettings::new(ShaftAxis::PosX, task.sensor_to_tip_m, ProfileId::SeedAnalog);
+    let mut group = c.benchmark_group("instrument_mode");
+    group.throughput(Throughput::Elements(task.samples.len() as u64));
+    for mode in [Mode::Live, Mode::Offline] {
+        group.bench_function(format!("{mode:?} on a simulated task"), |b| {
+            b.iter(|| {
+                instrument::process_batch(black_box(&task.samples), task.dt_s, &settings, mode)
+                    .map(|out| out.samples.len())
+            })
+        });
     }
     group.finish();
 }
