@@ -11,9 +11,9 @@ use std::process::{Command, Output};
 
 use glam::{DQuat, DVec3};
 use laptrace_core::eval;
-use laptrace_core::instrument::eval::{score_tips, TipTruth};
+use laptrace_core::instrument::eval::{score_tips, simulate_with, TipTruth};
 use laptrace_core::protocol::{encode, Message};
-use laptrace_core::sim::{Activity, Instruments, SimConfig, Simulator};
+use laptrace_core::sim::{Instruments, SimConfig, Simulator};
 
 const FREE_HEADER: &str = "time_s,quat_w,quat_x,quat_y,quat_z,pos_x_m,pos_y_m,pos_z_m";
 const INSTRUMENT_HEADER: &str =
@@ -183,34 +183,15 @@ fn broad_trial_tilt_within_the_bench_bounds() {
     let _ = std::fs::remove_dir_all(&tmp);
 }
 
-/// A simulated recording as the bridge records it, with the truth per sample and where
-/// the task starts (after the calibration phase).
+/// A simulated recording as the bridge records it (its Info, then every sample), with the
+/// truth per sample and where the task starts (after the calibration phase).
 fn simulated_recording(config: SimConfig) -> (Vec<u8>, Vec<TipTruth>, usize) {
-    let mut sim = Simulator::new(config);
     let mut bytes = Vec::new();
-    for info in sim.infos() {
+    for info in Simulator::new(config).infos() {
         encode(&Message::Info(info), &mut bytes);
     }
-    let dt_s = 1.0 / config.sample_rate_hz;
-    let n = (sim.plan().duration_s() * config.sample_rate_hz).floor() as usize;
-    let mut truth = Vec::with_capacity(n);
-    let (mut task_start, mut seen_calibration) = (None, false);
-    for i in 0..n {
-        encode(&Message::Sample(sim.next_sample()), &mut bytes);
-        let t = sim.truth_at(i as f64 * dt_s);
-        seen_calibration |= t.activity == Activity::Calibration;
-        if task_start.is_none() && seen_calibration && t.activity != Activity::Calibration {
-            task_start = Some(i);
-        }
-        truth.push(TipTruth {
-            tip_m: t.tip_position_m,
-            depth_m: t.depth_m,
-            sensor_position_m: t.sensor_position_m,
-            world_from_sensor: t.world_from_sensor,
-            activity: t.activity,
-        });
-    }
-    (bytes, truth, task_start.unwrap())
+    let pass = simulate_with(&config, |s| encode(&Message::Sample(*s), &mut bytes));
+    (bytes, pass.truth, pass.task_start)
 }
 
 #[test]

@@ -21,6 +21,7 @@ use glam::{DQuat, DVec3};
 
 use super::{process_batch, InstrumentPose, InstrumentSettings, Mode, SensorNoise};
 use crate::profile::{ImuSample, SensorProfile};
+use crate::protocol::Sample;
 use crate::sim::{Activity, AnalogReads, SensorModel, SimConfig, Simulator, TaskSettings};
 use crate::tracker::{Tracker, TrackerSettings};
 
@@ -57,6 +58,12 @@ pub struct Recording {
 /// Simulates one pass of `config`'s task (one instrument), converting counts to SI units
 /// through the profile the simulated device announces.
 pub fn simulate(config: &SimConfig) -> Recording {
+    simulate_with(config, |_| {})
+}
+
+/// [`simulate`], handing each raw sample to `on_sample` as the board would send it (for a
+/// test that writes the same pass as a recording and scores it against this truth).
+pub fn simulate_with(config: &SimConfig, mut on_sample: impl FnMut(&Sample)) -> Recording {
     let mut sim = Simulator::new(SimConfig {
         instruments: crate::sim::Instruments::One,
         ..*config
@@ -70,7 +77,9 @@ pub fn simulate(config: &SimConfig) -> Recording {
     let mut task_start = None;
     let mut seen_calibration = false;
     for i in 0..n {
-        samples.push(profile.to_si(&sim.next_sample().raw));
+        let sample = sim.next_sample();
+        on_sample(&sample);
+        samples.push(profile.to_si(&sample.raw));
         let t = sim.truth_at(i as f64 * dt_s);
         seen_calibration |= t.activity == Activity::Calibration;
         if task_start.is_none() && seen_calibration && t.activity != Activity::Calibration {
