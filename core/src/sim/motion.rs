@@ -447,14 +447,7 @@ impl MotionPlan {
             let (pick_m, place_m) = (peg(-side, rng), peg(side, rng));
             let above = DVec3::new(0.0, 0.0, rng.range(0.02, 0.035));
             let roll = plan.at.roll_rad;
-            let d = rng.range(0.8, 1.4);
-            plan.reach(rng, &skill, pick_m + above, roll, d);
-            let d = rng.range(0.4, 0.7);
-            plan.descend(rng, &skill, pick_m, roll, d);
-            let d = rng.range(0.3, 0.8);
-            plan.hold(d * slow); // grasp
-            let d = rng.range(0.4, 0.7);
-            plan.move_to(pick_m + above, roll, d * slow);
+            plan.visit_peg(rng, &skill, (pick_m, above), roll, (0.8, 1.4), slow); // grasp
             let new_roll = (roll + rng.range(-0.5, 0.5)).clamp(-0.8, 0.8);
             if object % 3 == 2 {
                 // Withdraw the instrument along the shaft and push it back in: a depth
@@ -466,14 +459,7 @@ impl MotionPlan {
                 let d = rng.range(0.2, 0.6);
                 plan.hold(d * slow);
             }
-            let d = rng.range(1.0, 1.6);
-            plan.reach(rng, &skill, place_m + above, new_roll, d);
-            let d = rng.range(0.4, 0.7);
-            plan.descend(rng, &skill, place_m, new_roll, d);
-            let d = rng.range(0.3, 0.8);
-            plan.hold(d * slow); // release
-            let d = rng.range(0.4, 0.7);
-            plan.move_to(place_m + above, new_roll, d * slow);
+            plan.visit_peg(rng, &skill, (place_m, above), new_roll, (1.0, 1.6), slow); // release
             object += 1;
             if task.rest_every_objects > 0 && object.is_multiple_of(task.rest_every_objects) {
                 plan.rest(rng.range(1.5, 3.0));
@@ -872,6 +858,28 @@ impl PlanBuilder {
             return;
         }
         self.move_to(tip_m, roll_rad, duration_s);
+    }
+
+    /// One visit to the peg at `peg_m`: reach `above` it (in `reach_s`, a range of
+    /// seconds), descend onto it, hold there (a grasp or a release), and lift back above it;
+    /// a slower hand (`slow` > 1) holds and lifts for longer.
+    fn visit_peg(
+        &mut self,
+        rng: &mut Rng,
+        skill: &Skill,
+        (peg_m, above): (DVec3, DVec3),
+        roll_rad: f64,
+        reach_s: (f64, f64),
+        slow: f64,
+    ) {
+        let d = rng.range(reach_s.0, reach_s.1);
+        self.reach(rng, skill, peg_m + above, roll_rad, d);
+        let d = rng.range(0.4, 0.7);
+        self.descend(rng, skill, peg_m, roll_rad, d);
+        let d = rng.range(0.3, 0.8);
+        self.hold(d * slow);
+        let d = rng.range(0.4, 0.7);
+        self.move_to(peg_m + above, roll_rad, d * slow);
     }
 
     fn hold(&mut self, duration_s: f64) {
