@@ -376,61 +376,40 @@ fn a_valid_small_csv_passes() {
 
 #[test]
 fn malformed_inputs_name_file_line_and_column() {
-    let bad_number = small_csv(|n, l| {
-        if n == 57 {
-            l.replace("-0.02", "abc")
-        } else {
-            l
-        }
-    });
-    fails_with(
-        "trial.csv",
-        bad_number.as_bytes(),
-        ":57: column acc_y: `abc` is not a number",
-    );
-    let missing = small_csv(|n, l| {
-        if n == 1 {
-            l.replace("acc_y", "acc_q")
-        } else {
-            l
-        }
-    });
-    fails_with(
-        "missing.csv",
-        missing.as_bytes(),
-        ":1: column acc_y: not in the header",
-    );
-    let short_row = small_csv(|n, l| {
-        if n == 9 {
-            l[..l.find(",9.81").unwrap()].to_owned()
-        } else {
-            l
-        }
-    });
-    fails_with(
-        "short.csv",
-        short_row.as_bytes(),
-        ":9: column acc_z: missing",
-    );
-    fails_with("empty.csv", b"", ": empty file");
-    let backwards = small_csv(|n, l| {
-        if n == 30 {
-            l.replacen("0.28", "0.20", 1)
-        } else {
-            l
-        }
-    });
-    fails_with(
-        "backwards.csv",
-        backwards.as_bytes(),
-        ":30: column t_s: time 0.2 s is not after",
-    );
-    let few = small_csv(|n, l| if n > 11 { String::new() } else { l });
-    fails_with(
-        "few.csv",
-        few.as_bytes(),
-        ": 10 samples (0.10 s) are too few",
-    );
+    // The valid small CSV with line `n` edited.
+    let at_line =
+        |n: usize, edit: fn(String) -> String| small_csv(|k, l| if k == n { edit(l) } else { l });
+    let cases = [
+        (
+            "trial.csv",
+            at_line(57, |l| l.replace("-0.02", "abc")),
+            ":57: column acc_y: `abc` is not a number",
+        ),
+        (
+            "missing.csv",
+            at_line(1, |l| l.replace("acc_y", "acc_q")),
+            ":1: column acc_y: not in the header",
+        ),
+        (
+            "short.csv",
+            at_line(9, |l| l[..l.find(",9.81").unwrap()].to_owned()),
+            ":9: column acc_z: missing",
+        ),
+        (
+            "backwards.csv",
+            at_line(30, |l| l.replacen("0.28", "0.20", 1)),
+            ":30: column t_s: time 0.2 s is not after",
+        ),
+        (
+            "few.csv",
+            small_csv(|n, l| if n > 11 { String::new() } else { l }),
+            ": 10 samples (0.10 s) are too few",
+        ),
+        ("empty.csv", String::new(), ": empty file"),
+    ];
+    for (file_name, text, message) in &cases {
+        fails_with(file_name, text.as_bytes(), message);
+    }
 
     // A gzip file cut short: the read error at the line it reached.
     let whole = gzip(small_csv(|_, l| l).as_bytes());
