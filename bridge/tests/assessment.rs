@@ -16,7 +16,7 @@ use std::path::Path;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use common::{http, post_json, temp_dir};
+use common::{http, post_json, status_of, temp_dir};
 use laptrace_bridge::library::{Library, NewSession};
 use laptrace_bridge::relay::Feed;
 use laptrace_bridge::{app, AppState, Relay, Sessions};
@@ -439,9 +439,12 @@ async fn metrics_at_close_expert_reference_progress_exports_and_access() {
         0
     );
     assert_eq!(
-        get(&url, &format!("/api/trainees/{}/progress", "x".repeat(201)))
-            .await
-            .status,
+        status_of(
+            &url,
+            "GET",
+            &format!("/api/trainees/{}/progress", "x".repeat(201))
+        )
+        .await,
         400
     );
 
@@ -556,32 +559,32 @@ async fn metrics_at_close_expert_reference_progress_exports_and_access() {
             && !shared_html.contains("id=\"progress\"")
     );
     assert_eq!(
-        get(&url, &format!("/api/shared/{token}/metrics.csv"))
-            .await
-            .status,
+        status_of(&url, "GET", &format!("/api/shared/{token}/metrics.csv")).await,
         200
     );
     assert_eq!(
-        http(&url, "DELETE", &format!("/api/shares/{token}"), &[], &[])
-            .await
-            .status,
+        status_of(&url, "DELETE", &format!("/api/shares/{token}")).await,
         204
     );
     assert_eq!(
-        get(&url, &format!("/api/shared/{token}/assessment"))
-            .await
-            .status,
+        status_of(&url, "GET", &format!("/api/shared/{token}/assessment")).await,
         404
     );
-    assert_eq!(get(&url, &format!("/s/{token}/report")).await.status, 404);
-    assert_eq!(get(&url, "/report/not-a-session-id").await.status, 404);
     assert_eq!(
-        get(
+        status_of(&url, "GET", &format!("/s/{token}/report")).await,
+        404
+    );
+    assert_eq!(
+        status_of(&url, "GET", "/report/not-a-session-id").await,
+        404
+    );
+    assert_eq!(
+        status_of(
             &url,
+            "GET",
             "/api/sessions/0123456789abcdef0123456789abcdef/assessment"
         )
-        .await
-        .status,
+        .await,
         404
     );
     let rebinding = http(
@@ -603,7 +606,10 @@ async fn metrics_at_close_expert_reference_progress_exports_and_access() {
         .as_str()
         .unwrap()
         .contains("still recording"));
-    assert_eq!(get(&url, &format!("/report/{open_id}")).await.status, 409);
+    assert_eq!(
+        status_of(&url, "GET", &format!("/report/{open_id}")).await,
+        409
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -9,7 +9,8 @@ use std::sync::Arc;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use common::{
-    connect_ws, http, http_get, post_json, read_until, temp_dir, Bridge, HttpResponse, Received,
+    connect_ws, http, http_get, post_json, read_until, status_of, temp_dir, Bridge, HttpResponse,
+    Received,
 };
 use laptrace_bridge::{app, AppState, Relay, Sessions};
 use laptrace_core::protocol::{encode, Event, MarkKind, Message};
@@ -323,15 +324,11 @@ async fn record_list_export_share_revoke_delete() {
     let deleted = http(&url, "DELETE", &format!("/api/sessions/{id}"), &[], &[]).await;
     assert_eq!(deleted.status, 204, "{}", deleted.text());
     assert_eq!(
-        http(&url, "GET", &format!("/api/sessions/{id}"), &[], &[])
-            .await
-            .status,
+        status_of(&url, "GET", &format!("/api/sessions/{id}")).await,
         404
     );
     assert_eq!(
-        http(&url, "GET", &format!("/api/shared/{token}"), &[], &[])
-            .await
-            .status,
+        status_of(&url, "GET", &format!("/api/shared/{token}")).await,
         404
     );
     assert!(!dir.join("sessions").join(format!("{id}.ltraw")).exists());
@@ -780,27 +777,15 @@ async fn writes_need_the_lab_token_beyond_loopback() {
 
     // Reading needs no token: the live view and a share link are their own capability.
     assert_eq!(
-        http(&url, "GET", &format!("/api/shared/{share_token}"), &[], &[])
-            .await
-            .status,
+        status_of(&url, "GET", &format!("/api/shared/{share_token}")).await,
         200
     );
     assert_eq!(
-        http(
-            &url,
-            "GET",
-            &format!("/api/shared/{share_token}/raw"),
-            &[],
-            &[]
-        )
-        .await
-        .status,
+        status_of(&url, "GET", &format!("/api/shared/{share_token}/raw")).await,
         200
     );
     assert_eq!(
-        http(&url, "GET", &format!("/s/{share_token}"), &[], &[])
-            .await
-            .status,
+        status_of(&url, "GET", &format!("/s/{share_token}")).await,
         200
     );
     let mut ws = connect_ws(&url).await;
@@ -815,9 +800,7 @@ async fn writes_need_the_lab_token_beyond_loopback() {
     .await;
     assert_eq!(revoked.status, 204);
     assert_eq!(
-        http(&url, "GET", &format!("/api/shared/{share_token}"), &[], &[])
-            .await
-            .status,
+        status_of(&url, "GET", &format!("/api/shared/{share_token}")).await,
         404
     );
     drop(bridge);

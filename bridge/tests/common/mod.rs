@@ -222,6 +222,11 @@ fn dechunk(mut bytes: &[u8]) -> Vec<u8> {
     }
 }
 
+/// The status `method path` (no headers, no body) answers with.
+pub async fn status_of(base_url: &str, method: &str, path: &str) -> u16 {
+    http(base_url, method, path, &[], &[]).await.status
+}
+
 /// `GET path`: status and body as text.
 pub async fn http_get(base_url: &str, path: &str) -> (u16, String) {
     let response = http(base_url, "GET", path, &[], &[]).await;
