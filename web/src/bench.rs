@@ -81,8 +81,9 @@ pub fn track(samples: &[ImuSample]) -> u64 {
 
 /// The live instrument-mode tracker (what the view runs for a device in instrument mode,
 /// default geometry: the simulator's) over `samples`: the checksum of its poses (tip,
-/// depth, orientation), 0 if the settings are refused. Not timed: it is here so that the
-/// comparison covers instrument mode's code too.
+/// depth, orientation), 0 if the settings are refused. It covers instrument mode's code in
+/// the comparison, and its one run is timed: what a replay of an instrument-mode session
+/// costs per sample.
 pub fn track_instrument(samples: &[ImuSample]) -> u64 {
     let Ok(mut tracker) = InstrumentTracker::new(InstrumentSettings::default(), DT_S) else {
         return 0;
@@ -120,14 +121,20 @@ pub struct BenchResult {
     pub checksum: u64,
     /// [`track_instrument`]'s checksum over the first [`INSTRUMENT_SAMPLES`].
     pub instrument_checksum: u64,
+    /// Samples per second of that run (poses hashed, one run).
+    pub instrument_samples_per_s: f64,
 }
 
 impl BenchResult {
     /// As one line of JSON, the checksum as 16 hex digits (a JS number cannot hold 64 bits).
     pub fn to_json(&self) -> String {
         format!(
-            "{{\"samples\":{},\"samples_per_s\":{:.1},\"checksum\":\"{:016x}\",\"instrument_checksum\":\"{:016x}\"}}",
-            self.samples, self.samples_per_s, self.checksum, self.instrument_checksum
+            "{{\"samples\":{},\"samples_per_s\":{:.1},\"checksum\":\"{:016x}\",\"instrument_checksum\":\"{:016x}\",\"instrument_samples_per_s\":{:.1}}}",
+            self.samples,
+            self.samples_per_s,
+            self.checksum,
+            self.instrument_checksum,
+            self.instrument_samples_per_s
         )
     }
 }
@@ -153,11 +160,16 @@ pub fn run(n: usize, runs: u32, now_s: impl Fn() -> f64) -> BenchResult {
         track_poses_discarded(std::hint::black_box(&samples));
         best_s = best_s.min(now_s() - t0);
     }
+    let instrument_samples = &samples[..n.min(INSTRUMENT_SAMPLES)];
+    let t0 = now_s();
+    let instrument_checksum = track_instrument(instrument_samples);
+    let instrument_s = now_s() - t0;
     BenchResult {
         samples: n,
         samples_per_s: n as f64 / best_s.max(1e-9),
         checksum: track(&samples),
-        instrument_checksum: track_instrument(&samples[..n.min(INSTRUMENT_SAMPLES)]),
+        instrument_checksum,
+        instrument_samples_per_s: instrument_samples.len() as f64 / instrument_s.max(1e-9),
     }
 }
 
@@ -206,10 +218,11 @@ mod tests {
             samples_per_s: 1.5e6,
             checksum: 0xab,
             instrument_checksum: 0x1,
+            instrument_samples_per_s: 7e4,
         };
         assert_eq!(
             r.to_json(),
-            "{\"samples\":10,\"samples_per_s\":1500000.0,\"checksum\":\"00000000000000ab\",\"instrument_checksum\":\"0000000000000001\"}"
+            "{\"samples\":10,\"samples_per_s\":1500000.0,\"checksum\":\"00000000000000ab\",\"instrument_checksum\":\"0000000000000001\",\"instrument_samples_per_s\":70000.0}"
         );
     }
 }

@@ -137,18 +137,23 @@ fn native_versus_wasm() -> Result<()> {
         bail!("{shown} failed ({})", out.status);
     }
     let after = bench()?;
-    let rate = |json: &str| -> f64 {
-        json.split("\"samples_per_s\":")
+    let rate_of = |key: &str, json: &str| -> f64 {
+        json.split(&format!("\"{key}\":"))
             .nth(1)
             .and_then(|rest| rest.split([',', '}']).next())
             .and_then(|x| x.parse().ok())
             .unwrap_or(0.0)
     };
-    let wasm = stdout
+    let wasm_json = stdout
         .lines()
         .find_map(|l| l.strip_prefix("wasm-bench "))
-        .map_or(0.0, rate);
-    let native = rate(&before).max(rate(&after));
+        .unwrap_or("");
+    let best = |key: &str| rate_of(key, &before).max(rate_of(key, &after));
+    let (wasm, native) = (rate_of("samples_per_s", wasm_json), best("samples_per_s"));
+    let (wasm_instrument, native_instrument) = (
+        rate_of("instrument_samples_per_s", wasm_json),
+        best("instrument_samples_per_s"),
+    );
     let instrument = if stdout
         .contains("ok - wasm and native give identical poses in instrument mode")
         && !stdout.contains("not ok - wasm and native give identical poses in instrument mode")
@@ -165,6 +170,16 @@ fn native_versus_wasm() -> Result<()> {
         native / 1e6,
         wasm / 1e6,
         100.0 * wasm / native
+    );
+    println!(
+        "instrument-mode live tracker (a replay's cost), the first minute of the samples, one \
+         run each: native {:.1} k samples/s ({:.1} µs/sample), wasm {:.1} k samples/s ({:.1} µs/sample): \
+         wasm at {:.0} % of native",
+        native_instrument / 1e3,
+        1e6 / native_instrument.max(1e-9),
+        wasm_instrument / 1e3,
+        1e6 / wasm_instrument.max(1e-9),
+        100.0 * wasm_instrument / native_instrument.max(1e-9)
     );
     Ok(())
 }
