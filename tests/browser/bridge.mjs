@@ -29,3 +29,17 @@ export function stopBridge(child, signal = 'SIGTERM') {
     child.kill(signal);
   });
 }
+
+/// `method path` on the bridge at `base`, with `body` as JSON: the status, the answer parsed
+/// as JSON (or its text when it is not JSON, `null` when empty) and the headers.
+export async function api(base, method, path, body) {
+  const res = await fetch(`${base}${path}`, {
+    method,
+    headers: body ? { 'content-type': 'application/json' } : {},
+    body: body ? JSON.stringify(body) : undefined,
+  });
+  const text = await res.text();
+  let json = null;
+  try { json = text ? JSON.parse(text) : null; } catch { json = text; }
+  return { status: res.status, json, headers: res.headers };
+}

@@ -15,7 +15,7 @@ import { mkdirSync, mkdtempSync, rmSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
 import { launch } from './chromium.mjs';
-import { startBridge, stopBridge } from './bridge.mjs';
+import { api, startBridge, stopBridge } from './bridge.mjs';
 import {
   assert, colourPixels, DEVICE_HUE, status, tap, waitForFrames, waitForStatus,
 } from './page.mjs';
@@ -52,15 +52,6 @@ async function devicePixels(page, png) {
   return (await colourPixels(page, png, DEVICE_HUE))[0];
 }
 
-async function api(base, method, path, body) {
-  const res = await fetch(`${base}${path}`, {
-    method,
-    headers: body ? { 'content-type': 'application/json' } : {},
-    body: body ? JSON.stringify(body) : undefined,
-  });
-  const text = await res.text();
-  return { status: res.status, json: text ? JSON.parse(text) : null };
-}
 
 const dataDir = mkdtempSync(join(tmpdir(), 'laptrace-instruments-'));
 const bridge = startBridge(['--simulate', '--data-dir', dataDir]);

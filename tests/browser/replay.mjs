@@ -19,7 +19,7 @@ import { existsSync, mkdirSync, mkdtempSync, readFileSync, rmSync, writeFileSync
 import { tmpdir } from 'node:os';
 import { dirname, join, resolve } from 'node:path';
 import { launch } from './chromium.mjs';
-import { startBridge, stopBridge } from './bridge.mjs';
+import { api, startBridge, stopBridge } from './bridge.mjs';
 import {
   tap, assert, status, waitForStatus, waitForFrames, hideOverlays, differingPixels,
 } from './page.mjs';
@@ -32,15 +32,6 @@ const { check, counts } = tap();
 const TRAINEE = 'Test Trainee';
 const TASK = 'peg transfer';
 
-async function api(base, method, path, body) {
-  const res = await fetch(`${base}${path}`, {
-    method,
-    headers: body ? { 'content-type': 'application/json' } : {},
-    body: body ? JSON.stringify(body) : undefined,
-  });
-  const text = await res.text();
-  return { status: res.status, json: text ? JSON.parse(text) : null };
-}
 
 /// A synthetic recording of `minutes` of the simulated instrument (built on demand).
 function longRecording(minutes) {
@@ -105,6 +96,16 @@ try {
       }));
       assert(chrome.toggle && chrome.panel && chrome.readOnly, `read-only chrome: ${JSON.stringify(chrome)}`);
       assert(chrome.bar, 'the replay controls are shown');
+      // No expert session of this task: the comparison says so, its buttons stay off.
+      await page.waitForFunction(() => !/aligning/.test(document.getElementById('rp-compare-note').textContent),
+        null, { timeout: 20000 });
+      const compare = await page.evaluate(() => ({
+        note: document.getElementById('rp-compare-note').textContent,
+        disabled: [...document.querySelectorAll('#rp-compare button')].map((b) => b.disabled),
+        mode: document.getElementById('view').dataset.compare,
+      }));
+      assert(/no expert session of this task yet/.test(compare.note) && compare.disabled.length === 3
+        && compare.disabled.every(Boolean) && compare.mode === 'off', `comparison: ${JSON.stringify(compare)}`);
       await waitForFrames(page, 5);
       await page.screenshot({ path: join(SCREENSHOT_DIR, `replay-${backend}.png`) });
     });

@@ -20,7 +20,7 @@ import { existsSync, mkdirSync, mkdtempSync, readFileSync, rmSync, statSync } fr
 import { tmpdir } from 'node:os';
 import { dirname, join, resolve } from 'node:path';
 import { launch } from './chromium.mjs';
-import { startBridge, stopBridge } from './bridge.mjs';
+import { api, startBridge, stopBridge } from './bridge.mjs';
 import { assert, colourPixels, DEVICE_HUE, EXPERT_IVORY, tap, waitForFrames } from './page.mjs';
 
 const SCREENSHOT_DIR = process.env.SCREENSHOT_DIR || 'screenshots';
@@ -30,17 +30,6 @@ const { check, counts } = tap();
 const TRAINEE = 'Test Trainee';
 const TASK = 'peg transfer';
 
-async function api(base, method, path, body) {
-  const res = await fetch(`${base}${path}`, {
-    method,
-    headers: body ? { 'content-type': 'application/json' } : {},
-    body: body ? JSON.stringify(body) : undefined,
-  });
-  const text = await res.text();
-  let json = null;
-  try { json = text ? JSON.parse(text) : null; } catch { json = text; }
-  return { status: res.status, json, headers: res.headers };
-}
 
 /// Seeds `dir` with closed sessions (built on demand, like replay.mjs's long recording).
 function seed(dir) {
