@@ -257,6 +257,7 @@ impl ReplayView {
             cursors: Vec::new(),
             ui,
         };
+        view.sync_compare_controls();
         if view.inbox.is_some() {
             view.notice("Loading the recording…", "", Some(0));
         } else {
@@ -393,19 +394,35 @@ impl ReplayView {
         self.recording = Some(recording);
     }
 
-    /// Puts each expert at the port of the trainee's instrument it is aligned with.
+    /// Puts each expert at the port of the trainee's instrument it is aligned with. A
+    /// device the replay tracks in free mode has no tip to compare (the bridge aligned its
+    /// instrument-mode tip): its expert is left out, and the note says why.
     fn place_experts(&mut self, experts: Vec<ExpertPath>) {
         let Some(recording) = &self.recording else {
             return;
         };
-        let placed = experts
+        let settings_of = |id: u8| {
+            recording
+                .settings
+                .get(&id)
+                .copied()
+                .unwrap_or_else(|| DeviceSettings::default_for(id))
+        };
+        let (placed, free): (Vec<_>, Vec<_>) = experts
+            .into_iter()
+            .partition(|e| settings_of(e.device_id).mode == ModeChoice::Instrument);
+        if placed.is_empty() {
+            let ids: Vec<String> = free.iter().map(|e| e.device_id.to_string()).collect();
+            self.comparison = Comparison::Unavailable(format!(
+                "the expert is compared in instrument mode: set device {} to instrument mode",
+                ids.join(" and ")
+            ));
+            return;
+        }
+        let placed = placed
             .into_iter()
             .map(|path| {
-                let settings = recording
-                    .settings
-                    .get(&path.device_id)
-                    .copied()
-                    .unwrap_or_else(|| DeviceSettings::default_for(path.device_id));
+                let settings = settings_of(path.device_id);
                 let scene = Track::from_points(path.tip_m.points().iter().map(|p| PathPoint {
                     t_s: p.t_s,
                     position_m: settings.to_scene(p.position_m),
