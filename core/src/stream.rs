@@ -19,7 +19,8 @@ use std::collections::{BTreeMap, VecDeque};
 use glam::{DQuat, DVec3};
 
 use crate::instrument::{
-    CalibrationError, CalibrationStatus, InstrumentPose, InstrumentSettings, InstrumentTracker,
+    CalibrationError, CalibrationStatus, Estimates, InstrumentPose, InstrumentSettings,
+    InstrumentTracker,
 };
 use crate::profile::{ImuSample, SensorProfile};
 use crate::protocol::{Decoder, DecoderStats, Event, Message, Sample};
@@ -259,6 +260,16 @@ impl StreamTracker {
         }
     }
 
+    /// What `device_id`'s instrument filter estimates now (not lagged like its poses: the
+    /// sensor-to-pivot distance's uncertainty while the calibration converges, for one);
+    /// `None` in free mode, if unseen, or before the filter has started.
+    pub fn estimates(&self, device_id: u8) -> Option<Estimates> {
+        match &self.devices.get(&device_id)?.engine {
+            Engine::Instrument { tracker, .. } => tracker.estimates(),
+            Engine::Free(_) => None,
+        }
+    }
+
     /// Device time of `device_id`'s newest sample pushed, seconds (on the poses' clock);
     /// `None` before its first sample (or its first since its track restarted).
     pub fn newest_t_s(&self, device_id: u8) -> Option<f64> {
@@ -377,6 +388,8 @@ mod tests {
         assert!((last.t_s - 2.999).abs() < 1e-9, "t = {}", last.t_s);
         assert!(last.position_m.is_finite());
         assert!(poses.iter().all(|p| p.instrument.is_none()));
+        // Free mode has no instrument filter to ask.
+        assert!(st.estimates(0).is_none() && st.estimates(7).is_none());
     }
 
     /// Two simulated instruments (as `laptrace serve --simulate` streams them), 200 Hz to
@@ -425,6 +438,20 @@ mod tests {
         let periods = (SECONDS * RATE_HZ) as usize;
         for (id, poses) in poses.iter().enumerate() {
             let id8 = id as u8;
+            // The filter's estimates now. In the task the distance to the pivot changes with
+            // the insertion, so its σ is the depth's uncertainty (millimetres), not the
+            // calibration's; the distance itself is the sensor-to-tip length less the depth.
+            let e = st.estimates(id8).expect("instrument mode has estimates");
+            let sigma_m = e.sensor_to_pivot_sigma_m;
+            assert!(
+                sigma_m > 0.0 && sigma_m < 0.02,
+                "device {id}: σ {sigma_m} m"
+            );
+            let depth_m = 0.40 - e.sensor_to_pivot_m;
+            assert!(
+                (0.05..0.25).contains(&depth_m),
+                "device {id}: depth {depth_m} m"
+            );
             // The lag: the newest samples have not come out yet, and say so.
             let pending = st.pending_samples(id8);
             assert_eq!(poses.len() + pending, periods, "device {id}");

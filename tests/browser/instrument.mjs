@@ -90,6 +90,7 @@ try {
 
   await check(`both instruments calibrate within ${CALIBRATED_WITHIN_S} s, saying so while they do`, async () => {
     const states = new Set();
+    const sigmasSeen = [];
     const t0 = Date.now();
     let last;
     while (Date.now() - t0 < CALIBRATED_WITHIN_S * 1000) {
@@ -99,6 +100,9 @@ try {
       const calibrating = last.find((c) => c.calibration === 'calibrating');
       if (calibrating) {
         assert(/pivot about the port to calibrate/.test(calibrating.text), `while calibrating: ${calibrating.text}`);
+        // The uncertainty so far, as the filter has it now.
+        const sigma = calibrating.text.match(/\(±(\d+\.\d) mm\)/);
+        if (sigma) sigmasSeen.push(Number(sigma[1]));
       }
       await page.waitForTimeout(100);
     }
@@ -106,6 +110,8 @@ try {
     console.log(`  calibrated ${took.toFixed(1)} s after connecting; states seen: ${[...states].join(' ')}`);
     assert(last.every((c) => c.calibration === 'calibrated'), `not calibrated: ${JSON.stringify(last)}`);
     assert([...states].some((s) => s.endsWith(':calibrating')), `never showed the calibration: ${[...states]}`);
+    console.log(`  uncertainty shown while calibrating: ${sigmasSeen.length ? `${Math.max(...sigmasSeen)} → ${Math.min(...sigmasSeen)} mm` : 'none'}`);
+    assert(sigmasSeen.length > 0 && sigmasSeen.every((x) => x > 0), `σ while calibrating: ${sigmasSeen}`);
     for (const c of last) {
       const sigma = Number(c.sigmaMm);
       assert(c.sigmaMm !== '' && sigma > 0 && sigma < 5, `device ${c.device}: uncertainty ${c.sigmaMm} mm`);

@@ -561,7 +561,14 @@ impl Live {
                     device_id,
                     mode: settings.mode,
                     depth_m: fix.as_ref().and_then(shown_depth_m),
-                    calibration: calibration_view(settings.mode, fix.as_ref(), None),
+                    // While it converges, the filter's uncertainty now (the poses lag).
+                    calibration: calibration_view(
+                        settings.mode,
+                        fix.as_ref(),
+                        self.tracker
+                            .estimates(device_id)
+                            .map(|e| e.sensor_to_pivot_sigma_m),
+                    ),
                 };
                 (device_id, CardContent { settings, readout })
             })
