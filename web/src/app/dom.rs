@@ -77,6 +77,27 @@ pub fn create(
     Ok(element)
 }
 
+/// Fills the button group `id` (a `.segmented` row) with one button per `(label,
+/// (attribute, value))`, none pressed yet; the buttons in order.
+pub fn segmented(
+    document: &Document,
+    id: &str,
+    items: Vec<(String, (&'static str, String))>,
+) -> Result<Vec<HtmlElement>, JsValue> {
+    let group = element_by_id(document, id)?;
+    items
+        .into_iter()
+        .map(|(label, (attribute, value))| {
+            let button = create(document, "button", "", Some(&label))?;
+            button.set_attribute("type", "button")?;
+            button.set_attribute(attribute, &value)?;
+            button.set_attribute("aria-pressed", "false")?;
+            group.append_child(&button)?;
+            Ok(button)
+        })
+        .collect()
+}
+
 /// Adds a listener for the life of the page (hence `forget`).
 pub fn listen<E: JsCast + 'static>(
     target: &EventTarget,

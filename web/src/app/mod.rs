@@ -7,6 +7,7 @@
 //! once (`replay_view`), and every frame moves the time cursor along it.
 
 mod api;
+mod comparison;
 mod dom;
 mod input;
 mod instruments;

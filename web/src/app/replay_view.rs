@@ -18,14 +18,15 @@ use web_sys::{
 };
 
 use super::api::{self, ApiError};
+use super::comparison::Comparison;
 use super::dom;
 use super::instruments::{self, CardContent};
 use super::{App, Mode, Pane};
 use crate::compare::{expert_colour, experts_of, AssessmentAnswer, CompareMode, ExpertPath};
 use crate::geometry::{device_path_strip, dimmed, marker_segments, ramp_path_strip, LineVertex};
 use crate::instrument::{
-    calibration_view, css_gradient_of, css_ramp, legend_stripes, port_segments, shaft_segments,
-    shown_depth_m, CalibrationView, DeviceSettings, ModeChoice, Readout,
+    calibration_view, port_segments, shaft_segments, shown_depth_m, CalibrationView, ModeChoice,
+    Readout,
 };
 use crate::path::PathPoint;
 use crate::playback::{speed_label, Playback, SHORT_STEP_S, SPEEDS};
@@ -60,7 +61,7 @@ pub enum Control {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Source {
     Device(u8),
-    /// Index in `ReplayView::experts`.
+    /// Index in `Comparison::experts`.
     Expert(usize),
 }
 
@@ -86,50 +87,6 @@ pub struct Inbox {
     experts: Option<Result<Vec<ExpertPath>, String>>,
 }
 
-/// An expert's path where the replay draws it: at the port of the trainee's instrument it
-/// is aligned with.
-#[derive(Debug)]
-struct SceneExpert {
-    path: ExpertPath,
-    scene: Track,
-}
-
-/// The comparison with an expert, as far as it has come.
-#[derive(Debug)]
-enum Comparison {
-    /// The assessment has not answered yet.
-    Loading,
-    /// Why there is none, in words for the controls' note.
-    Unavailable(String),
-    Ready(Vec<SceneExpert>),
-}
-
-impl Comparison {
-    fn experts(&self) -> &[SceneExpert] {
-        match self {
-            Self::Ready(experts) => experts,
-            Self::Loading | Self::Unavailable(_) => &[],
-        }
-    }
-}
-
-/// Where an expert's cursor is this frame.
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct ExpertCursor {
-    device_id: u8,
-    t_expert_s: f64,
-    /// Between the trainee's tip and the expert's aligned tip, metres.
-    gap_m: Option<f64>,
-    /// The expert's depth there (pivot to tip), metres.
-    depth_m: Option<f64>,
-}
-
-/// Length of an expert's shaft drawn outside the port, metres (the overlay has the tip
-/// alone; the shaft runs from it through the port).
-const EXPERT_SHAFT_OUTSIDE_M: f32 = 0.15;
-/// Colour of the line joining the trainee's cursor to the expert's aligned one.
-const ALIGNED_LINK_SRGBA: [f32; 4] = [0.80, 0.80, 0.82, 1.0];
-
 /// The replay's state and its part of the page.
 #[derive(Debug)]
 pub struct ReplayView {
@@ -143,12 +100,8 @@ pub struct ReplayView {
     layouts: Vec<Layout>,
     scrubbing: bool,
     drawn_reported: bool,
-    /// The comparison asked for (`compare=` in the URL, the controls, `c`).
-    compare: CompareMode,
-    /// Experts that arrived before the recording (placed once its ports are known).
-    experts_waiting: Option<Vec<ExpertPath>>,
+    /// The expert, overlaid or beside the trainee.
     comparison: Comparison,
-    cursors: Vec<ExpertCursor>,
     ui: Controls,
 }
 
@@ -162,14 +115,6 @@ struct Controls {
     time: Element,
     duration: Element,
     speeds: Vec<HtmlElement>,
-    compares: Vec<HtmlElement>,
-    compare_note: Element,
-    captions: Element,
-    legend_bar: HtmlElement,
-    caption_you: Element,
-    caption_expert: Element,
-    /// What the comparison's captions and data attributes show now.
-    compare_shown: Option<String>,
     notice: Element,
     notice_title: Element,
     notice_text: Element,
@@ -187,21 +132,8 @@ impl ReplayView {
         read_only: bool,
         compare: CompareMode,
     ) -> Result<Self, JsValue> {
-        let segmented = |id: &str, items: Vec<(String, (&'static str, String))>| {
-            let group = dom::element_by_id(document, id)?;
-            items
-                .into_iter()
-                .map(|(label, (attribute, value))| {
-                    let button = dom::create(document, "button", "", Some(&label))?;
-                    button.set_attribute("type", "button")?;
-                    button.set_attribute(attribute, &value)?;
-                    button.set_attribute("aria-pressed", "false")?;
-                    group.append_child(&button)?;
-                    Ok(button)
-                })
-                .collect::<Result<Vec<HtmlElement>, JsValue>>()
-        };
-        let speeds = segmented(
+        let speeds = dom::segmented(
+            document,
             "rp-speeds",
             SPEEDS
                 .iter()
@@ -209,16 +141,7 @@ impl ReplayView {
                 .map(|(index, &speed)| (speed_label(speed), ("data-speed", index.to_string())))
                 .collect(),
         )?;
-        let compares = segmented(
-            "rp-compare",
-            CompareMode::ALL
-                .iter()
-                .map(|m| (m.label().to_owned(), ("data-compare", m.key().to_owned())))
-                .collect(),
-        )?;
-        for button in &compares {
-            button.set_attribute("disabled", "")?;
-        }
+        let comparison = Comparison::new(document, canvas.clone(), compare)?;
         let ui = Controls {
             canvas,
             bar: dom::element_by_id(document, "replay-bar")?,
@@ -227,13 +150,6 @@ impl ReplayView {
             time: dom::element_by_id(document, "rp-time")?,
             duration: dom::element_by_id(document, "rp-duration")?,
             speeds,
-            compares,
-            compare_note: dom::element_by_id(document, "rp-compare-note")?,
-            captions: dom::element_by_id(document, "pane-captions")?,
-            legend_bar: dom::typed_by_id(document, "legend-bar")?,
-            caption_you: dom::element_by_id(document, "pane-you")?,
-            caption_expert: dom::element_by_id(document, "pane-expert")?,
-            compare_shown: None,
             notice: dom::element_by_id(document, "notice")?,
             notice_title: dom::element_by_id(document, "notice-title")?,
             notice_text: dom::element_by_id(document, "notice-text")?,
@@ -251,13 +167,9 @@ impl ReplayView {
             layouts: Vec::new(),
             scrubbing: false,
             drawn_reported: false,
-            compare,
-            experts_waiting: None,
-            comparison: Comparison::Loading,
-            cursors: Vec::new(),
+            comparison,
             ui,
         };
-        view.sync_compare_controls();
         if view.inbox.is_some() {
             view.notice("Loading the recording…", "", Some(0));
         } else {
@@ -289,10 +201,7 @@ impl ReplayView {
         }
         let mut changed = false;
         if let Some(experts) = experts {
-            match experts {
-                Ok(experts) => self.experts_waiting = Some(experts),
-                Err(why) => self.comparison = Comparison::Unavailable(why),
-            }
+            self.comparison.arrived(experts);
             changed = true;
         }
         if let Some(outcome) = outcome {
@@ -305,19 +214,17 @@ impl ReplayView {
                 Err(error) => self.set_failed(&error),
             }
         }
-        if self.recording.is_none() {
+        let Some(recording) = &self.recording else {
             return false;
-        }
-        if let Some(experts) = self.experts_waiting.take() {
-            self.place_experts(experts);
-        }
-        if !matches!(self.comparison, Comparison::Loading) {
+        };
+        changed |= self.comparison.place(recording);
+        if !self.comparison.is_loading() {
             // Both answers are in.
             self.inbox = None;
         }
         if changed {
             self.lay_out(vertices);
-            self.sync_compare_controls();
+            self.comparison.refresh();
         }
         changed
     }
@@ -394,61 +301,9 @@ impl ReplayView {
         self.recording = Some(recording);
     }
 
-    /// Puts each expert at the port of the trainee's instrument it is aligned with. A
-    /// device the replay tracks in free mode has no tip to compare (the bridge aligned its
-    /// instrument-mode tip): its expert is left out, and the note says why.
-    fn place_experts(&mut self, experts: Vec<ExpertPath>) {
-        let Some(recording) = &self.recording else {
-            return;
-        };
-        let settings_of = |id: u8| {
-            recording
-                .settings
-                .get(&id)
-                .copied()
-                .unwrap_or_else(|| DeviceSettings::default_for(id))
-        };
-        let (placed, free): (Vec<_>, Vec<_>) = experts
-            .into_iter()
-            .partition(|e| settings_of(e.device_id).mode == ModeChoice::Instrument);
-        if placed.is_empty() {
-            let ids: Vec<String> = free.iter().map(|e| e.device_id.to_string()).collect();
-            self.comparison = Comparison::Unavailable(format!(
-                "the expert is compared in instrument mode: set device {} to instrument mode",
-                ids.join(" and ")
-            ));
-            return;
-        }
-        let placed = placed
-            .into_iter()
-            .map(|path| {
-                let settings = settings_of(path.device_id);
-                let scene = Track::from_points(path.tip_m.points().iter().map(|p| PathPoint {
-                    t_s: p.t_s,
-                    position_m: settings.to_scene(p.position_m),
-                }));
-                SceneExpert { path, scene }
-            })
-            .collect();
-        self.comparison = Comparison::Ready(placed);
-    }
-
-    fn experts(&self) -> &[SceneExpert] {
-        self.comparison.experts()
-    }
-
-    /// The comparison drawn: the one asked for, when there is an expert.
-    fn compare_mode(&self) -> CompareMode {
-        if self.experts().is_empty() {
-            CompareMode::Off
-        } else {
-            self.compare
-        }
-    }
-
     /// How many views the canvas is split into.
     pub fn view_count(&self) -> usize {
-        self.compare_mode().views()
+        self.comparison.mode().views()
     }
 
     /// Lays out the vertices to upload into `vertices`: per path (each device's, then each
@@ -488,10 +343,7 @@ impl ReplayView {
 
     /// What the camera frames: the recording, and the experts when they are drawn.
     pub fn bounds_m(&self) -> Option<(Vec3, Vec3)> {
-        let experts = (self.compare_mode() != CompareMode::Off)
-            .then(|| self.experts().iter().filter_map(|e| e.scene.bounds_m()))
-            .into_iter()
-            .flatten();
+        let experts = self.comparison.bounds_m();
         self.recording
             .as_ref()?
             .bounds_m()
@@ -506,14 +358,8 @@ impl ReplayView {
         if self.recording.is_none() {
             return path_legend_text(0.0);
         }
-        let text = replay_legend_text(self.playback.duration_s());
-        match self.compare_mode() {
-            CompareMode::Off => text,
-            CompareMode::Overlay => {
-                format!("{text} · ivory: the expert, aligned; the grey line joins matched points")
-            }
-            CompareMode::SideBySide => format!("{text} · right: the expert, aligned"),
-        }
+        self.comparison
+            .legend_text(replay_legend_text(self.playback.duration_s()))
     }
 
     pub fn control(&mut self, control: Control) {
@@ -530,130 +376,9 @@ impl ReplayView {
             Control::Faster => p.faster(),
             Control::Slower => p.slower(),
             Control::Scrubbing(on) => self.scrubbing = on,
-            Control::Compare(mode) => self.compare = mode,
-            Control::NextCompare => self.compare = self.compare.next(),
+            Control::Compare(mode) => self.comparison.ask(mode),
+            Control::NextCompare => self.comparison.ask_next(),
         }
-        if matches!(control, Control::Compare(_) | Control::NextCompare) {
-            self.sync_compare_controls();
-        }
-    }
-
-    /// The comparison's buttons and note, and `data-compare`, `data-experts`.
-    fn sync_compare_controls(&mut self) {
-        let mode = self.compare_mode();
-        let ready = !self.experts().is_empty();
-        for (button, choice) in self.ui.compares.iter().zip(CompareMode::ALL) {
-            let _ = if ready {
-                button.remove_attribute("disabled")
-            } else {
-                button.set_attribute("disabled", "")
-            };
-            let _ = button.set_attribute("aria-pressed", &(choice == mode).to_string());
-        }
-        let note = match &self.comparison {
-            Comparison::Loading => "aligning with the expert…".to_owned(),
-            Comparison::Unavailable(why) => why.clone(),
-            Comparison::Ready(experts) => experts
-                .iter()
-                .map(|e| {
-                    let who = e.path.expert_name.as_deref().unwrap_or("closest expert");
-                    format!(
-                        "{}: {who}, {:.0} mm apart on average",
-                        e.path.role,
-                        e.path.dtw_distance_m * 1e3
-                    )
-                })
-                .collect::<Vec<_>>()
-                .join(" · "),
-        };
-        self.ui.compare_note.set_text_content(Some(&note));
-        let canvas = &self.ui.canvas;
-        let _ = canvas.set_attribute("data-compare", mode.key());
-        let _ = canvas.set_attribute("data-experts", &self.experts().len().to_string());
-        dom::set_shown(&self.ui.captions, mode == CompareMode::SideBySide);
-        // The legend gains the expert's ramp while it is drawn.
-        let mut ramps = vec![css_ramp(0), css_ramp(1)];
-        if mode != CompareMode::Off {
-            ramps.push(css_gradient_of(expert_colour));
-        }
-        let _ = self
-            .ui
-            .legend_bar
-            .style()
-            .set_property("background", &legend_stripes(&ramps));
-        self.ui.compare_shown = None;
-    }
-
-    /// Where the expert cursors are: the side-by-side captions, and `data-expert-cursors`
-    /// (JSON: the trainee's time and each expert's matched time and distance) for tests.
-    fn sync_compare_readout(&mut self) {
-        let mode = self.compare_mode();
-        if mode == CompareMode::Off {
-            return;
-        }
-        let t_s = self.t0_s + self.playback.position_s();
-        let readout = serde_json::json!({
-            "t_s": (t_s * 1e3).round() / 1e3,
-            "experts": self.cursors.iter().map(|c| serde_json::json!({
-                "device_id": c.device_id,
-                "t_expert_s": (c.t_expert_s * 1e3).round() / 1e3,
-                "gap_mm": c.gap_m.map(|g| (g * 1e4).round() / 10.0),
-                "depth_mm": c.depth_m.map(|d| (d * 1e4).round() / 10.0),
-            })).collect::<Vec<_>>(),
-        })
-        .to_string();
-        if self.ui.compare_shown.as_deref() == Some(readout.as_str()) {
-            return;
-        }
-        let _ = self
-            .ui
-            .canvas
-            .set_attribute("data-expert-cursors", &readout);
-        if mode == CompareMode::SideBySide {
-            let you = match self.status.trainee.as_str() {
-                "" => "You".to_owned(),
-                name => format!("You · {name}"),
-            };
-            self.ui.caption_you.set_text_content(Some(&format!(
-                "{you} · {}",
-                crate::sessions::format_seconds(t_s - self.t0_s)
-            )));
-            let names: Vec<&str> = self
-                .experts()
-                .iter()
-                .filter_map(|e| e.path.expert_name.as_deref())
-                .collect();
-            let mut names = names;
-            names.dedup();
-            let who = if names.is_empty() {
-                "Expert".to_owned()
-            } else {
-                format!("Expert · {}", names.join(", "))
-            };
-            let at = self
-                .experts()
-                .iter()
-                .zip(&self.cursors)
-                .map(|(e, c)| {
-                    let depth = c
-                        .depth_m
-                        .map_or(String::new(), |d| format!(", {:.0} mm deep", d * 1e3));
-                    let gap = c
-                        .gap_m
-                        .map_or(String::new(), |g| format!(", {:.0} mm apart", g * 1e3));
-                    format!(
-                        "{} at {}{depth}{gap}",
-                        e.path.role,
-                        crate::sessions::format_seconds(c.t_expert_s)
-                    )
-                })
-                .collect::<Vec<_>>()
-                .join(" · ");
-            self.ui
-                .caption_expert
-                .set_text_content(Some(&format!("{who} · aligned: {at}")));
-        }
-        self.ui.compare_shown = Some(readout);
     }
 
     /// Advances the clock and lays out this frame in `panes` (the first, and the second
@@ -669,7 +394,6 @@ impl ReplayView {
         for pane in panes.iter_mut() {
             pane.ranges.clear();
         }
-        self.cursors.clear();
         let Some(recording) = &self.recording else {
             return;
         };
@@ -677,9 +401,9 @@ impl ReplayView {
             self.playback.advance(dt_s);
         }
         let t_s = self.t0_s + self.playback.position_s();
-        let mode = self.compare_mode();
+        let mode = self.comparison.mode();
         let experts = self.comparison.experts();
-        let expert_pane = (mode.views() - 1).min(panes.len() - 1);
+        let expert_pane = self.comparison.pane().min(panes.len() - 1);
         for layout in &self.layouts {
             let (track, t_s, t_range_s, pane) = match layout.source {
                 Source::Device(id) => match recording.tracks.get(&id) {
@@ -689,8 +413,7 @@ impl ReplayView {
                 Source::Expert(_) if mode == CompareMode::Off => continue,
                 Source::Expert(k) => {
                     let e = &experts[k];
-                    let t_expert_s = e.path.warp.expert_time_s(t_s);
-                    (&e.scene, t_expert_s, e.path.span_s(), expert_pane)
+                    (&e.scene, e.time_at(t_s), e.path.span_s(), expert_pane)
                 }
             };
             draw_to_cursor(
@@ -724,52 +447,7 @@ impl ReplayView {
                 );
             }
         }
-        // Each expert's aligned cursor: joined to the trainee's in one view, through the
-        // same port in the second.
-        for e in experts {
-            let t_expert_s = e.path.warp.expert_time_s(t_s);
-            let expert_tip = e.scene.position_at(t_expert_s);
-            let trainee_tip = recording
-                .tracks
-                .get(&e.path.device_id)
-                .and_then(|t| t.position_at(t_s));
-            self.cursors.push(ExpertCursor {
-                device_id: e.path.device_id,
-                t_expert_s,
-                gap_m: expert_tip.zip(trainee_tip).map(|(a, b)| a.distance(b)),
-                // The overlay is in the pivot frame: the tip's distance from the origin.
-                depth_m: e.path.tip_m.position_at(t_expert_s).map(|p| p.length()),
-            });
-            let Some(expert_tip) = expert_tip.map(|p| p.as_vec3()) else {
-                continue;
-            };
-            match mode {
-                CompareMode::Off => {}
-                CompareMode::Overlay => {
-                    if let Some(trainee_tip) = trainee_tip {
-                        panes[0].markers.extend([
-                            LineVertex::new(trainee_tip.as_vec3(), ALIGNED_LINK_SRGBA),
-                            LineVertex::new(expert_tip, ALIGNED_LINK_SRGBA),
-                        ]);
-                    }
-                }
-                CompareMode::SideBySide => {
-                    let markers = &mut panes[expert_pane].markers;
-                    if let Some(settings) = recording.settings.get(&e.path.device_id) {
-                        let port_m = settings.port_m();
-                        port_segments(port_m, port_size_m, markers);
-                        let outward = (port_m - expert_tip).normalize_or_zero();
-                        let [r, g, b] = expert_colour(1.0);
-                        let colour = [r, g, b, 1.0];
-                        let outer_m = port_m + outward * EXPERT_SHAFT_OUTSIDE_M;
-                        markers.extend(
-                            [expert_tip, port_m, port_m, outer_m]
-                                .map(|p| LineVertex::new(p, colour)),
-                        );
-                    }
-                }
-            }
-        }
+        self.comparison.draw(recording, t_s, port_size_m, panes);
         self.status.t_s = self.playback.position_s();
         self.status.playing = self.playback.is_playing();
         self.status.speed = self.playback.speed();
@@ -854,7 +532,9 @@ impl ReplayView {
         if before != now {
             self.sync_all(now);
         }
-        self.sync_compare_readout();
+        let t_s = self.t0_s + self.playback.position_s();
+        self.comparison
+            .sync_readout(t_s, self.t0_s, &self.status.trainee);
     }
 
     fn sync_all(&mut self, (ms, playing, speed, duration_ms): (i64, bool, usize, i64)) {
