@@ -27,6 +27,7 @@ import {
 const SCREENSHOT_DIR = process.env.SCREENSHOT_DIR || 'screenshots';
 mkdirSync(SCREENSHOT_DIR, { recursive: true });
 const LONG_MINUTES = Number(process.env.LONG_SESSION_MINUTES || 10);
+const INSTRUMENT_MINUTES = Number(process.env.LONG_INSTRUMENT_SESSION_MINUTES || 5);
 const { check, counts } = tap();
 
 const TRAINEE = 'Test Trainee';
@@ -288,42 +289,63 @@ try {
     }
   });
 
-  await check(`time from opening the share link of a ${LONG_MINUTES}-minute session to its fully drawn path`, async () => {
-    // A short session whose recording file (DIR/sessions/<id>.ltraw, docs/SESSIONS-API.md)
-    // is then replaced by a synthetic long one: the bridge serves it like any recording.
-    const started = await api(base, 'POST', '/api/sessions', { trainee: 'Long Session', task: TASK });
+  // A short session whose recording file (DIR/sessions/<id>.ltraw, docs/SESSIONS-API.md)
+  // is then replaced by a synthetic long one: the bridge serves it like any recording.
+  // Free mode on both backends; instrument mode (the session says so for its device, as the
+  // page's settings would) on one: what a replay costs per sample, end to end.
+  const longReplay = async ({ label, minutes, devices, backends }) => {
+    const started = await api(base, 'POST', '/api/sessions', { trainee: 'Long Session', task: TASK, devices });
     assert(started.status === 201, `start: ${started.status}`);
     await new Promise((r) => setTimeout(r, 500));
     const stopped = await api(base, 'POST', `/api/sessions/${started.json.id}/stop`);
     assert(stopped.status === 200, `stop: ${stopped.status}`);
-    const bytes = longRecording(LONG_MINUTES);
+    const bytes = longRecording(minutes);
     const file = join(dataDir, 'sessions', `${started.json.id}.ltraw`);
     assert(existsSync(file), `no recording at ${file}`);
     writeFileSync(file, bytes);
     const made = await api(base, 'POST', `/api/sessions/${started.json.id}/shares`);
     assert(made.status === 201, `share: ${made.status}`);
-    for (const backend of ['webgl2', 'webgpu']) {
+    for (const backend of backends) {
       context = await launch(backend);
       const page = await context.newPage();
       page.on('console', (m) => consoleLines.push(`[long ${backend} ${m.type()}] ${m.text()}`));
       const t0 = Date.now();
       await page.goto(`${base}${made.json.url}?backend=${backend}`);
-      await page.waitForFunction(() => document.getElementById('view').dataset.replayDrawnMs, null, { timeout: 120000 });
+      await page.waitForFunction(() => document.getElementById('view').dataset.replayDrawnMs, null, { timeout: 180000 });
       const wallMs = Date.now() - t0;
       const t = await page.evaluate(() => {
         const d = document.getElementById('view').dataset;
         return { fetched: d.replayFetchedMs, tracked: d.replayTrackedMs, drawn: d.replayDrawnMs, samples: d.replaySamples, points: d.replayPoints };
       });
       const s = await status(page);
-      console.log(`  ${backend}: ${LONG_MINUTES} min (${(bytes.length / 1e6).toFixed(1)} MB, ${t.samples} samples, ${t.points} path points): `
-        + `fully drawn ${t.drawn} ms after navigation (fetched at ${t.fetched} ms, tracked at ${t.tracked} ms); ${wallMs} ms wall clock from goto`);
-      assert(Number(t.samples) === LONG_MINUTES * 60000, `samples ${t.samples}`);
-      assert(Math.abs(Number(s.duration) - LONG_MINUTES * 60) < 1, `duration ${s.duration}`);
+      const perSampleUs = (1000 * (Number(t.tracked) - Number(t.fetched))) / Number(t.samples);
+      console.log(`  ${backend}, ${label}: ${minutes} min (${(bytes.length / 1e6).toFixed(1)} MB, ${t.samples} samples, ${t.points} path points): `
+        + `fully drawn ${t.drawn} ms after navigation (fetched at ${t.fetched} ms, tracked at ${t.tracked} ms: `
+        + `${perSampleUs.toFixed(1)} µs per sample); ${wallMs} ms wall clock from goto`);
+      assert(Number(t.samples) === minutes * 60000, `samples ${t.samples}`);
+      assert(Math.abs(Number(s.duration) - minutes * 60) < 1, `duration ${s.duration}`);
       assert(/^replay · Long Session · peg transfer · t = /.test(s.text), `status: ${s.text}`);
-      await page.screenshot({ path: join(SCREENSHOT_DIR, `replay-long-${backend}.png`), timeout: 90000 });
+      if (devices.length) {
+        const card = await page.evaluate(() => ({ ...document.querySelector('#instrument-list .instrument').dataset }));
+        assert(card.mode === 'instrument' && card.calibration === 'calibrated', `card at the end: ${JSON.stringify(card)}`);
+      }
+      await page.screenshot({ path: join(SCREENSHOT_DIR, `replay-long-${label.replace(' ', '-')}-${backend}.png`), timeout: 90000 });
       await context.close();
       context = undefined;
     }
+  };
+
+  await check(`time from opening the share link of a ${LONG_MINUTES}-minute session to its fully drawn path`, async () => {
+    await longReplay({ label: 'free mode', minutes: LONG_MINUTES, devices: [], backends: ['webgl2', 'webgpu'] });
+  });
+
+  await check(`the same for a ${INSTRUMENT_MINUTES}-minute session in instrument mode`, async () => {
+    await longReplay({
+      label: 'instrument mode',
+      minutes: INSTRUMENT_MINUTES,
+      devices: [{ device_id: 0, mode: 'instrument', geometry: { shaft_axis: 'x', sensor_to_tip_m: 0.4 } }],
+      backends: ['webgl2'],
+    });
   });
 } finally {
   if (counts.failed) console.log(consoleLines.slice(-40).join('\n'));

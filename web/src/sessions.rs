@@ -106,7 +106,8 @@ impl Session {
     /// The settings to replay this session with: each device's as recorded where the
     /// session says, else what `remembered` holds for it (this browser's), else free mode
     /// (a session that does not say was not set up in instrument mode, and free mode is
-    /// also far cheaper to replay: instrument mode costs ~50 µs a sample).
+    /// also far cheaper to replay: instrument mode costs ~25 µs a sample, free mode ~1 µs;
+    /// `tests/browser/replay.mjs` measures both).
     pub fn settings_book(&self, remembered: BTreeMap<String, DeviceSettings>) -> SettingsBook {
         let mut book = SettingsBook {
             by_key: remembered,
