@@ -521,18 +521,9 @@ fn rejects_bad_input() {
 
 /// Relative error of the tracked metric against the truth's, per issue 7's targeted metric.
 fn misses(p: &laptrace_core::metrics::eval::Paired) -> Vec<String> {
-    let targets = [
-        ("task_time_s", 0.05),
-        ("path_length_m", 0.05),
-        ("depth_path_m", 0.05),
-        ("angular_path_rad", 0.05),
-        ("normalized_jerk", 0.10),
-        ("ldlj", 0.10),
-        ("sparc", 0.10),
-    ];
     let (truth, tracked) = (p.truth.named(), p.tracked.named());
     let mut out = Vec::new();
-    for (name, target) in targets {
+    for (name, target) in laptrace_core::metrics::eval::ACCURACY_TARGETS {
         let k = truth.iter().position(|(n, _)| *n == name).unwrap();
         let e = (tracked[k].1 - truth[k].1) / truth[k].1.abs();
         eprintln!(

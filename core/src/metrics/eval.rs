@@ -3,6 +3,8 @@
 //! trainees (issue 7's validation; what `examples/metrics_bench.rs` prints). Pure: it
 //! returns numbers.
 
+use glam::DVec3;
+
 use super::{
     instrument_metrics, InstrumentMetrics, MetricSettings, MetricsError, TrajectorySample,
 };
@@ -10,35 +12,45 @@ use crate::instrument::eval::{settings_for, simulate, BenchCase, Recording};
 use crate::instrument::{process_batch, CalibrationError, InstrumentPose, Mode};
 use crate::sim::{AnalogReads, Cohort, SensorModel, SimConfig, Skill, TaskSettings};
 
-/// The truth of `rec` from its task's start (after the pivot calibration) on.
-pub fn truth_trajectory(rec: &Recording) -> Vec<TrajectorySample> {
-    rec.truth
-        .iter()
+/// The metrics issue 7 sets accuracy targets for (tracker against truth), with each one's
+/// largest relative error.
+pub const ACCURACY_TARGETS: [(&str, f64); 7] = [
+    ("task_time_s", 0.05),
+    ("path_length_m", 0.05),
+    ("depth_path_m", 0.05),
+    ("angular_path_rad", 0.05),
+    ("normalized_jerk", 0.10),
+    ("ldlj", 0.10),
+    ("sparc", 0.10),
+];
+
+/// `(tip, depth)` per sample of `rec` (pivot at the origin), from its task's start (after
+/// the pivot calibration) on, as metric samples.
+fn task_trajectory(
+    rec: &Recording,
+    per_sample: impl Iterator<Item = (DVec3, f64)>,
+) -> Vec<TrajectorySample> {
+    per_sample
         .enumerate()
         .skip(rec.task_start)
-        .map(|(i, t)| TrajectorySample {
+        .map(|(i, (tip_m, depth_m))| TrajectorySample {
             t_s: i as f64 * rec.dt_s,
-            tip_m: t.tip_m,
-            depth_m: t.depth_m,
-            shaft_unit: t.tip_m.normalize_or_zero(),
+            tip_m,
+            depth_m,
+            shaft_unit: tip_m.normalize_or_zero(),
         })
         .collect()
+}
+
+/// The truth of `rec` from its task's start (after the pivot calibration) on.
+pub fn truth_trajectory(rec: &Recording) -> Vec<TrajectorySample> {
+    task_trajectory(rec, rec.truth.iter().map(|t| (t.tip_m, t.depth_m)))
 }
 
 /// The tracker's output over the same samples as [`truth_trajectory`] (its world frame
 /// has the pivot at the origin; its heading is its own, which no metric sees).
 pub fn tracked_trajectory(poses: &[InstrumentPose], rec: &Recording) -> Vec<TrajectorySample> {
-    poses
-        .iter()
-        .enumerate()
-        .skip(rec.task_start)
-        .map(|(i, p)| TrajectorySample {
-            t_s: i as f64 * rec.dt_s,
-            tip_m: p.tip_m,
-            depth_m: p.depth_m,
-            shaft_unit: p.tip_m.normalize_or_zero(),
-        })
-        .collect()
+    task_trajectory(rec, poses.iter().map(|p| (p.tip_m, p.depth_m)))
 }
 
 /// Why a case gave no metrics.
