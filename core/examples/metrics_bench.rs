@@ -24,17 +24,21 @@ use laptrace_core::instrument::eval::simulate;
 use laptrace_core::instrument::Mode;
 use laptrace_core::metrics::eval::{
     accuracy_config, auc, cohen_d, cohort_config, evaluate, truth_trajectory, Paired,
+    ACCURACY_TARGETS,
 };
 use laptrace_core::metrics::{instrument_metrics, MetricSettings, TrajectorySample};
 use laptrace_core::sim::rng::Rng;
 use laptrace_core::sim::{Cohort, SensorModel, SimConfig};
 
-/// Runs `job` on every item on two threads, results in input order.
+/// Threads the runs share (the machines this runs on have two cores).
+const THREADS: usize = 2;
+
+/// Runs `job` on every item on [`THREADS`] threads, results in input order.
 fn parallel<T: Sync, R: Send>(items: &[T], job: impl Fn(&T) -> R + Sync) -> Vec<R> {
     let next = AtomicUsize::new(0);
     let out: Mutex<Vec<Option<R>>> = Mutex::new((0..items.len()).map(|_| None).collect());
     std::thread::scope(|s| {
-        for _ in 0..2 {
+        for _ in 0..THREADS {
             s.spawn(|| loop {
                 let i = next.fetch_add(1, Ordering::Relaxed);
                 let Some(item) = items.get(i) else { break };
@@ -49,17 +53,6 @@ fn parallel<T: Sync, R: Send>(items: &[T], job: impl Fn(&T) -> R + Sync) -> Vec<
         .map(|r| r.unwrap())
         .collect()
 }
-
-/// The metrics the issue sets targets for: (name, target relative error).
-const TARGETS: [(&str, f64); 7] = [
-    ("task_time_s", 0.05),
-    ("path_length_m", 0.05),
-    ("depth_path_m", 0.05),
-    ("angular_path_rad", 0.05),
-    ("normalized_jerk", 0.10),
-    ("ldlj", 0.10),
-    ("sparc", 0.10),
-];
 
 fn sensor_name(s: SensorModel) -> &'static str {
     match s {
@@ -100,7 +93,10 @@ fn accuracy(seeds: &[u64], settings: &MetricSettings) {
         .collect();
     for (k, name) in names.iter().enumerate() {
         let mut cells = Vec::new();
-        let target = TARGETS.iter().find(|(n, _)| n == name).map(|(_, t)| *t);
+        let target = ACCURACY_TARGETS
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, t)| *t);
         let (mut met, mut total) = (0, 0);
         let first_truth = match &results[0] {
             Ok(p) => p.truth.named()[k].1,
@@ -143,10 +139,14 @@ fn accuracy(seeds: &[u64], settings: &MetricSettings) {
             println!("{} seed {}: {e}", sensor_name(c.sensor), c.seed);
         }
     }
+    print_timing(cases.len(), start);
+}
+
+/// A table's footer: how many runs took how long.
+fn print_timing(runs: usize, start: Instant) {
     println!();
     println!(
-        "({} runs in {:.1} s on 2 threads)",
-        cases.len(),
+        "({runs} runs in {:.1} s on {THREADS} threads)",
         start.elapsed().as_secs_f64()
     );
     println!();
@@ -255,13 +255,7 @@ fn separation(
             auc(&ek, &nk),
         );
     }
-    println!();
-    println!(
-        "({} runs in {:.1} s on 2 threads)",
-        cases.len(),
-        start.elapsed().as_secs_f64()
-    );
-    println!();
+    print_timing(cases.len(), start);
 }
 
 fn main() {
