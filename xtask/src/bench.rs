@@ -251,33 +251,27 @@ pub fn run(args: &[String]) -> Result<()> {
         cmd.env("LAPTRACE_BROAD_DIR", &broad);
         sh::exec(cmd)
     })?;
+    // core's simulator benches: release builds of its examples.
+    let core_example = |name: &str| {
+        sh::cargo(&[
+            "run",
+            "--release",
+            "-q",
+            "-p",
+            "laptrace-core",
+            "--example",
+            name,
+        ])
+    };
     if instrument {
         sh::step(
             "instrument mode on simulated training tasks (issue 4)",
-            || {
-                sh::cargo(&[
-                    "run",
-                    "--release",
-                    "-q",
-                    "-p",
-                    "laptrace-core",
-                    "--example",
-                    "instrument_bench",
-                ])
-            },
+            || core_example("instrument_bench"),
         )?;
     }
     if metrics {
         sh::step("skill metrics: accuracy and separation (issue 7)", || {
-            sh::cargo(&[
-                "run",
-                "--release",
-                "-q",
-                "-p",
-                "laptrace-core",
-                "--example",
-                "metrics_bench",
-            ])
+            core_example("metrics_bench")
         })?;
     }
     if wasm_bench {
