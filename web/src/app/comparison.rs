@@ -119,7 +119,7 @@ impl Comparison {
                 shown: None,
             },
         };
-        comparison.sync_controls();
+        comparison.refresh();
         Ok(comparison)
     }
 
@@ -197,7 +197,7 @@ impl Comparison {
     /// Asks for `mode`.
     pub fn ask(&mut self, mode: CompareMode) {
         self.asked = mode;
-        self.sync_controls();
+        self.refresh();
     }
 
     /// Asks for the next mode, round (the `c` key).
@@ -278,8 +278,9 @@ impl Comparison {
         }
     }
 
-    /// The buttons and the note, the legend's stripes, and `data-compare`, `data-experts`.
-    fn sync_controls(&mut self) {
+    /// The buttons and the note, the legend's stripes, and `data-compare`, `data-experts`,
+    /// as the state and the mode are now.
+    pub fn refresh(&mut self) {
         let mode = self.mode();
         let count = self.experts().len();
         let ready = count > 0;
@@ -322,11 +323,6 @@ impl Comparison {
             .style()
             .set_property("background", &legend_stripes(&ramps));
         ui.shown = None;
-    }
-
-    /// After the state changed: the controls say so.
-    pub fn refresh(&mut self) {
-        self.sync_controls();
     }
 
     /// Where the expert cursors are: the side-by-side captions, and `data-expert-cursors`
