@@ -1,5 +1,7 @@
 // Starting the real `laptrace serve` on a free port and reading the URL it prints.
-import { spawn } from 'node:child_process';
+import { execFileSync, spawn } from 'node:child_process';
+import { existsSync } from 'node:fs';
+import { dirname, join, resolve } from 'node:path';
 
 /// `args` go after `serve --listen <listen>` (e.g. `['--simulate', '--data-dir', dir]`).
 export function startBridge(args, listen = '127.0.0.1:0') {
@@ -42,4 +44,16 @@ export async function api(base, method, path, body) {
   let json = null;
   try { json = text ? JSON.parse(text) : null; } catch { json = text; }
   return { status: res.status, json, headers: res.headers };
+}
+
+/// The built example `name` of package `pkg` (next to LAPTRACE_BIN, or `$envVar`), built
+/// now if it is not there: the tests' generators of recordings and sessions.
+export function exampleBin(pkg, name, envVar) {
+  const bin = process.env[envVar]
+    || join(dirname(resolve(process.env.LAPTRACE_BIN)), 'examples', name);
+  if (!existsSync(bin)) {
+    execFileSync('cargo', ['build', '--quiet', '-p', pkg, '--example', name],
+      { cwd: resolve('../..'), stdio: 'inherit' });
+  }
+  return bin;
 }

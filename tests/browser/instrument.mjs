@@ -52,7 +52,6 @@ async function devicePixels(page, png) {
   return (await colourPixels(page, png, DEVICE_HUE))[0];
 }
 
-
 const dataDir = mkdtempSync(join(tmpdir(), 'laptrace-instruments-'));
 const bridge = startBridge(['--simulate', '--data-dir', dataDir]);
 const consoleLines = [];

@@ -17,9 +17,9 @@
 import { execFileSync } from 'node:child_process';
 import { existsSync, mkdirSync, mkdtempSync, readFileSync, rmSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
-import { dirname, join, resolve } from 'node:path';
+import { dirname, join } from 'node:path';
 import { launch } from './chromium.mjs';
-import { api, startBridge, stopBridge } from './bridge.mjs';
+import { api, exampleBin, startBridge, stopBridge } from './bridge.mjs';
 import {
   tap, assert, status, waitForStatus, waitForFrames, hideOverlays, differingPixels,
 } from './page.mjs';
@@ -33,15 +33,9 @@ const { check, counts } = tap();
 const TRAINEE = 'Test Trainee';
 const TASK = 'peg transfer';
 
-
 /// A synthetic recording of `minutes` of the simulated instrument (built on demand).
 function longRecording(minutes) {
-  const bin = process.env.SIMULATED_RECORDING_BIN
-    || join(dirname(resolve(process.env.LAPTRACE_BIN)), 'examples', 'simulated_recording');
-  if (!existsSync(bin)) {
-    execFileSync('cargo', ['build', '--quiet', '-p', 'laptrace-web', '--example', 'simulated_recording'],
-      { cwd: resolve('../..'), stdio: 'inherit' });
-  }
+  const bin = exampleBin('laptrace-web', 'simulated_recording', 'SIMULATED_RECORDING_BIN');
   const out = join(mkdtempSync(join(tmpdir(), 'laptrace-long-')), 'long.ltraw');
   execFileSync(bin, ['--minutes', String(minutes), '--out', out], { stdio: 'inherit' });
   const bytes = readFileSync(out);

@@ -16,11 +16,11 @@
 // Screenshots: $SCREENSHOT_DIR/report.png, report-print.png, report.pdf, compare-overlay.png,
 // compare-side.png.
 import { execFileSync } from 'node:child_process';
-import { existsSync, mkdirSync, mkdtempSync, readFileSync, rmSync, statSync } from 'node:fs';
+import { mkdirSync, mkdtempSync, readFileSync, rmSync, statSync } from 'node:fs';
 import { tmpdir } from 'node:os';
-import { dirname, join, resolve } from 'node:path';
+import { join } from 'node:path';
 import { launch } from './chromium.mjs';
-import { api, startBridge, stopBridge } from './bridge.mjs';
+import { api, exampleBin, startBridge, stopBridge } from './bridge.mjs';
 import { assert, colourPixels, DEVICE_HUE, EXPERT_IVORY, tap, waitForFrames } from './page.mjs';
 
 const SCREENSHOT_DIR = process.env.SCREENSHOT_DIR || 'screenshots';
@@ -30,15 +30,9 @@ const { check, counts } = tap();
 const TRAINEE = 'Test Trainee';
 const TASK = 'peg transfer';
 
-
 /// Seeds `dir` with closed sessions (built on demand, like replay.mjs's long recording).
 function seed(dir) {
-  const bin = process.env.SEED_SESSIONS_BIN
-    || join(dirname(resolve(process.env.LAPTRACE_BIN)), 'examples', 'seed_sessions');
-  if (!existsSync(bin)) {
-    execFileSync('cargo', ['build', '--quiet', '-p', 'laptrace-bridge', '--example', 'seed_sessions'],
-      { cwd: resolve('../..'), stdio: 'inherit' });
-  }
+  const bin = exampleBin('laptrace-bridge', 'seed_sessions', 'SEED_SESSIONS_BIN');
   execFileSync(bin, ['--data-dir', dir, '--task', TASK, '--experts', '2', '--trainee', TRAINEE,
     '--earlier', '1', '--seconds', '30'], { stdio: 'inherit' });
 }
