@@ -19,12 +19,11 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::Instant;
 
-use glam::DVec3;
 use laptrace_core::instrument::eval::simulate;
 use laptrace_core::instrument::Mode;
 use laptrace_core::metrics::eval::{
-    accuracy_config, auc, cohen_d, cohort_config, evaluate, truth_trajectory, Paired,
-    ACCURACY_TARGETS,
+    accuracy_config, auc, cohen_d, cohort_config, evaluate, truth_trajectory, with_tip_noise,
+    Paired, ACCURACY_TARGETS,
 };
 use laptrace_core::metrics::{instrument_metrics, MetricSettings, TrajectorySample};
 use laptrace_core::sim::rng::Rng;
@@ -161,13 +160,7 @@ fn noise(seeds: &[u64], settings: &MetricSettings) {
         let rec = simulate(&accuracy_config(SensorModel::SeedAnalog, 1000.0, seed));
         let clean = truth_trajectory(&rec);
         let mut rng = Rng::new(seed ^ 0xA015E);
-        let noisy: Vec<TrajectorySample> = clean
-            .iter()
-            .map(|p| TrajectorySample {
-                tip_m: p.tip_m + 1e-3 * DVec3::new(rng.normal(), rng.normal(), rng.normal()),
-                ..*p
-            })
-            .collect();
+        let noisy = with_tip_noise(&clean, 1e-3, &mut rng);
         let raw = |v: &[TrajectorySample]| -> f64 {
             v.windows(2)
                 .map(|w| (w[1].tip_m - w[0].tip_m).length())

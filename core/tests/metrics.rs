@@ -460,13 +460,7 @@ fn one_millimetre_of_white_noise_changes_path_length_by_less_than_5_percent() {
     let clean = truth_samples(&config, 0, 11.0, 1000.0);
     let mut rng = laptrace_core::sim::rng::Rng::new(99);
     // 1 mm standard deviation per axis (1.7 mm in 3-D), independent per 1 kHz sample.
-    let noisy: Vec<TrajectorySample> = clean
-        .iter()
-        .map(|p| TrajectorySample {
-            tip_m: p.tip_m + 1e-3 * DVec3::new(rng.normal(), rng.normal(), rng.normal()),
-            ..*p
-        })
-        .collect();
+    let noisy = laptrace_core::metrics::eval::with_tip_noise(&clean, 1e-3, &mut rng);
     let s = MetricSettings::default();
     let a = instrument_metrics(&clean, &s).unwrap();
     let b = instrument_metrics(&noisy, &s).unwrap();

@@ -10,6 +10,7 @@ use super::{
 };
 use crate::instrument::eval::{settings_for, simulate, BenchCase, Recording};
 use crate::instrument::{process_batch, CalibrationError, InstrumentPose, Mode};
+use crate::sim::rng::Rng;
 use crate::sim::{AnalogReads, Cohort, SensorModel, SimConfig, Skill, TaskSettings};
 
 /// The metrics issue 7 sets accuracy targets for (tracker against truth), with each one's
@@ -45,6 +46,22 @@ fn task_trajectory(
 /// The truth of `rec` from its task's start (after the pivot calibration) on.
 pub fn truth_trajectory(rec: &Recording) -> Vec<TrajectorySample> {
     task_trajectory(rec, rec.truth.iter().map(|t| (t.tip_m, t.depth_m)))
+}
+
+/// `samples` with white noise of `sigma_m` (standard deviation per axis, independent per
+/// sample) added to the tip: issue 7's robustness check of path length.
+pub fn with_tip_noise(
+    samples: &[TrajectorySample],
+    sigma_m: f64,
+    rng: &mut Rng,
+) -> Vec<TrajectorySample> {
+    samples
+        .iter()
+        .map(|p| TrajectorySample {
+            tip_m: p.tip_m + sigma_m * DVec3::new(rng.normal(), rng.normal(), rng.normal()),
+            ..*p
+        })
+        .collect()
 }
 
 /// The tracker's output over the same samples as [`truth_trajectory`] (its world frame
