@@ -11,7 +11,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use common::{connect_ws, http, post_json, sample_frames, temp_dir, Bridge, WsClient};
 use futures_util::StreamExt as _;
-use laptrace_bridge::recorder::{now_us, Recorder};
+use laptrace_bridge::store::recorder::{now_us, Recorder};
 use laptrace_bridge::Relay;
 use laptrace_core::protocol::{Decoder, Event, Message};
 use tokio_tungstenite::tungstenite::Message as WsMessage;

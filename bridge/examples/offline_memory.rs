@@ -25,7 +25,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context as _};
 use clap::Parser;
-use laptrace_bridge::process_cli::ProcessArgs;
+use laptrace_bridge::cmd::process::ProcessArgs;
 use laptrace_core::protocol::{encode, Message};
 use laptrace_core::sim::{Instruments, SensorModel, SimConfig, Simulator, TaskSettings};
 
@@ -144,7 +144,7 @@ fn memory(args: &[String]) -> anyhow::Result<()> {
     )?;
     let (before_kb, _) = memory_kb()?;
     let start = Instant::now();
-    laptrace_bridge::process::run(&cli.args)?;
+    laptrace_bridge::tracking::process::run(&cli.args)?;
     let wall_s = start.elapsed().as_secs_f64();
     let (peak_kb, now_kb) = memory_kb()?;
     println!(

@@ -15,10 +15,11 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use laptrace_bridge::ids::SessionId;
-use laptrace_bridge::library::{DeviceMeta, Library, NewSession};
-use laptrace_bridge::recorder::now_us;
+use laptrace_bridge::store::ids::SessionId;
+use laptrace_bridge::store::recorder::now_us;
+use laptrace_bridge::store::{Library, NewSession};
 use laptrace_core::protocol::{encode, Mark, MarkKind, Message};
+use laptrace_core::setup::{DeviceMode, DeviceSetup, InstrumentGeometry};
 use laptrace_core::sim::{Cohort, Simulator, Skill};
 
 struct Args {
@@ -91,14 +92,16 @@ fn recording(seed: u64, skill: Skill, seconds: f64, started_at_us: u64) -> Vec<u
     bytes
 }
 
-fn device(id: u8, hand: &str) -> DeviceMeta {
-    DeviceMeta {
+fn device(id: u8, hand: &str) -> DeviceSetup {
+    DeviceSetup {
         device_id: id,
         instrument: "grasper".into(),
         hand: hand.into(),
-        mode: "instrument".into(),
-        geometry: serde_json::json!({"sensor_to_tip_m": 0.4}),
-        extra: serde_json::Map::new(),
+        mode: Some(DeviceMode::Instrument),
+        geometry: Some(InstrumentGeometry {
+            sensor_to_tip_m: Some(0.4),
+            ..InstrumentGeometry::default()
+        }),
     }
 }
 

@@ -4,35 +4,18 @@
 //!
 //! The binary is a thin `main` over this library, so tests drive the real router and sources.
 
-mod api;
 pub mod assessment;
-pub mod assets;
-pub mod calibrate_cli;
-pub mod cli;
-pub mod config;
+pub mod cmd;
 pub mod export;
-pub mod export_cli;
-pub mod export_mcap;
 pub mod http;
-pub mod ids;
-pub mod igtl;
-pub mod lab_token;
-pub mod library;
-pub mod metrics_cli;
-pub mod ports;
-pub mod poses;
-pub mod process;
-pub mod process_cli;
-pub mod recorder;
+pub mod out_file;
 pub mod relay;
 pub mod report;
-pub mod serve;
-pub mod sessions;
 pub mod source;
+pub mod store;
+pub mod throttle;
 pub mod tracking;
-mod visible;
-mod ws;
 
 pub use http::{app, AppError, AppState};
 pub use relay::Relay;
-pub use sessions::Sessions;
+pub use store::sessions::Sessions;

@@ -3,7 +3,7 @@
 use std::process::ExitCode;
 
 use clap::Parser as _;
-use laptrace_bridge::cli::{Cli, Command};
+use laptrace_bridge::cmd::cli::{Cli, Command};
 use tracing_subscriber::filter::Targets;
 use tracing_subscriber::prelude::*;
 
@@ -24,16 +24,16 @@ fn main() -> ExitCode {
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Ports => {
-            print!("{}", laptrace_bridge::ports::list()?);
+            print!("{}", laptrace_bridge::cmd::ports::list()?);
             Ok(())
         }
-        Command::Export(args) => laptrace_bridge::export_cli::run(&args),
-        Command::Process(args) => laptrace_bridge::process::run(&args),
-        Command::Calibrate(args) => laptrace_bridge::calibrate_cli::run(&args),
-        Command::Metrics(args) => laptrace_bridge::metrics_cli::run(&args),
+        Command::Export(args) => laptrace_bridge::cmd::export::run(&args),
+        Command::Process(args) => laptrace_bridge::tracking::process::run(&args),
+        Command::Calibrate(args) => laptrace_bridge::cmd::calibrate::run(&args),
+        Command::Metrics(args) => laptrace_bridge::cmd::metrics::run(&args),
         Command::Serve(args) => {
-            let config = laptrace_bridge::config::serve_config(args)?;
-            tokio::runtime::Runtime::new()?.block_on(laptrace_bridge::serve::serve(config))
+            let config = laptrace_bridge::cmd::config::serve_config(args)?;
+            tokio::runtime::Runtime::new()?.block_on(laptrace_bridge::cmd::serve::serve(config))
         }
     }
 }

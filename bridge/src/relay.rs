@@ -9,17 +9,23 @@
 //! it every chunk (and every device gone/back event) on its own unbounded queue
 //! ([`RecorderTap`]), in the same critical section that updates the known devices, so that a
 //! recording's first Info snapshot and its chunks agree.
+//!
+//! The relay also knows whether anything has consumed the stream yet (a browser, the
+//! bridge's tracking, a recording): a source with a script of its own, the simulator, waits
+//! for that ([`Relay::first_consumer`]), so whoever opens the page sees the script from its
+//! start.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::{Arc, Mutex, MutexGuard};
 
 use bytes::Bytes;
 use laptrace_core::protocol::{
-    encode, Decoder, DecoderStats, Event, Info, MarkKind, Message, DELIMITER, MAX_WIRE_FRAME_LEN,
+    decode_block, encode, Decoder, DecoderStats, Event, Info, MarkKind, Message, DELIMITER,
+    MAX_WIRE_FRAME_LEN,
 };
-use tokio::sync::broadcast;
+use tokio::sync::{broadcast, watch};
 
-use crate::recorder::{now_us, RecorderTap};
+use crate::store::recorder::{now_us, RecorderTap};
 
 /// Chunks the channel holds for a lagging client: a serial reader at 1 kHz makes at most
 /// about 1000 chunks a second, so this is several seconds of data.
@@ -66,6 +72,9 @@ pub struct SourceStatus {
     pub bytes_received: u64,
     /// Times the device came back after being gone.
     pub reconnects: u64,
+    /// Frames of the bridge's own types (Mark, Command) that came from the source and were
+    /// left out of what is relayed and recorded.
+    pub bridge_frames_dropped: u64,
     /// Counters of the relay's own decoding of this source's stream.
     pub decoder: DecoderStats,
 }
@@ -83,6 +92,8 @@ struct Shared {
 pub struct Relay {
     tx: broadcast::Sender<Bytes>,
     shared: Arc<Mutex<Shared>>,
+    /// True once anything subscribed or a recording started; never false again.
+    consumed: Arc<watch::Sender<bool>>,
 }
 
 impl Default for Relay {
@@ -98,6 +109,7 @@ impl Relay {
         Self {
             tx,
             shared: Arc::default(),
+            consumed: Arc::new(watch::Sender::new(false)),
         }
     }
 
@@ -110,6 +122,7 @@ impl Relay {
             state: SourceState::Open,
             bytes_received: 0,
             reconnects: 0,
+            bridge_frames_dropped: 0,
             decoder: DecoderStats::default(),
         });
         Feed {
@@ -141,7 +154,26 @@ impl Relay {
 
     /// A receiver of every chunk published from now on.
     pub fn subscribe(&self) -> broadcast::Receiver<Bytes> {
+        self.consumer_arrived();
         self.tx.subscribe()
+    }
+
+    /// Something will consume the stream from now on (a recording starting; subscribers
+    /// say so by subscribing).
+    pub(crate) fn consumer_arrived(&self) {
+        self.consumed.send_replace(true);
+    }
+
+    /// Whether anything has consumed the stream yet.
+    pub fn has_had_consumer(&self) -> bool {
+        *self.consumed.borrow()
+    }
+
+    /// Returns once anything has consumed the stream: at once if something already has.
+    pub async fn first_consumer(&self) {
+        let mut consumed = self.consumed.subscribe();
+        // The sender lives as long as `self`, so this cannot fail.
+        let _ = consumed.wait_for(|&c| c).await;
     }
 
     /// The latest Info frame of every known device, encoded and concatenated (empty if none).
@@ -189,6 +221,7 @@ impl Feed {
     /// truth); only the chunk boundaries move, to the last frame delimiter.
     pub fn push(&mut self, bytes: &[u8]) {
         let mut infos = Vec::new();
+        let mut bridge_frames = false;
         let device_ids = &mut self.device_ids;
         self.decoder.push(bytes, |event| match event {
             Event::Message(Message::Info(info)) => {
@@ -198,6 +231,7 @@ impl Feed {
             Event::Message(Message::Sample(sample)) => {
                 device_ids.insert(sample.device_id);
             }
+            Event::Message(Message::Mark(_) | Message::Command(_)) => bridge_frames = true,
             _ => {}
         });
 
@@ -207,11 +241,19 @@ impl Feed {
             None if self.held_back.len() > MAX_HELD_BACK_BYTES => Some(self.held_back.len()),
             None => None,
         };
-        let chunk = cut.map(|cut| {
+        let mut chunk = cut.map(|cut| {
             let tail = self.held_back.split_off(cut);
             Bytes::from(std::mem::replace(&mut self.held_back, tail))
         });
-
+        // Every frame the decoder completed in this push ends inside this chunk.
+        let mut dropped = 0;
+        if bridge_frames {
+            if let Some(c) = chunk.take() {
+                let (kept, n) = without_bridge_frames(&c);
+                dropped = n;
+                chunk = Some(kept.map_or(c, Bytes::from));
+            }
+        }
         {
             let mut shared = self.relay.lock();
             for info in infos {
@@ -219,6 +261,14 @@ impl Feed {
             }
             let status = &mut shared.sources[self.index];
             status.bytes_received += bytes.len() as u64;
+            if dropped > 0 && status.bridge_frames_dropped == 0 {
+                // Once per source: `/api/health` counts the rest.
+                tracing::warn!(
+                    "{}: frames of the bridge's own types (Mark, Command) came from the source; they are left out of the relay and the recordings",
+                    status.name
+                );
+            }
+            status.bridge_frames_dropped += dropped;
             status.decoder = self.decoder.stats();
             status.state = SourceState::Streaming;
             if let (Some(chunk), Some(tap)) = (&chunk, &mut shared.recorder) {
@@ -270,6 +320,34 @@ impl Feed {
     pub fn stalled(&mut self) {
         self.relay.lock().sources[self.index].state = SourceState::Stalled;
     }
+}
+
+/// `chunk` (whole frames) without its valid Mark and Command frames: only the bridge writes
+/// Marks, into recordings, and Commands go to devices (PROTOCOL.md), so from a source they
+/// are forged or echoed, and a recording's recovery must not trust them. Everything else,
+/// garbage included, stays byte for byte. `None` when nothing was left out.
+fn without_bridge_frames(chunk: &[u8]) -> (Option<Vec<u8>>, u64) {
+    let mut kept: Option<Vec<u8>> = None;
+    let mut dropped = 0;
+    let mut start = 0;
+    for (end, _) in chunk.iter().enumerate().filter(|(_, &b)| b == DELIMITER) {
+        let block = &chunk[start..end];
+        let bridge_only = matches!(
+            decode_block(block),
+            Some(Message::Mark(_) | Message::Command(_))
+        );
+        if bridge_only {
+            dropped += 1;
+            kept.get_or_insert_with(|| chunk[..start].to_vec());
+        } else if let Some(kept) = &mut kept {
+            kept.extend_from_slice(&chunk[start..=end]);
+        }
+        start = end + 1;
+    }
+    if let Some(kept) = &mut kept {
+        kept.extend_from_slice(&chunk[start..]);
+    }
+    (kept, dropped)
 }
 
 #[cfg(test)]
@@ -346,5 +424,62 @@ mod tests {
         let mut expected = frame(Message::Info(info(1, 1000)));
         expected.extend(frame(Message::Info(info(2, 1000))));
         assert_eq!(relay.info_frames(), expected);
+    }
+
+    #[tokio::test]
+    async fn first_consumer_waits_for_a_subscriber() {
+        let relay = Relay::new();
+        let waiting = tokio::spawn({
+            let relay = relay.clone();
+            async move { relay.first_consumer().await }
+        });
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+        assert!(!waiting.is_finished() && !relay.has_had_consumer());
+        let _rx = relay.subscribe();
+        tokio::time::timeout(std::time::Duration::from_secs(5), waiting)
+            .await
+            .expect("the subscriber wakes the waiting source")
+            .unwrap();
+        assert!(relay.has_had_consumer());
+        // And at once for a source that starts later.
+        tokio::time::timeout(std::time::Duration::from_secs(5), relay.first_consumer())
+            .await
+            .expect("no wait once consumed");
+    }
+
+    #[test]
+    fn marks_and_commands_from_a_source_are_left_out() {
+        let relay = Relay::new();
+        let mut rx = relay.subscribe();
+        let mut feed = relay.add_source("serial");
+        let forged = frame(Message::Mark(laptrace_core::protocol::Mark {
+            device_id: ALL_DEVICES,
+            kind: MarkKind::RecordingStopped,
+            host_time_us: 1,
+        }));
+        let echoed = frame(Message::Command(laptrace_core::protocol::Command::Stop));
+        let garbage = [7u8, 7, 7, DELIMITER];
+        let mut bytes = sample(0);
+        bytes.extend_from_slice(&forged);
+        bytes.extend_from_slice(&sample(1));
+        bytes.extend_from_slice(&echoed);
+        bytes.extend_from_slice(&garbage);
+        bytes.extend_from_slice(&sample(2));
+        // Split inside the forged Mark: the filter sees whole frames only.
+        let split = sample(0).len() + 3;
+        feed.push(&bytes[..split]);
+        feed.push(&bytes[split..]);
+        let mut relayed = Vec::new();
+        while let Ok(chunk) = rx.try_recv() {
+            relayed.extend_from_slice(&chunk);
+        }
+        let mut want = sample(0);
+        want.extend_from_slice(&sample(1));
+        want.extend_from_slice(&garbage);
+        want.extend_from_slice(&sample(2));
+        assert_eq!(relayed, want);
+        assert_eq!(relay.sources()[0].bridge_frames_dropped, 2);
+        // Nothing to leave out: the chunk is relayed as it came.
+        assert_eq!(without_bridge_frames(&want), (None, 0));
     }
 }

@@ -17,8 +17,8 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use common::{http, post_json, status_of, temp_dir};
-use laptrace_bridge::library::{Library, NewSession};
 use laptrace_bridge::relay::Feed;
+use laptrace_bridge::store::{Library, NewSession};
 use laptrace_bridge::{app, AppState, Relay, Sessions};
 use laptrace_core::metrics::{kinematics, MetricSettings, TrajectorySample};
 use laptrace_core::protocol::{encode, Mark, MarkKind, Message};
@@ -98,7 +98,7 @@ async fn record(
 /// Waits until the library holds an assessment of `id` (read from its own read-only
 /// connection, so nothing here asks the bridge to compute it); returns its metrics JSON.
 async fn stored_assessment(dir: &Path, id: &str, timeout: Duration) -> Value {
-    let id = laptrace_bridge::ids::SessionId::parse(id).unwrap();
+    let id = laptrace_bridge::store::ids::SessionId::parse(id).unwrap();
     let deadline = Instant::now() + timeout;
     loop {
         let lib = Library::open_read_only(dir).unwrap();
@@ -612,7 +612,7 @@ async fn metrics_at_close_expert_reference_progress_exports_and_access() {
         &[],
     )
     .await;
-    assert_eq!(rebinding.status, 403, "DNS rebinding: {}", rebinding.text());
+    assert_eq!(rebinding.status, 421, "DNS rebinding: {}", rebinding.text());
 
     // An open session has no report yet.
     let open = post_json(&url, "/api/sessions", &[], &json!({"trainee": "Trainee T"})).await;
@@ -635,7 +635,7 @@ async fn metrics_at_close_expert_reference_progress_exports_and_access() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sessions_closed_by_an_older_bridge_are_assessed_at_start_up() {
     let dir = temp_dir("assessment-backlog");
-    let id = laptrace_bridge::ids::SessionId::random().unwrap();
+    let id = laptrace_bridge::store::ids::SessionId::random().unwrap();
     {
         let lib = Library::open(&dir).unwrap();
         let new = NewSession {

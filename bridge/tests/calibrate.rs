@@ -2,38 +2,17 @@
 //! real `.ltraw` recording; then `laptrace process --imu-calibration` with its JSON on the
 //! same device's task, and the refusals (a poor pose set, another sensor's calibration).
 
-use std::path::PathBuf;
-use std::process::{Command, Output};
+mod common;
 
 use glam::DVec3;
 use laptrace_core::calibration::ImuCalibration;
-use laptrace_core::instrument::eval::{score_tips, simulate_with};
-use laptrace_core::protocol::{encode, Message, ProfileId};
+use laptrace_core::instrument::bench::score_tips;
+use laptrace_core::protocol::ProfileId;
 use laptrace_core::sim::{
     CalibrationProcedure, ProcedureSettings, SensorModel, SimConfig, Simulator,
 };
 
-fn laptrace(args: &[&str]) -> Output {
-    let out = Command::new(env!("CARGO_BIN_EXE_laptrace"))
-        .args(args)
-        .output()
-        .unwrap();
-    eprintln!(
-        "laptrace {}: {}\n{}",
-        args.join(" "),
-        out.status,
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
-
-fn temp_dir(name: &str) -> PathBuf {
-    let dir =
-        std::env::temp_dir().join(format!("laptrace-calibrate-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
+use common::{laptrace, read_rows, simulated_recording, temp_dir, INSTRUMENT_HEADER};
 
 /// The procedure as the bridge records it: the device's Info (repeated every second, as
 /// the firmware does), then every sample.
@@ -93,11 +72,7 @@ fn calibrates_a_recorded_procedure_and_process_applies_it() {
     assert!((m.determinant() - 1.0).abs() < 5e-3, "{m}");
 
     // The same device's task, recorded, tracked with the calibration.
-    let mut bytes = Vec::new();
-    for info in Simulator::new(config).infos() {
-        encode(&Message::Info(info), &mut bytes);
-    }
-    let pass = simulate_with(&config, |s| encode(&Message::Sample(*s), &mut bytes));
+    let (bytes, truth, task_start) = simulated_recording(config);
     let task = tmp.join("task.ltraw");
     std::fs::write(&task, &bytes).unwrap();
     let out = tmp.join("tip.csv");
@@ -116,22 +91,17 @@ fn calibrates_a_recorded_procedure_and_process_applies_it() {
         cal_path.to_str().unwrap(),
     ]);
     assert!(run.status.success());
-    let text = std::fs::read_to_string(&out).unwrap();
-    let rows: Vec<Vec<f64>> = text
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').map(|f| f.parse().unwrap()).collect())
-        .collect();
-    assert_eq!(rows.len(), pass.truth.len());
+    let rows = read_rows(&out, INSTRUMENT_HEADER);
+    assert_eq!(rows.len(), truth.len());
     let tips: Vec<DVec3> = rows.iter().map(|r| DVec3::new(r[8], r[9], r[10])).collect();
     let depths: Vec<f64> = rows.iter().map(|r| r[11]).collect();
-    let e = score_tips(&tips, Some(&depths), &pass.truth, pass.task_start);
+    let e = score_tips(&tips, Some(&depths), &truth, task_start);
     eprintln!(
         "calibrated: tip RMSE {:.2} mm, depth RMSE {:.2} mm",
         e.tip_rmse_m * 1e3,
         e.depth_rmse_m * 1e3
     );
-    // Issue 4's targets for the analog board.
+    // The analog board's offline targets.
     assert!(e.tip_rmse_m < 5e-3 && e.depth_rmse_m < 3e-3, "{e:?}");
 
     // Another sensor's recording: refused, no output.

@@ -223,3 +223,92 @@ async fn without_igtl_port_or_track_there_is_no_tracker() {
         tokio::time::sleep(Duration::from_millis(200)).await;
     }
 }
+
+/// Reads from `stream` until it closes or `within` passes; true if it closed.
+async fn closes_within(stream: &mut TcpStream, within: Duration) -> bool {
+    use tokio::io::AsyncReadExt as _;
+    let mut buf = [0u8; 4096];
+    let deadline = tokio::time::Instant::now() + within;
+    loop {
+        match tokio::time::timeout_at(deadline, stream.read(&mut buf)).await {
+            Err(_) => return false,
+            Ok(Ok(0) | Err(_)) => return true,
+            Ok(Ok(_)) => {}
+        }
+    }
+}
+
+/// OpenIGTLink's own limits: on loopback even when the page is on the network, at most
+/// MAX_CLIENTS at once (the next is closed at once and counted), and a header that declares
+/// a 4 GiB body closes that client without the bridge reading, let alone allocating, it.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn loopback_by_default_a_client_cap_and_no_huge_bodies() {
+    use laptrace_bridge::tracking::igtl::{wire, MAX_CLIENTS};
+    use tokio::io::AsyncWriteExt as _;
+    let data = temp_dir("igtl-limits");
+    let bridge = Bridge::serve_on(
+        "0.0.0.0:0",
+        &[
+            "--simulate",
+            "--igtl-port",
+            "0",
+            "--data-dir",
+            data.to_str().unwrap(),
+        ],
+    );
+    let line = bridge.stdout_with("OpenIGTLink on ");
+    let token = std::fs::read_to_string(data.join("lab-token")).unwrap();
+    let bearer = format!("Bearer {}", token.trim());
+    assert!(line.contains("OpenIGTLink on 127.0.0.1:"), "{line}");
+    let port = igtl_port(&bridge);
+    let addr = format!("127.0.0.1:{port}");
+
+    let mut admitted = Vec::new();
+    for _ in 0..MAX_CLIENTS {
+        admitted.push(TcpStream::connect(&addr).await.unwrap());
+    }
+    let mut extra = TcpStream::connect(&addr).await.unwrap();
+    assert!(
+        closes_within(&mut extra, Duration::from_secs(5)).await,
+        "a client past the cap of {MAX_CLIENTS} stayed open"
+    );
+    // The admitted ones are served (their STATUS and the poses keep coming).
+    for client in &mut admitted {
+        assert!(!closes_within(client, Duration::from_millis(200)).await);
+    }
+
+    // A header declaring a 4 GiB body, from one of the admitted clients.
+    let mut huge = Vec::new();
+    wire::message(&mut huge, "GET_STATUS", "x", 0.0, 1, &[]);
+    huge[42..50].copy_from_slice(&(4u64 << 30).to_be_bytes());
+    let mut attacker = admitted.pop().unwrap();
+    attacker
+        .write_all(&huge[..wire::HEADER_BYTES])
+        .await
+        .unwrap();
+    assert!(
+        closes_within(&mut attacker, Duration::from_secs(5)).await,
+        "a 4 GiB body was waited for"
+    );
+    drop(admitted);
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        let answer = common::http(
+            &bridge.url,
+            "GET",
+            "/api/tracking",
+            &[("Authorization", &bearer)],
+            &[],
+        )
+        .await;
+        assert_eq!(answer.status, 200, "{}", answer.text());
+        let v = answer.json();
+        if v["igtl"]["clients"] == 0 {
+            assert_eq!(v["igtl"]["refused"], 1, "{v}");
+            let _ = std::fs::remove_dir_all(&data);
+            break;
+        }
+        assert!(Instant::now() < deadline, "clients still counted: {v}");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}

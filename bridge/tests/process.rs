@@ -5,19 +5,18 @@
 //! The BROAD trials are read from `$LAPTRACE_BROAD_DIR`, else `../shared/data/broad` next
 //! to the repository (as `cargo xtask bench` does); CI has them, so their absence fails.
 
+mod common;
+
 use std::io::{BufRead as _, BufReader, Write as _};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 use glam::{DQuat, DVec3};
-use laptrace_core::eval;
-use laptrace_core::instrument::eval::{score_tips, simulate_with, TipTruth};
-use laptrace_core::protocol::{encode, Message};
+use laptrace_core::accuracy;
+use laptrace_core::instrument::bench::score_tips;
 use laptrace_core::sim::{Instruments, SimConfig, Simulator};
 
-const FREE_HEADER: &str = "time_s,quat_w,quat_x,quat_y,quat_z,pos_x_m,pos_y_m,pos_z_m";
-const INSTRUMENT_HEADER: &str =
-    "time_s,quat_w,quat_x,quat_y,quat_z,pos_x_m,pos_y_m,pos_z_m,tip_x_m,tip_y_m,tip_z_m,depth_m";
+use common::{laptrace, read_rows, simulated_recording, temp_dir, FREE_HEADER, INSTRUMENT_HEADER};
 
 /// The trial and its bounds: those of `core/tests/broad.rs` for the same trial (about 20 %
 /// above what the trackers reached; `cargo xtask bench` measured live 0.37°, offline 0.25°
@@ -26,17 +25,6 @@ const TRIAL: &str = "14_undisturbed_slow_translation_with_breaks_B";
 const TILT_LIVE_MAX_DEG: f64 = 0.44;
 const TILT_OFFLINE_MAX_DEG: f64 = 0.30;
 
-fn laptrace() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_laptrace"))
-}
-
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("laptrace-process-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
 fn broad_dir() -> PathBuf {
     std::env::var_os("LAPTRACE_BROAD_DIR")
         .map(PathBuf::from)
@@ -44,29 +32,10 @@ fn broad_dir() -> PathBuf {
 }
 
 fn process(args: &[&str]) -> Output {
-    let out = laptrace().arg("process").args(args).output().unwrap();
-    eprintln!(
-        "laptrace process {}: {}\n{}",
-        args.join(" "),
-        out.status,
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
-
-/// The output's rows as numbers, after checking the header.
-fn read_rows(path: &Path, header: &str) -> Vec<Vec<f64>> {
-    let text = std::fs::read_to_string(path).unwrap();
-    let mut lines = text.lines();
-    assert_eq!(lines.next(), Some(header));
-    let width = header.split(',').count();
-    lines
-        .map(|l| {
-            let row: Vec<f64> = l.split(',').map(|f| f.parse().unwrap()).collect();
-            assert_eq!(row.len(), width, "row {l}");
-            row
-        })
-        .collect()
+    let all: Vec<&str> = std::iter::once("process")
+        .chain(args.iter().copied())
+        .collect();
+    laptrace(&all)
 }
 
 fn quat(row: &[f64]) -> DQuat {
@@ -153,7 +122,7 @@ fn broad_trial_tilt_within_the_bench_bounds() {
             );
         }
         assert!((rows[1][0] - 0.0035).abs() < 1e-9, "time_s from t_s");
-        let tilt_deg = eval::orientation_errors(&quats, &truth, &motion)
+        let tilt_deg = accuracy::orientation_errors(&quats, &truth, &motion)
             .tilt_rmse_rad
             .to_degrees();
         eprintln!("{TRIAL} through laptrace process --mode {mode}: tilt RMSE {tilt_deg:.3}°");
@@ -179,7 +148,7 @@ fn broad_trial_tilt_within_the_bench_bounds() {
         .iter()
         .map(|r| quat(r))
         .collect();
-    let seed_deg = eval::orientation_errors(&quats, &truth, &motion)
+    let seed_deg = accuracy::orientation_errors(&quats, &truth, &motion)
         .tilt_rmse_rad
         .to_degrees();
     assert!(
@@ -187,17 +156,6 @@ fn broad_trial_tilt_within_the_bench_bounds() {
         "seed tilt {seed_deg:.2}°"
     );
     let _ = std::fs::remove_dir_all(&tmp);
-}
-
-/// A simulated recording as the bridge records it (its Info, then every sample), with the
-/// truth per sample and where the task starts (after the calibration phase).
-fn simulated_recording(config: SimConfig) -> (Vec<u8>, Vec<TipTruth>, usize) {
-    let mut bytes = Vec::new();
-    for info in Simulator::new(config).infos() {
-        encode(&Message::Info(info), &mut bytes);
-    }
-    let pass = simulate_with(&config, |s| encode(&Message::Sample(*s), &mut bytes));
-    (bytes, pass.truth, pass.task_start)
 }
 
 #[test]
@@ -247,7 +205,7 @@ fn simulated_instrument_recording_tip_against_truth() {
         e.depth_rmse_m * 1e3,
         e.path_length_error * 100.0
     );
-    // Issue 4's targets for the analog board (5-minute tasks there; this one is shorter).
+    // The analog board's offline targets (set for 5-minute tasks; this one is shorter).
     assert!(e.tip_rmse_m < 5e-3, "tip RMSE {:.2} mm", e.tip_rmse_m * 1e3);
     assert!(
         e.depth_rmse_m < 3e-3,

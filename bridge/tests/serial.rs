@@ -10,7 +10,7 @@ use common::{
     connect_ws, http, post_json, read_until, sample_frames, temp_dir, wait_for_health, Bridge,
     Received, Socat,
 };
-use laptrace_core::protocol::{Event, MarkKind, Message};
+use laptrace_core::protocol::{self, encode, Event, Mark, MarkKind, Message};
 use tokio::io::AsyncWriteExt;
 use tokio_serial::SerialPortBuilderExt;
 
@@ -18,14 +18,21 @@ const DEVICE: u8 = 1;
 
 /// Writes samples `seqs` into the device end of the cable, in bursts as a board would.
 async fn write_samples(device_end: &Path, seqs: std::ops::Range<u16>) {
+    let frames: Vec<u16> = seqs.collect();
+    let bursts: Vec<Vec<u8>> = frames
+        .chunks(100)
+        .map(|burst| sample_frames(DEVICE, burst.iter().copied()))
+        .collect();
+    write_bursts(device_end, &bursts).await;
+}
+
+/// Writes each burst into the device end of the cable, 2 ms apart.
+async fn write_bursts(device_end: &Path, bursts: &[Vec<u8>]) {
     let mut port = tokio_serial::new(device_end.to_string_lossy(), 500_000)
         .open_native_async()
         .unwrap();
-    let frames: Vec<u16> = seqs.collect();
-    for burst in frames.chunks(100) {
-        port.write_all(&sample_frames(DEVICE, burst.iter().copied()))
-            .await
-            .unwrap();
+    for burst in bursts {
+        port.write_all(burst).await.unwrap();
         tokio::time::sleep(Duration::from_millis(2)).await;
     }
     port.flush().await.unwrap();
@@ -169,6 +176,26 @@ async fn a_replug_is_marked_in_the_recording_and_recovers_within_2_s() {
         Duration::from_secs(10),
         "1500 frames",
         frames_ok(1500),
+    )
+    .await;
+    // Anything on the line may send frames of the bridge's own types: a forged "recording
+    // stopped" Mark and an echoed Command are counted and left out of the recording.
+    let mut forged = Vec::new();
+    encode(
+        &Message::Mark(Mark {
+            device_id: 255,
+            kind: MarkKind::RecordingStopped,
+            host_time_us: 1,
+        }),
+        &mut forged,
+    );
+    encode(&Message::Command(protocol::Command::Stop), &mut forged);
+    write_bursts(&a, &[forged]).await;
+    wait_for_health(
+        &bridge.url,
+        Duration::from_secs(10),
+        "the forged frames counted",
+        |h| h["sources"][0]["bridge_frames_dropped"] == 2,
     )
     .await;
 

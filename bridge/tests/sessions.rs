@@ -9,8 +9,8 @@ use std::sync::Arc;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use common::{
-    connect_ws, http, http_get, post_json, read_until, status_of, temp_dir, Bridge, HttpResponse,
-    Received,
+    connect_ws, http, http_get, laptrace, on_terminal_for, post_json, read_until, status_of,
+    temp_dir, Bridge, HttpResponse, Received,
 };
 use laptrace_bridge::{app, AppState, Relay, Sessions};
 use laptrace_core::protocol::{encode, Event, MarkKind, Message};
@@ -117,7 +117,7 @@ async fn record_list_export_share_revoke_delete() {
     let body = json!({
         "trainee": "Ann O'Neil", "task": "peg transfer", "notes": "left-handed", "expert": false,
         "devices": [{"device_id": 0, "instrument": "grasper", "hand": "right", "mode": "free",
-                     "geometry": {"shaft_m": 0.36}}]
+                     "geometry": {"shaft_axis": "-y", "sensor_to_tip_m": 0.36}}]
     });
     let created = post_json(&url, "/api/sessions", &[], &body).await;
     assert_eq!(created.status, 201, "{}", created.text());
@@ -125,7 +125,12 @@ async fn record_list_export_share_revoke_delete() {
     let id = session["id"].as_str().unwrap().to_owned();
     assert_eq!(id.len(), 32);
     assert_eq!(session["ended_at_us"], Value::Null);
-    assert_eq!(session["devices"][0]["geometry"]["shaft_m"], 0.36);
+    assert_eq!(
+        session["devices"][0],
+        json!({"device_id": 0, "instrument": "grasper", "hand": "right", "mode": "free",
+               "geometry": {"shaft_axis": "-y", "sensor_to_tip_m": 0.36}}),
+        "the set-up comes back as it was sent"
+    );
     let again = post_json(&url, "/api/sessions", &[], &json!({})).await;
     assert_eq!(again.status, 409, "{}", again.text());
     assert!(again.json()["error"].as_str().unwrap().contains("stop it"));
@@ -294,8 +299,11 @@ async fn record_list_export_share_revoke_delete() {
     let (status, page) = http_get(&url, &format!("/s/{token}")).await;
     assert_eq!(status, 200);
     assert!(page.contains("<html"));
+    // The list shows the link's number and first characters, never its token again.
     let listed = http(&url, "GET", &format!("/api/sessions/{id}/shares"), &[], &[]).await;
-    assert_eq!(listed.json()[0]["token"], token);
+    assert_eq!(listed.json()[0]["prefix"], token[..6]);
+    assert_eq!(listed.json()[0]["id"], share["id"]);
+    assert!(!listed.text().contains(&token), "{}", listed.text());
     let revoked = http(&url, "DELETE", &format!("/api/shares/{token}"), &[], &[]).await;
     assert_eq!(revoked.status, 204);
     for path in [
@@ -544,7 +552,7 @@ async fn kill_9_mid_session_then_restart_recovers_it() {
         &[],
     )
     .await;
-    assert_eq!(rebound.status, 403, "{}", rebound.text());
+    assert_eq!(rebound.status, 421, "{}", rebound.text());
 
     // Intact up to the end: no CRC error, no torn frame, no gap, every sample in order.
     let raw = http(
@@ -595,49 +603,39 @@ async fn kill_9_mid_session_then_restart_recovers_it() {
     .await;
     assert_eq!(check_csv_with_python(&csv.body, &dir), samples);
     let out = dir.join("cli.csv");
-    let cli = Command::new(env!("CARGO_BIN_EXE_laptrace"))
-        .args([
+    let out_arg = out.to_str().unwrap();
+    let export = |session: &str, format: &str, out: Option<&str>| {
+        let mut args = vec![
             "export",
-            &id[..8],
+            session,
             "--format",
-            "csv",
+            format,
             "--data-dir",
             data_arg,
-            "--out",
-        ])
-        .arg(&out)
-        .output()
-        .unwrap();
+        ];
+        args.extend(out.map(|o| ["--out", o]).into_iter().flatten());
+        laptrace(&args)
+    };
+    let cli = export(&id[..8], "csv", Some(out_arg));
     assert!(
         cli.status.success(),
         "{}",
         String::from_utf8_lossy(&cli.stderr)
     );
     assert_eq!(std::fs::read(&out).unwrap(), csv.body);
-    let json_out = Command::new(env!("CARGO_BIN_EXE_laptrace"))
-        .args(["export", &id, "--format", "json", "--data-dir", data_arg])
-        .output()
-        .unwrap();
+    let json_out = export(&id, "json", None);
     let exported: Value = serde_json::from_slice(&json_out.stdout).unwrap();
     assert_eq!(exported["session"]["recovered"], true);
-    let raw_out = Command::new(env!("CARGO_BIN_EXE_laptrace"))
-        .args(["export", &id, "--format", "raw", "--data-dir", data_arg])
-        .output()
-        .unwrap();
+    let raw_out = export(&id, "raw", None);
     assert_eq!(raw_out.stdout, raw.body);
-    let missing = Command::new(env!("CARGO_BIN_EXE_laptrace"))
-        .args([
-            "export",
-            "ffffffff",
-            "--format",
-            "raw",
-            "--data-dir",
-            data_arg,
-        ])
-        .output()
-        .unwrap();
+    let missing = export("ffffffff", "raw", None);
     assert!(!missing.status.success());
     assert!(String::from_utf8_lossy(&missing.stderr).contains("no session \"ffffffff\""));
+    // A failed export onto an existing --out leaves it as it was, and no temporary file.
+    let failed = export("ffffffff", "csv", Some(out_arg));
+    assert!(!failed.status.success());
+    assert_eq!(std::fs::read(&out).unwrap(), csv.body);
+    assert!(!dir.join("cli.csv.tmp").exists());
 
     // A clean stop (SIGTERM) closes an open session as stopped, not as recovered.
     let created = post_json(&bridge.url, "/api/sessions", &[], &json!({})).await;
@@ -669,21 +667,30 @@ fn bearer(token: &str) -> String {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn writes_need_the_lab_token_beyond_loopback() {
+async fn the_lab_token_is_needed_beyond_loopback() {
     let dir = temp_dir("token");
     let data = dir.join("data");
     let data_arg = data.to_str().unwrap();
     // 0.0.0.0 is beyond loopback; the test still only talks to 127.0.0.1.
     let bridge = Bridge::serve_on("0.0.0.0:0", &["--data-dir", data_arg]);
+    // Standard output is a pipe here, as under a service manager: the line names the file
+    // and keeps the token out of what a journal would keep.
     let stdout = bridge.stdout_with("Lab token");
+    let token = std::fs::read_to_string(data.join("lab-token"))
+        .unwrap()
+        .trim()
+        .to_owned();
+    assert_eq!(token.len(), 43);
     let line = stdout
         .lines()
         .find(|l| l.starts_with("Lab token"))
         .unwrap_or_else(|| panic!("no token line in {stdout}"));
-    let token = line.rsplit_once("?token=").unwrap().1.trim().to_owned();
-    assert_eq!(token.len(), 43);
-    let stored = std::fs::read_to_string(data.join("lab-token")).unwrap();
-    assert_eq!(stored.trim(), token);
+    assert!(
+        line.contains(&data.join("lab-token").display().to_string()) && line.contains("/login"),
+        "{line}"
+    );
+    assert!(!stdout.contains(&token), "the token was printed: {stdout}");
+    assert!(!bridge.stderr().contains(&token), "the token was logged");
     #[cfg(unix)]
     {
         use std::os::unix::fs::PermissionsExt as _;
@@ -775,7 +782,15 @@ async fn writes_need_the_lab_token_beyond_loopback() {
         .await,
     );
 
-    // Reading needs no token: the live view and a share link are their own capability.
+    // Reading the lab's data needs it too; a share link is its own capability.
+    for path in [
+        "/api/sessions".to_owned(),
+        format!("/api/sessions/{id}"),
+        format!("/api/sessions/{id}/shares"),
+        "/ws".to_owned(),
+    ] {
+        refused(http(&url, "GET", &path, &[], &[]).await);
+    }
     assert_eq!(
         status_of(&url, "GET", &format!("/api/shared/{share_token}")).await,
         200
@@ -788,8 +803,6 @@ async fn writes_need_the_lab_token_beyond_loopback() {
         status_of(&url, "GET", &format!("/s/{share_token}")).await,
         200
     );
-    let mut ws = connect_ws(&url).await;
-    drop(ws.close(None).await);
     let revoked = http(
         &url,
         "DELETE",
@@ -805,11 +818,10 @@ async fn writes_need_the_lab_token_beyond_loopback() {
     );
     drop(bridge);
 
-    // The token is printed once: a restart keeps it and only says where it is.
+    // A restart keeps the token and again only says where it is.
     let bridge = Bridge::serve_on("0.0.0.0:0", &["--data-dir", data_arg]);
-    let stdout = bridge.stdout_with("Writes need the lab token in");
+    let stdout = bridge.stdout_with("Lab token in");
     assert!(!stdout.contains(&token), "{stdout}");
-    assert!(stdout.contains("Writes need the lab token in"), "{stdout}");
     let deleted = http(
         &bridge.url,
         "DELETE",
@@ -827,6 +839,33 @@ async fn writes_need_the_lab_token_beyond_loopback() {
     let created = post_json(&bridge.url, "/api/sessions", &[], &json!({})).await;
     assert_eq!(created.status, 201);
     assert!(!fresh.join("lab-token").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// On a terminal (someone starting the bridge by hand) the token is shown once, as a URL,
+/// when it is made; the next start names its file instead.
+#[test]
+fn the_lab_token_is_shown_once_on_a_terminal() {
+    let dir = temp_dir("token-terminal");
+    let data = dir.join("data");
+    let args = [
+        "serve",
+        "--listen",
+        "0.0.0.0:0",
+        "--data-dir",
+        data.to_str().unwrap(),
+    ];
+    let shown = |out: std::process::Output| String::from_utf8_lossy(&out.stdout).into_owned();
+    let first = shown(on_terminal_for(4, &args));
+    let token = std::fs::read_to_string(data.join("lab-token"))
+        .unwrap_or_else(|e| panic!("no lab-token ({e}); the terminal showed:\n{first}"))
+        .trim()
+        .to_owned();
+    assert!(first.contains(&format!("/?token={token}")), "{first}");
+    assert!(first.contains("shown only this once"), "{first}");
+    let again = shown(on_terminal_for(4, &args));
+    assert!(!again.contains(&token), "shown twice: {again}");
+    assert!(again.contains("Sign in with the lab token in"), "{again}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -860,5 +899,143 @@ async fn laptrace_toml_sets_what_flags_leave_out() {
         stderr.contains("laptrace.toml") && stderr.contains("simulte"),
         "{stderr}"
     );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `POST /api/sessions` with `devices`, answered.
+async fn start_with(url: &str, devices: Value) -> HttpResponse {
+    post_json(
+        url,
+        "/api/sessions",
+        &[],
+        &json!({"trainee": "T", "devices": devices}),
+    )
+    .await
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_bad_device_setup_is_refused_with_the_field_and_its_range() {
+    let dir = temp_dir("bad-setup");
+    let relay = Relay::new();
+    let (sessions, _) = Sessions::open(&dir, &relay).unwrap();
+    let url = serve(AppState::new(relay).with_sessions(Arc::new(sessions))).await;
+    let refused = |r: &HttpResponse| {
+        assert_eq!(r.status, 400, "{}", r.text());
+        r.json()["error"].as_str().unwrap().to_owned()
+    };
+
+    // Out of range: the device, the field, the value and the range.
+    let r = start_with(
+        &url,
+        json!([{"device_id": 1, "mode": "instrument",
+        "geometry": {"shaft_axis": "x", "sensor_to_tip_m": 400}}]),
+    )
+    .await;
+    let why = refused(&r);
+    assert!(
+        why.contains("device 1")
+            && why.contains("geometry.sensor_to_tip_m = 400 m")
+            && why.contains("0.1-0.7 m (100-700 mm)"),
+        "{why}"
+    );
+    let r = start_with(
+        &url,
+        json!([{"device_id": 0, "geometry": {"port_m": [0.0, 0.9, 0.0]}}]),
+    )
+    .await;
+    let why = refused(&r);
+    assert!(
+        why.contains("geometry.port_m") && why.contains("±0.5 m"),
+        "{why}"
+    );
+    // Not of its type: serde's words with the path to the field.
+    let r = start_with(&url, json!([{"device_id": 0, "mode": "trocar"}])).await;
+    let why = refused(&r);
+    assert!(
+        why.contains("devices[0].mode") && why.contains("`instrument`"),
+        "{why}"
+    );
+    let r = start_with(
+        &url,
+        json!([{"device_id": 0, "geometry": {"shaft_axis": "w"}}]),
+    )
+    .await;
+    let why = refused(&r);
+    assert!(why.contains("x, -x, y, -y, z, -z"), "{why}");
+    let r = start_with(
+        &url,
+        json!([{"device_id": 0, "geometry": {"sensor_to_tip_mm": 400}}]),
+    )
+    .await;
+    let why = refused(&r);
+    assert!(
+        why.contains("sensor_to_tip_mm") && why.contains("sensor_to_tip_m`"),
+        "{why}"
+    );
+    let r = start_with(
+        &url,
+        json!([{"device_id": 0, "geometry": {"sensor_to_tip_m": "0.4"}}]),
+    )
+    .await;
+    refused(&r);
+
+    // Nothing was started by any of them; a good one starts.
+    let (status, current) = http_get(&url, "/api/sessions/current").await;
+    assert_eq!((status, current.trim()), (200, "null"));
+    let r = start_with(
+        &url,
+        json!([{"device_id": 0, "geometry": {"sensor_to_tip_m": 0.7}}]),
+    )
+    .await;
+    assert_eq!(r.status, 201, "{}", r.text());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A session row exactly as the library stored it before the set-up was typed: the page's
+/// JSON kept as it came, with `"mode": ""` and `"geometry": null` for what a client left out,
+/// the `trocar` alias, fields the bridge does not know, and a length out of today's range.
+const OLD_DEVICES_JSON: &str = r#"[{"device_id":0,"instrument":"grasper","hand":"left","mode":"instrument","geometry":{"sensor_to_tip_m":0.4,"shaft_axis":"-y","port_m":[-0.05,0.0,0.0]}},{"device_id":1,"instrument":"","hand":"","mode":"","geometry":null},{"device_id":2,"instrument":"scissors","hand":"right","mode":"trocar","geometry":{"shaft_m":0.36,"shaft_axis":"w","sensor_to_tip_m":9.0,"port_m":[0.1,"x",0]},"colour":"red"},{"device_id":3,"mode":"something new","geometry":{"shaft_m":0.36}},{"instrument":"no id"}]"#;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_old_session_row_still_loads_and_lists() {
+    let dir = temp_dir("old-row");
+    // The schema as the bridge makes it, then a row written the old way, by hand.
+    drop(laptrace_bridge::store::Library::open(&dir).unwrap());
+    let conn = rusqlite::Connection::open(dir.join("laptrace.sqlite")).unwrap();
+    let id = "0123456789abcdef0123456789abcdef";
+    conn.execute(
+        "INSERT INTO sessions (id, started_at_us, ended_at_us, trainee, task, notes, expert, devices_json, raw_file, raw_bytes, summary_json, recovered)
+         VALUES (?1, 1000000, 61000000, 'Ann', 'peg transfer', 'old', 0, ?2, ?3, 0, NULL, 0)",
+        rusqlite::params![id, OLD_DEVICES_JSON, format!("sessions/{id}.ltraw")],
+    )
+    .unwrap();
+    drop(conn);
+    std::fs::write(dir.join("sessions").join(format!("{id}.ltraw")), b"").unwrap();
+
+    let relay = Relay::new();
+    let (sessions, _) = Sessions::open(&dir, &relay).unwrap();
+    let url = serve(AppState::new(relay).with_sessions(Arc::new(sessions))).await;
+    let (status, one) = http_get(&url, &format!("/api/sessions/{id}")).await;
+    assert_eq!(status, 200, "{one}");
+    let one: Value = serde_json::from_str(&one).unwrap();
+    assert_eq!(
+        one["devices"],
+        json!([
+            {"device_id": 0, "instrument": "grasper", "hand": "left", "mode": "instrument",
+             "geometry": {"shaft_axis": "-y", "sensor_to_tip_m": 0.4, "port_m": [-0.05, 0.0, 0.0]}},
+            {"device_id": 1, "instrument": "", "hand": ""},
+            // The alias is instrument mode; what has no type is dropped; the length is kept
+            // as recorded, and whoever tracks with it says it is out of range.
+            {"device_id": 2, "instrument": "scissors", "hand": "right", "mode": "instrument",
+             "geometry": {"sensor_to_tip_m": 9.0}},
+            {"device_id": 3, "instrument": "", "hand": ""},
+        ]),
+        "{one}"
+    );
+    assert_eq!(one["trainee"], "Ann");
+    let (status, list) = http_get(&url, "/api/sessions").await;
+    assert_eq!(status, 200);
+    let list: Value = serde_json::from_str(&list).unwrap();
+    assert_eq!(list[0]["devices"], one["devices"]);
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -1,6 +1,6 @@
 //! Accuracy and throughput on the BROAD trials: LapTrace live and offline, the seed's
 //! method, and (with `--peers DIR`) the peers' outputs written by `xtask/peers/run_peers.py`,
-//! all scored by the same code (`laptrace_core::eval`, BROAD's definitions).
+//! all scored by the same code (`laptrace_core::accuracy`, BROAD's definitions).
 //!
 //! `cargo bench -p laptrace-core --bench broad -- [--peers DIR] [--trials SUBSTR]
 //! [--only NAME,...] [--set KEY=VALUE ...] [--per-trial]`; `cargo xtask bench` runs it with
@@ -18,8 +18,9 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use glam::{DQuat, DVec3};
-use laptrace_core::eval;
-use laptrace_core::fusion::{self, Algorithm, Mode, Output, Settings};
+use laptrace_core::accuracy;
+use laptrace_core::free::{self, Algorithm, Output, Settings};
+use laptrace_core::Pass;
 
 /// Scores of one algorithm on one trial.
 #[derive(Debug, Clone, Default)]
@@ -65,8 +66,8 @@ struct Row {
 }
 
 fn score(trial: &broad::Trial, quat: &[DQuat], pos: Option<&[DVec3]>) -> Score {
-    let e = eval::orientation_errors(quat, &trial.truth_quat, &trial.motion);
-    let later = eval::orientation_errors(
+    let e = accuracy::orientation_errors(quat, &trial.truth_quat, &trial.motion);
+    let later = accuracy::orientation_errors(
         &shifted(quat, SHIFT_SAMPLES),
         &trial.truth_quat,
         &trial.motion,
@@ -81,7 +82,7 @@ fn score(trial: &broad::Trial, quat: &[DQuat], pos: Option<&[DVec3]>) -> Score {
     };
     if let Some(pos) = pos {
         let truth = trial.truth_acc_pos_m();
-        s.pos_rmse_m = Some(eval::position_rmse_m(
+        s.pos_rmse_m = Some(accuracy::position_rmse_m(
             pos,
             &truth,
             &trial.motion,
@@ -96,7 +97,7 @@ fn score(trial: &broad::Trial, quat: &[DQuat], pos: Option<&[DVec3]>) -> Score {
                 let end = (i + window).min(n);
                 let onset = i - 1;
                 let scored: Vec<bool> = (onset..end).map(|k| trial.motion[k]).collect();
-                let rmse = eval::position_rmse_m(
+                let rmse = accuracy::position_rmse_m(
                     &pos[onset..end],
                     &truth[onset..end],
                     &scored,
@@ -223,18 +224,18 @@ fn run() -> Result<(), String> {
     if let Ok(t) = std::env::var("LT_DEBUG_TRIAL") {
         let dir = broad::trials_dir();
         let trial = broad::load(&dir, &t)?;
-        let mut f = fusion::live::LiveFilter::<9>::new(settings.live);
+        let mut f = free::live::LiveFilter::<9>::new(settings.live);
         let mut text = String::from("t,tilt_deg,bx,by,bz,vx,vy,vz,sth,sb,rest\n");
         for (i, imu) in trial.imu.iter().enumerate() {
             let o = f.update(imu, trial.dt_s);
             let st = f.state();
-            let e = eval::error_in_world(o.world_from_sensor, trial.truth_quat[i]);
+            let e = accuracy::error_in_world(o.world_from_sensor, trial.truth_quat[i]);
             let n = &st.ins.nominal;
             let c = &st.ins.cov;
             text += &format!(
                 "{:.4},{:.4},{:.6},{:.6},{:.6},{:.4},{:.4},{:.4},{:.5},{:.6},{}\n",
                 i as f64 * trial.dt_s,
-                eval::tilt_rad(e).to_degrees(),
+                accuracy::tilt_rad(e).to_degrees(),
                 n.gyr_bias_rad_s.x.to_degrees(),
                 n.gyr_bias_rad_s.y.to_degrees(),
                 n.gyr_bias_rad_s.z.to_degrees(),
@@ -269,15 +270,15 @@ fn run() -> Result<(), String> {
         t_load.elapsed().as_secs_f64()
     );
 
-    let ours: [(&str, Mode, Algorithm, &'static str); 3] = [
-        ("laptrace live", Mode::Live, Algorithm::LapTrace, "Rust"),
+    let ours: [(&str, Pass, Algorithm, &'static str); 3] = [
+        ("laptrace live", Pass::Live, Algorithm::LapTrace, "Rust"),
         (
             "laptrace offline",
-            Mode::Offline,
+            Pass::Offline,
             Algorithm::LapTrace,
             "Rust",
         ),
-        ("seed (Appendix B)", Mode::Live, Algorithm::Seed, "Rust"),
+        ("seed (Appendix B)", Pass::Live, Algorithm::Seed, "Rust"),
     ];
     let mut rows: Vec<Row> = Vec::new();
     for (name, mode, algorithm, note) in ours {
@@ -300,7 +301,7 @@ fn run() -> Result<(), String> {
             let mut out: Vec<Output> = Vec::new();
             for _ in 0..5 {
                 let t0 = Instant::now();
-                out = fusion::process_batch(&trial.imu, trial.dt_s, mode, algorithm, &settings);
+                out = free::process_batch(&trial.imu, trial.dt_s, mode, algorithm, &settings);
                 best_s = best_s.min(t0.elapsed().as_secs_f64());
             }
             row.seconds += best_s;

@@ -14,11 +14,12 @@ mod broad;
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use laptrace_core::instrument::{self, eval, InstrumentSettings, Mode, ShaftAxis};
+use laptrace_core::free::{Algorithm, Tracker, TrackerSettings};
+use laptrace_core::instrument::{self, bench, InstrumentSettings, ShaftAxis};
 use laptrace_core::profile::{ImuSample, SensorProfile};
 use laptrace_core::protocol::ProfileId;
 use laptrace_core::sim::{SimConfig, Simulator, TaskSettings};
-use laptrace_core::tracker::{Algorithm, Tracker, TrackerSettings};
+use laptrace_core::Pass;
 
 fn run(samples: &[ImuSample], dt_s: f64, settings: TrackerSettings) -> f64 {
     let mut tracker = Tracker::new(settings);
@@ -62,7 +63,7 @@ fn bench(c: &mut Criterion) {
     }
     group.finish();
 
-    let task = eval::simulate(&SimConfig {
+    let task = bench::simulate(&SimConfig {
         task: TaskSettings {
             task_s: 20.0,
             ..TaskSettings::default()
@@ -73,7 +74,7 @@ fn bench(c: &mut Criterion) {
         InstrumentSettings::new(ShaftAxis::PosX, task.sensor_to_tip_m, ProfileId::SeedAnalog);
     let mut group = c.benchmark_group("instrument_mode");
     group.throughput(Throughput::Elements(task.samples.len() as u64));
-    for mode in [Mode::Live, Mode::Offline] {
+    for mode in [Pass::Live, Pass::Offline] {
         group.bench_function(format!("{mode:?} on a simulated task"), |b| {
             b.iter(|| {
                 instrument::process_batch(black_box(&task.samples), task.dt_s, &settings, mode)

@@ -17,12 +17,10 @@
 // keeps those out of `src/`).
 #![allow(clippy::disallowed_methods, clippy::disallowed_types)]
 
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Mutex;
 use std::time::Instant;
 
-use laptrace_core::instrument::eval::{settings_for, BenchCase};
-use laptrace_core::instrument::{process_batch, Mode};
+use laptrace_core::instrument::bench::{settings_for, BenchCase};
+use laptrace_core::instrument::process_batch;
 use laptrace_core::metrics::eval::{auc, cohen_d, COHORT_OBJECTS};
 use laptrace_core::metrics::{
     instrument_metrics, InstrumentMetrics, MetricSettings, TrajectorySample,
@@ -32,30 +30,14 @@ use laptrace_core::sim::{
     Activity, AnalogReads, Cohort, Instruments, SensorModel, SimConfig, Simulator, Skill,
     TaskSettings,
 };
+use laptrace_core::Pass;
 
 /// Threads the runs share (the machines this runs on have two cores).
 const THREADS: usize = 2;
 
-/// Runs `job` on every item on [`THREADS`] threads, results in input order.
-fn parallel<T: Sync, R: Send>(items: &[T], job: impl Fn(&T) -> R + Sync) -> Vec<R> {
-    let next = AtomicUsize::new(0);
-    let out: Mutex<Vec<Option<R>>> = Mutex::new((0..items.len()).map(|_| None).collect());
-    std::thread::scope(|s| {
-        for _ in 0..THREADS {
-            s.spawn(|| loop {
-                let i = next.fetch_add(1, Ordering::Relaxed);
-                let Some(item) = items.get(i) else { break };
-                let r = job(item);
-                out.lock().unwrap()[i] = Some(r);
-            });
-        }
-    });
-    out.into_inner()
-        .unwrap()
-        .into_iter()
-        .map(|r| r.unwrap())
-        .collect()
-}
+#[path = "common/parallel.rs"]
+mod parallel;
+use parallel::parallel;
 
 /// Per hand (left, right): metrics on truth, and on the tracker's output if asked.
 type Hands = [(InstrumentMetrics, Option<InstrumentMetrics>); 2];
@@ -110,18 +92,12 @@ fn run(config: &SimConfig, tracked: bool, settings: &MetricSettings) -> Hands {
     std::array::from_fn(|hand| {
         let on_truth = instrument_metrics(&truth[hand][start..], settings).expect("truth metrics");
         let on_tracked = tracked.then(|| {
-            let case = BenchCase {
-                sensor: config.sensor,
-                analog_reads: config.analog_reads,
-                rate_hz: config.sample_rate_hz,
-                task_s: config.task.task_s,
-                seed: config.seed,
-            };
+            let case = BenchCase::of(config);
             let out = process_batch(
                 &samples[hand],
                 dt_s,
                 &settings_for(&case, config.geometry.sensor_to_tip_m),
-                Mode::Offline,
+                Pass::Offline,
             )
             .expect("tracker");
             let trajectory: Vec<TrajectorySample> = out.samples[start..]
@@ -158,8 +134,9 @@ fn main() {
         cases.push((Cohort::Novice, config(Cohort::Novice, n, sensor, rate_hz)));
     }
     let start = Instant::now();
-    let results: Vec<(Cohort, Hands)> =
-        parallel(&cases, |(cohort, c)| (*cohort, run(c, tracked, &settings)));
+    let results: Vec<(Cohort, Hands)> = parallel(&cases, THREADS, |(cohort, c)| {
+        (*cohort, run(c, tracked, &settings))
+    });
     println!(
         "## Two instruments: expert {experts:?} vs novice {novices:?}, {COHORT_OBJECTS}-object bimanual peg transfer, MPU-6050 at {rate_hz} Hz{}",
         if tracked { ", tracker offline per hand" } else { ", truth only" }

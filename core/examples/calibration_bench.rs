@@ -11,22 +11,25 @@
 //! ```
 //!
 //! `MODEL`: `today` (the simulator's default error model) or `wide` (every error term uniform
-//! over its datasheet range, `instrument::eval::ErrorModel::DatasheetWide`). A run that fails
+//! over its datasheet range, `instrument::bench::ErrorModel::DatasheetWide`). A run that fails
 //! (calibration refused, or tracking refused to start) is listed and counted, never averaged.
 
 // A program, not the library: it reads its arguments, files and clocks (core/clippy.toml
 // keeps those out of `src/`).
 #![allow(clippy::disallowed_methods, clippy::disallowed_types)]
 
-use std::sync::Mutex;
-
 use laptrace_core::calibration::{calibrate, DeviceIdentity, ImuCalibrationSettings};
-use laptrace_core::instrument::eval::{
+use laptrace_core::instrument::bench::{
     score, settings_for, sim_config_with, simulate, BenchCase, ErrorModel, TipErrors,
 };
-use laptrace_core::instrument::{process_batch, Mode};
+use laptrace_core::instrument::process_batch;
 use laptrace_core::profile::{ImuSample, SensorProfile};
 use laptrace_core::sim::{AnalogReads, CalibrationProcedure, ProcedureSettings, SensorModel};
+use laptrace_core::Pass;
+
+#[path = "common/parallel.rs"]
+mod parallel;
+use parallel::{default_threads, parallel};
 
 #[derive(Debug, Clone, Copy)]
 struct SeedResult {
@@ -70,7 +73,7 @@ fn one(sensor: SensorModel, seed: u64, model: ErrorModel) -> Result<SeedResult, 
         .into_iter()
         .enumerate()
     {
-        for (m, mode) in [Mode::Offline, Mode::Live].into_iter().enumerate() {
+        for (m, mode) in [Pass::Offline, Pass::Live].into_iter().enumerate() {
             runs[c][m] = process_batch(samples, rec.dt_s, settings, mode)
                 .ok()
                 .map(|o| score(&o.samples, &rec));
@@ -101,31 +104,13 @@ fn main() {
         .into_iter()
         .flat_map(|s| (first..first + seeds).map(move |seed| (s, seed)))
         .collect();
-    let next = Mutex::new(0usize);
-    let results = Mutex::new(Vec::new());
-    let threads = std::thread::available_parallelism()
-        .map_or(1, |n| n.get())
-        .min(4);
-    std::thread::scope(|scope| {
-        for _ in 0..threads {
-            scope.spawn(|| loop {
-                let i = {
-                    let mut n = next.lock().unwrap();
-                    *n += 1;
-                    *n - 1
-                };
-                let Some(&(sensor, seed)) = jobs.get(i) else {
-                    break;
-                };
-                let r = one(sensor, seed, model);
-                if let Err(e) = &r {
-                    eprintln!("{e}");
-                }
-                results.lock().unwrap().push(r);
-            });
+    let results = parallel(&jobs, default_threads(4), |&(sensor, seed)| {
+        let r = one(sensor, seed, model);
+        if let Err(e) = &r {
+            eprintln!("{e}");
         }
+        r
     });
-    let results = results.into_inner().unwrap();
     let ok: Vec<SeedResult> = results
         .iter()
         .filter_map(|r| r.as_ref().ok().copied())

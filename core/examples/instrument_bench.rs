@@ -14,23 +14,27 @@
 //! cargo run --release -p laptrace-core --example instrument_bench -- --trace 1007 --sensors analog
 //! ```
 //!
-//! The numbers come from `laptrace_core::instrument::eval` (pure); this prints them and
+//! The numbers come from `laptrace_core::instrument::bench` (pure); this prints them and
 //! spreads the seeds over threads.
 
 // A program, not the library: it reads its arguments, files and clocks (core/clippy.toml
 // keeps those out of `src/`).
 #![allow(clippy::disallowed_methods, clippy::disallowed_types)]
 
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Mutex;
-
-use laptrace_core::instrument::eval::{
+use laptrace_core::instrument::bench::{
     bench_cases, datasheet_priors, run_case, run_config_with, run_recording_with, settings_for,
     sim_config_with, simulate, summarize, worst_case_cases, BenchCase, BenchRow, ErrorModel,
     Summary, Targets, HELD_OUT_SEEDS, TUNING_SEEDS,
 };
-use laptrace_core::instrument::{process_batch, Mode};
-use laptrace_core::sim::{AnalogRanges, AnalogReads, MpuRanges, SensorModel, SimConfig};
+use laptrace_core::instrument::process_batch;
+use laptrace_core::sim::{
+    AnalogRanges, AnalogReads, MpuRanges, SensorModel, SimConfig, TaskSettings,
+};
+use laptrace_core::Pass;
+
+#[path = "common/parallel.rs"]
+mod parallel;
+use parallel::{default_threads, parallel};
 
 fn sensor_name(row: &BenchRow) -> String {
     match row.case.sensor {
@@ -137,27 +141,6 @@ fn held_out() {
     }
 }
 
-/// Runs `jobs` on `threads` threads, results in the jobs' order.
-fn parallel<J: Sync, R: Send>(jobs: &[J], threads: usize, f: impl Fn(&J) -> R + Sync) -> Vec<R> {
-    let next = AtomicUsize::new(0);
-    let out: Mutex<Vec<Option<R>>> = Mutex::new((0..jobs.len()).map(|_| None).collect());
-    std::thread::scope(|scope| {
-        for _ in 0..threads.max(1) {
-            scope.spawn(|| loop {
-                let i = next.fetch_add(1, Ordering::Relaxed);
-                let Some(job) = jobs.get(i) else { break };
-                let r = f(job);
-                out.lock().expect("a bench thread panicked")[i] = Some(r);
-            });
-        }
-    });
-    out.into_inner()
-        .expect("a bench thread panicked")
-        .into_iter()
-        .map(|r| r.expect("every job ran"))
-        .collect()
-}
-
 struct Options {
     seeds: Vec<u64>,
     models: Vec<ErrorModel>,
@@ -165,6 +148,38 @@ struct Options {
     threads: usize,
     per_seed: bool,
     priors: bool,
+    /// The motions of the worst-case bench: the 5-minute peg transfer, and the stress
+    /// presets (`TaskSettings::stress_cases`) by name.
+    tasks: Vec<(&'static str, TaskSettings)>,
+}
+
+/// The worst-case bench's default motion: the 5-minute peg transfer of every other table.
+const PEG_TRANSFER: &str = "peg_transfer_5min";
+
+/// The motions `--tasks` names, comma-separated: `peg_transfer_5min` or a stress preset.
+/// An unknown name stops the bench with the list of known ones.
+fn parse_tasks(list: &str) -> Vec<(&'static str, TaskSettings)> {
+    let mut known = vec![(
+        PEG_TRANSFER,
+        TaskSettings {
+            task_s: 300.0,
+            ..TaskSettings::default()
+        },
+    )];
+    known.extend(TaskSettings::stress_cases());
+    list.split(',')
+        .map(|name| {
+            known
+                .iter()
+                .find(|(n, _)| *n == name)
+                .copied()
+                .unwrap_or_else(|| {
+                    let names: Vec<&str> = known.iter().map(|(n, _)| *n).collect();
+                    eprintln!("unknown task {name:?}: use one of {}", names.join(", "));
+                    std::process::exit(2);
+                })
+        })
+        .collect()
 }
 
 fn parse_seeds(s: &str) -> Vec<u64> {
@@ -217,7 +232,7 @@ fn options(args: &[String]) -> Options {
         .collect();
     let threads = value("--threads")
         .and_then(|s| s.parse().ok())
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
+        .unwrap_or_else(|| default_threads(usize::MAX));
     Options {
         seeds,
         models,
@@ -225,6 +240,7 @@ fn options(args: &[String]) -> Options {
         threads,
         per_seed: args.iter().any(|a| a == "--per-seed"),
         priors: args.iter().any(|a| a == "--priors"),
+        tasks: parse_tasks(&value("--tasks").unwrap_or_else(|| PEG_TRANSFER.into())),
     }
 }
 
@@ -253,14 +269,22 @@ fn worst_case(opts: &Options) {
     let mut jobs = Vec::new();
     for &seed in &opts.seeds {
         for &model in &opts.models {
-            for &k in &opts.sensors {
-                jobs.push((model, worst_case_cases(seed)[k]));
+            for (t, (_, task)) in opts.tasks.iter().enumerate() {
+                for &k in &opts.sensors {
+                    let case = BenchCase {
+                        task_s: task.task_s,
+                        ..worst_case_cases(seed)[k]
+                    };
+                    jobs.push((model, t, k, case));
+                }
             }
         }
     }
     let t0 = std::time::Instant::now();
-    let rows = parallel(&jobs, opts.threads, |(model, case)| {
-        let rec = simulate(&sim_config_with(case, *model));
+    let rows = parallel(&jobs, opts.threads, |(model, t, _, case)| {
+        let mut config = sim_config_with(case, *model);
+        config.task = opts.tasks[*t].1;
+        let rec = simulate(&config);
         let settings = settings_for(case, rec.sensor_to_tip_m);
         let mut out = vec![run_recording_with(case, &rec, &settings, |s| s)];
         if opts.priors {
@@ -271,7 +295,8 @@ fn worst_case(opts: &Options) {
         // Streamed as it comes (stderr), for a run stopped early.
         for (f, r) in out.iter().enumerate() {
             eprintln!(
-                "seed-row\t{}\t{}\t{}\t{}\t{:.6e}\t{:.6e}\t{:.6e}\t{:.6e}\t{:.6e}\t{:.6e}",
+                "seed-row\t{}\t{}\t{}\t{}\t{}\t{:.6e}\t{:.6e}\t{:.6e}\t{:.6e}\t{:.6e}\t{:.6e}",
+                opts.tasks[*t].0,
                 case_name(case),
                 model_name(*model),
                 filters[f],
@@ -287,10 +312,12 @@ fn worst_case(opts: &Options) {
         out
     });
     let seeds = &opts.seeds;
+    let task_names: Vec<&str> = opts.tasks.iter().map(|(n, _)| *n).collect();
     println!(
-        "5-minute tasks at 1 kHz, {} seeds ({}-{}), worst / p90 over the seeds; \"met\": all three \
+        "Tasks {} at 1 kHz, {} seeds ({}-{}), worst / p90 over the seeds; \"met\": all three \
          targets (tip ≤ 5 mm analog, 3 mm MPU offline, ×1.5 live; depth ≤ 3 mm; path ±3 % \
          offline, ±5 % live). mm. {:.0} s on {} threads.",
+        task_names.join(", "),
         seeds.len(),
         seeds.first().copied().unwrap_or(0),
         seeds.last().copied().unwrap_or(0),
@@ -298,46 +325,49 @@ fn worst_case(opts: &Options) {
         opts.threads
     );
     println!();
-    println!("| sensor | error model | filter | mode | tip worst / p90 | depth worst / p90 | |path| worst / p90 | met |");
-    println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
+    println!("| task | sensor | error model | filter | mode | tip worst / p90 | depth worst / p90 | |path| worst / p90 | met |");
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- |");
     for &model in &opts.models {
-        for &k in &opts.sensors {
-            for (f, filter) in filters.iter().enumerate() {
-                let mine: Vec<&BenchRow> = jobs
-                    .iter()
-                    .zip(&rows)
-                    .filter(|((m, c), _)| *m == model && *c == worst_case_cases(c.seed)[k])
-                    .map(|(_, r)| &r[f])
-                    .collect();
-                let Some(first) = mine.first() else { continue };
-                for (mode, name) in [(Mode::Offline, "offline"), (Mode::Live, "live")] {
-                    let errors: Vec<_> = mine
+        for (t, (task_name, _)) in opts.tasks.iter().enumerate() {
+            for &k in &opts.sensors {
+                for (f, filter) in filters.iter().enumerate() {
+                    let mine: Vec<&BenchRow> = jobs
                         .iter()
-                        .map(|r| match mode {
-                            Mode::Live => r.live,
-                            Mode::Offline => r.offline,
-                        })
+                        .zip(&rows)
+                        .filter(|((m, jt, jk, _), _)| *m == model && *jt == t && *jk == k)
+                        .map(|(_, r)| &r[f])
                         .collect();
-                    let s = summarize(&errors, &Targets::for_sensor(first.case.sensor, mode));
-                    println!(
-                        "| {} | {} | {filter} | {name} | {} |",
-                        case_name(&first.case),
-                        model_name(model),
-                        summary_cells(&s)
-                    );
+                    let Some(first) = mine.first() else { continue };
+                    for (mode, name) in [(Pass::Offline, "offline"), (Pass::Live, "live")] {
+                        let errors: Vec<_> = mine
+                            .iter()
+                            .map(|r| match mode {
+                                Pass::Live => r.live,
+                                Pass::Offline => r.offline,
+                            })
+                            .collect();
+                        let s = summarize(&errors, &Targets::for_sensor(first.case.sensor, mode));
+                        println!(
+                            "| {task_name} | {} | {} | {filter} | {name} | {} |",
+                            case_name(&first.case),
+                            model_name(model),
+                            summary_cells(&s)
+                        );
+                    }
                 }
             }
         }
     }
     if opts.per_seed {
         println!();
-        println!("| sensor | error model | filter | seed | tip offline | tip live | depth offline | depth live | path offline | path live |");
-        println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
-        for ((model, case), r) in jobs.iter().zip(&rows) {
+        println!("| task | sensor | error model | filter | seed | tip offline | tip live | depth offline | depth live | path offline | path live |");
+        println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
+        for ((model, t, _, case), r) in jobs.iter().zip(&rows) {
             for (f, filter) in filters.iter().enumerate() {
                 let r = &r[f];
                 println!(
-                    "| {} | {} | {filter} | {} | {} | {} | {} | {} | {} | {} |",
+                    "| {} | {} | {} | {filter} | {} | {} | {} | {} | {} | {} | {} |",
+                    opts.tasks[*t].0,
                     case_name(case),
                     model_name(*model),
                     case.seed,
@@ -360,7 +390,6 @@ type Term<R> = (&'static str, fn(&mut R, &R));
 fn analog_ablations() -> Vec<(&'static str, AnalogRanges)> {
     let wide = AnalogRanges::datasheet();
     let none = AnalogRanges::none();
-    let mut v = vec![("all terms", wide), ("no terms", none)];
     let terms: [Term<AnalogRanges>; 10] = [
         ("acc zero-g offset", |r, w| r.acc_zero_v = w.acc_zero_v),
         ("acc sensitivity", |r, w| r.acc_scale = w.acc_scale),
@@ -392,22 +421,12 @@ fn analog_ablations() -> Vec<(&'static str, AnalogRanges)> {
             r.adc_gain_lsb = w.adc_gain_lsb;
         }),
     ];
-    for (name, set) in terms {
-        let mut off = wide;
-        // "without": start from all terms, put this one back to none.
-        let mut only = none;
-        set(&mut only, &wide);
-        set(&mut off, &none);
-        v.push((leak(format!("without {name}")), off));
-        v.push((leak(format!("only {name}")), only));
-    }
-    v
+    ablations(wide, none, &terms)
 }
 
 fn mpu_ablations() -> Vec<(&'static str, MpuRanges)> {
     let wide = MpuRanges::datasheet();
     let none = MpuRanges::none();
-    let mut v = vec![("all terms", wide), ("no terms", none)];
     let terms: [Term<MpuRanges>; 7] = [
         ("acc zero-g offset", |r, w| {
             r.acc_offset_m_s2 = w.acc_offset_m_s2
@@ -439,7 +458,14 @@ fn mpu_ablations() -> Vec<(&'static str, MpuRanges)> {
             r.warmup_tau_s = w.warmup_tau_s;
         }),
     ];
+    ablations(wide, none, &terms)
+}
+
+/// All terms, none, and each term without (all the others on) and alone.
+fn ablations<R: Copy>(wide: R, none: R, terms: &[Term<R>]) -> Vec<(&'static str, R)> {
+    let mut v = vec![("all terms", wide), ("no terms", none)];
     for (name, set) in terms {
+        // "without": start from all terms, put this one back to none.
         let mut off = wide;
         let mut only = none;
         set(&mut only, &wide);
@@ -526,14 +552,14 @@ fn trace(seed: u64, opts: &Options) {
         if opts.priors {
             datasheet_priors(&mut settings, case.sensor);
         }
-        let out = match process_batch(&rec.samples, rec.dt_s, &settings, Mode::Offline) {
+        let out = match process_batch(&rec.samples, rec.dt_s, &settings, Pass::Offline) {
             Ok(out) => out,
             Err(e) => {
                 println!("{} seed {seed}: {e}", case_name(&case));
                 continue;
             }
         };
-        let live = process_batch(&rec.samples, rec.dt_s, &settings, Mode::Live).ok();
+        let live = process_batch(&rec.samples, rec.dt_s, &settings, Pass::Live).ok();
         println!(
             "{} seed {seed}: depth error (mm), 5-s means, offline | live; true depth; activity",
             case_name(&case)

@@ -1,4 +1,4 @@
-//! Issue 7's validation of the motion metrics on the simulator:
+//! The validation of the motion metrics on the simulator:
 //!
 //! (a) each metric on the tracker's offline output against the same metric on the ground
 //!     truth, 5-minute peg transfers, both sensor models;
@@ -19,12 +19,9 @@
 // keeps those out of `src/`).
 #![allow(clippy::disallowed_methods, clippy::disallowed_types)]
 
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Mutex;
 use std::time::Instant;
 
-use laptrace_core::instrument::eval::simulate;
-use laptrace_core::instrument::Mode;
+use laptrace_core::instrument::bench::simulate;
 use laptrace_core::metrics::eval::{
     accuracy_config, auc, cohen_d, cohort_config, evaluate, truth_trajectory, with_tip_noise,
     Paired, ACCURACY_TARGETS,
@@ -32,30 +29,14 @@ use laptrace_core::metrics::eval::{
 use laptrace_core::metrics::{instrument_metrics, MetricSettings, TrajectorySample};
 use laptrace_core::sim::rng::Rng;
 use laptrace_core::sim::{Cohort, SensorModel, SimConfig};
+use laptrace_core::Pass;
 
 /// Threads the runs share (the machines this runs on have two cores).
 const THREADS: usize = 2;
 
-/// Runs `job` on every item on [`THREADS`] threads, results in input order.
-fn parallel<T: Sync, R: Send>(items: &[T], job: impl Fn(&T) -> R + Sync) -> Vec<R> {
-    let next = AtomicUsize::new(0);
-    let out: Mutex<Vec<Option<R>>> = Mutex::new((0..items.len()).map(|_| None).collect());
-    std::thread::scope(|s| {
-        for _ in 0..THREADS {
-            s.spawn(|| loop {
-                let i = next.fetch_add(1, Ordering::Relaxed);
-                let Some(item) = items.get(i) else { break };
-                let r = job(item);
-                out.lock().unwrap()[i] = Some(r);
-            });
-        }
-    });
-    out.into_inner()
-        .unwrap()
-        .into_iter()
-        .map(|r| r.unwrap())
-        .collect()
-}
+#[path = "common/parallel.rs"]
+mod parallel;
+use parallel::parallel;
 
 fn sensor_name(s: SensorModel) -> &'static str {
     match s {
@@ -79,7 +60,7 @@ fn accuracy(seeds: &[u64], settings: &MetricSettings) {
         })
         .collect();
     let start = Instant::now();
-    let results = parallel(&cases, |c| evaluate(c, Mode::Offline, settings));
+    let results = parallel(&cases, THREADS, |c| evaluate(c, Pass::Offline, settings));
     println!(
         "## (a) Tracker output (offline) vs ground truth: 5-minute tasks at 1 kHz, seeds {:?}",
         seeds
@@ -160,7 +141,7 @@ fn noise(seeds: &[u64], settings: &MetricSettings) {
     println!();
     println!("| seed | path truth (m) | path with noise (m) | change | unfiltered Σ|Δ| change |");
     println!("| --- | --- | --- | --- | --- |");
-    let rows = parallel(seeds, |&seed| {
+    let rows = parallel(seeds, THREADS, |&seed| {
         let rec = simulate(&accuracy_config(SensorModel::SeedAnalog, 1000.0, seed));
         let clean = truth_trajectory(&rec);
         let mut rng = Rng::new(seed ^ 0xA015E);
@@ -204,10 +185,10 @@ fn separation(
     }
     let subjects = experts.clone().count();
     let start = Instant::now();
-    let results: Vec<(Cohort, Paired)> = parallel(&cases, |(cohort, c)| {
+    let results: Vec<(Cohort, Paired)> = parallel(&cases, THREADS, |(cohort, c)| {
         (
             *cohort,
-            evaluate(c, Mode::Offline, settings).expect("cohort run"),
+            evaluate(c, Pass::Offline, settings).expect("cohort run"),
         )
     });
     println!(

@@ -11,6 +11,12 @@
 //!
 //! `--minutes` is the task's length (the recording adds the initial rest and the
 //! calibration); `--sensor analog|mpu6050`, `--seed S`.
+//!
+//! It then hashes the other trackers on the same recording, so that a refactoring can be
+//! checked for bit-identical outputs: instrument mode's live tracker (one sample at a time,
+//! then `finish`), `process_batch` live, and free mode: the live tracker (both algorithms,
+//! its pose and its state's estimates after every sample) and the free-mode
+//! `process_batch` live and offline (both algorithms).
 
 // A program, not the library: it reads its arguments, files and clocks (core/clippy.toml
 // keeps those out of `src/`).
@@ -20,9 +26,12 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 
-use laptrace_core::instrument::eval::{settings_for, sim_config, simulate, BenchCase};
-use laptrace_core::instrument::{process_batch, InstrumentPose, Mode};
+use laptrace_core::free::{self, Algorithm, Output, Settings};
+use laptrace_core::free::{Pose, Tracker, TrackerSettings, TrackerState};
+use laptrace_core::instrument::bench::{settings_for, sim_config, simulate, BenchCase};
+use laptrace_core::instrument::{process_batch, InstrumentPose, InstrumentTracker};
 use laptrace_core::sim::{AnalogReads, SensorModel};
+use laptrace_core::Pass;
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -64,6 +73,136 @@ const FIELDS: [&str; 13] = [
     "tip_y_m", "tip_z_m", "depth_m", "flags",
 ];
 
+/// FNV-1a 64 over the little-endian bytes of f64s.
+struct Fnv(u64);
+
+impl Fnv {
+    fn new() -> Self {
+        Self(0xcbf2_9ce4_8422_2325)
+    }
+
+    fn add(&mut self, xs: &[f64]) {
+        for x in xs {
+            for b in x.to_le_bytes() {
+                self.0 = (self.0 ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+            }
+        }
+    }
+}
+
+/// A free-mode tracker's pose and its state's estimates after a sample.
+fn free_fields(p: &Pose, s: &TrackerState) -> [f64; 30] {
+    let flags = |a: bool, b: bool| f64::from(u8::from(a) + 2 * u8::from(b));
+    [
+        p.world_from_sensor.w,
+        p.world_from_sensor.x,
+        p.world_from_sensor.y,
+        p.world_from_sensor.z,
+        p.position_m.x,
+        p.position_m.y,
+        p.position_m.z,
+        p.velocity_m_s.x,
+        p.velocity_m_s.y,
+        p.velocity_m_s.z,
+        p.free_acc_m_s2.x,
+        p.free_acc_m_s2.y,
+        p.free_acc_m_s2.z,
+        flags(p.at_rest, p.started),
+        s.world_from_sensor().w,
+        s.world_from_sensor().x,
+        s.world_from_sensor().y,
+        s.world_from_sensor().z,
+        s.gyr_bias_rad_s().x,
+        s.gyr_bias_rad_s().y,
+        s.gyr_bias_rad_s().z,
+        s.gravity_m_s2(),
+        s.velocity_m_s().x,
+        s.velocity_m_s().y,
+        s.velocity_m_s().z,
+        s.position_m().x,
+        s.position_m().y,
+        s.position_m().z,
+        flags(s.started(), s.velocity_known()),
+        s.elapsed_s(),
+    ]
+}
+
+fn output_fields(o: &Output) -> [f64; 8] {
+    let q = o.world_from_sensor;
+    [
+        q.w,
+        q.x,
+        q.y,
+        q.z,
+        o.position_m.x,
+        o.position_m.y,
+        o.position_m.z,
+        f64::from(u8::from(o.at_rest)),
+    ]
+}
+
+/// The other trackers' hashes on the same recording, one line each.
+fn other_digests(
+    samples: &[laptrace_core::profile::ImuSample],
+    dt_s: f64,
+    settings: &laptrace_core::instrument::InstrumentSettings,
+) -> Result<(), String> {
+    let mut h = Fnv::new();
+    let mut n = 0usize;
+    let mut tracker = InstrumentTracker::new(*settings, dt_s).map_err(|e| e.to_string())?;
+    for s in samples {
+        tracker.push(s, dt_s, |p| {
+            h.add(&fields(&p));
+            n += 1;
+        });
+    }
+    tracker.finish(|p| {
+        h.add(&fields(&p));
+        n += 1;
+    });
+    println!("instrument live tracker: {n} poses, hash {:016x}", h.0);
+    let live = process_batch(samples, dt_s, settings, Pass::Live).map_err(|e| e.to_string())?;
+    let mut h = Fnv::new();
+    for p in &live.samples {
+        h.add(&fields(p));
+    }
+    println!(
+        "instrument process_batch live: {} poses, hash {:016x}",
+        live.samples.len(),
+        h.0
+    );
+    for algorithm in [Algorithm::LapTrace, Algorithm::Seed] {
+        let mut t = Tracker::new(TrackerSettings {
+            algorithm,
+            ..TrackerSettings::default()
+        });
+        let mut h = Fnv::new();
+        for s in samples {
+            let p = t.update(s, dt_s);
+            h.add(&free_fields(&p, t.state()));
+        }
+        println!("free live tracker {algorithm:?}: hash {:016x}", h.0);
+    }
+    for (algorithm, mode) in [
+        (Algorithm::LapTrace, Pass::Live),
+        (Algorithm::LapTrace, Pass::Offline),
+        (Algorithm::Seed, Pass::Live),
+        (Algorithm::Seed, Pass::Offline),
+    ] {
+        let out = free::process_batch(samples, dt_s, mode, algorithm, &Settings::default());
+        let mut h = Fnv::new();
+        for o in &out {
+            h.add(&output_fields(o));
+        }
+        println!(
+            "free process_batch {algorithm:?} {mode:?}: {} outputs, hash {:016x}",
+            out.len(),
+            h.0
+        );
+    }
+    Ok(())
+}
+
 /// `digest`: a simulated recording through `process_batch` offline; every output field's
 /// bits hashed (FNV-1a 64) and written to `--out` (13 f64 a pose, little-endian) for
 /// `compare`.
@@ -102,7 +241,7 @@ fn digest(args: &[String]) -> Result<(), String> {
     let rec = simulate(&sim_config(&case));
     let settings = settings_for(&case, rec.sensor_to_tip_m);
     let start = Instant::now();
-    let result = process_batch(&rec.samples, rec.dt_s, &settings, Mode::Offline)
+    let result = process_batch(&rec.samples, rec.dt_s, &settings, Pass::Offline)
         .map_err(|e| e.to_string())?;
     let took_s = start.elapsed().as_secs_f64();
     let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
@@ -126,7 +265,7 @@ fn digest(args: &[String]) -> Result<(), String> {
         case.seed,
         result.samples.len()
     );
-    Ok(())
+    other_digests(&rec.samples, rec.dt_s, &settings)
 }
 
 /// `compare A B`: max |Δ| of every field between two `digest` outputs.

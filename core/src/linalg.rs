@@ -5,6 +5,8 @@
 // Index loops read like the matrix algebra they implement.
 #![allow(clippy::needless_range_loop)]
 
+use glam::DMat3;
+
 /// An `N×N` matrix, row-major.
 pub type Mat<const N: usize> = [[f64; N]; N];
 
@@ -20,6 +22,17 @@ pub fn identity<const N: usize>() -> Mat<N> {
         row[i] = 1.0;
     }
     m
+}
+
+/// Writes the 3×3 block `b` into `m` with its top-left corner at (`row`, `col`).
+pub fn set_block<const N: usize>(m: &mut Mat<N>, row: usize, col: usize, b: &DMat3) {
+    for c in 0..3 {
+        // DMat3 is column-major: col(c)[r] is row r, column c.
+        let column = b.col(c);
+        for r in 0..3 {
+            m[row + r][col + c] = column[r];
+        }
+    }
 }
 
 /// `a · b`, skipping zero entries of `a` (transition matrices are sparse).

@@ -18,13 +18,13 @@ use std::collections::{BTreeMap, VecDeque};
 
 use glam::{DQuat, DVec3};
 
+use crate::free::{Tracker, TrackerSettings};
 use crate::instrument::{
     CalibrationError, CalibrationStatus, Estimates, InstrumentPose, InstrumentSettings,
     InstrumentTracker,
 };
 use crate::profile::{ImuSample, SensorProfile};
 use crate::protocol::{Decoder, DecoderStats, Event, Message, Sample};
-use crate::tracker::{Tracker, TrackerSettings};
 
 /// A gap in a device's timestamps longer than this restarts integration (velocity reset):
 /// integrating across it would be fiction. Seconds.

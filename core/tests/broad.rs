@@ -1,5 +1,5 @@
 //! Accuracy bounds on two shared BROAD trials (real IMU, optical ground truth), scored by
-//! BROAD's definitions (`laptrace_core::eval`): a regression in the trackers fails here.
+//! BROAD's definitions (`laptrace_core::accuracy`): a regression in the trackers fails here.
 //!
 //! Trial 14 (slow translation with breaks) and trial 25 (tapping: sharp accelerometer
 //! spikes). The bounds sit about 20 % above what the trackers reached when they were set
@@ -11,8 +11,9 @@
 mod broad;
 
 use glam::DQuat;
-use laptrace_core::eval;
-use laptrace_core::fusion::{process_batch, Algorithm, Mode, Settings};
+use laptrace_core::accuracy;
+use laptrace_core::free::{process_batch, Algorithm, Settings};
+use laptrace_core::Pass;
 
 fn trial(name: &str) -> Option<broad::Trial> {
     let dir = broad::trials_dir();
@@ -25,7 +26,7 @@ fn trial(name: &str) -> Option<broad::Trial> {
     }
 }
 
-fn tilt_deg(trial: &broad::Trial, mode: Mode, algorithm: Algorithm) -> f64 {
+fn tilt_deg(trial: &broad::Trial, mode: Pass, algorithm: Algorithm) -> f64 {
     let out = process_batch(
         &trial.imu,
         trial.dt_s,
@@ -34,7 +35,7 @@ fn tilt_deg(trial: &broad::Trial, mode: Mode, algorithm: Algorithm) -> f64 {
         &Settings::default(),
     );
     let quat: Vec<DQuat> = out.iter().map(|o| o.world_from_sensor).collect();
-    let e = eval::orientation_errors(&quat, &trial.truth_quat, &trial.motion);
+    let e = accuracy::orientation_errors(&quat, &trial.truth_quat, &trial.motion);
     e.tilt_rmse_rad.to_degrees()
 }
 
@@ -42,9 +43,9 @@ fn check(name: &str, live_max_deg: f64, offline_max_deg: f64) {
     let Some(trial) = trial(name) else {
         return;
     };
-    let live = tilt_deg(&trial, Mode::Live, Algorithm::LapTrace);
-    let offline = tilt_deg(&trial, Mode::Offline, Algorithm::LapTrace);
-    let seed = tilt_deg(&trial, Mode::Live, Algorithm::Seed);
+    let live = tilt_deg(&trial, Pass::Live, Algorithm::LapTrace);
+    let offline = tilt_deg(&trial, Pass::Offline, Algorithm::LapTrace);
+    let seed = tilt_deg(&trial, Pass::Live, Algorithm::Seed);
     eprintln!("{name}: tilt RMSE live {live:.3}°, offline {offline:.3}°, seed {seed:.1}°");
     assert!(
         live < live_max_deg,

@@ -6,13 +6,14 @@
 //! to take tens of seconds there.
 
 use glam::{DQuat, DVec3};
-use laptrace_core::instrument::eval::{self, BenchCase, Recording};
+use laptrace_core::instrument::bench::{self, BenchCase, SimRecording};
 use laptrace_core::instrument::{
-    process_batch, CalibrationError, InstrumentPose, InstrumentSettings, InstrumentTracker, Mode,
-    ShaftAxis,
+    process_batch, CalibrationError, CalibrationErrorKind, InstrumentPose, InstrumentSettings,
+    InstrumentTracker, ShaftAxis,
 };
 use laptrace_core::profile::ImuSample;
 use laptrace_core::sim::{AnalogReads, SensorModel};
+use laptrace_core::Pass;
 use laptrace_core::STANDARD_GRAVITY_M_S2;
 
 fn recording(
@@ -20,7 +21,7 @@ fn recording(
     rate_hz: f64,
     task_s: f64,
     seed: u64,
-) -> (Recording, InstrumentSettings) {
+) -> (SimRecording, InstrumentSettings) {
     let case = BenchCase {
         sensor,
         analog_reads: AnalogReads::Firmware,
@@ -28,8 +29,8 @@ fn recording(
         task_s,
         seed,
     };
-    let rec = eval::simulate(&eval::sim_config(&case));
-    let settings = eval::settings_for(&case, rec.sensor_to_tip_m);
+    let rec = bench::simulate(&bench::sim_config(&case));
+    let settings = bench::settings_for(&case, rec.sensor_to_tip_m);
     (rec, settings)
 }
 
@@ -64,14 +65,14 @@ fn splitting_a_stream_in_two_gives_identical_output() {
         assert_eq!(run(split), whole, "split at {split}");
     }
     // The batch API's live mode is the same pipeline.
-    let batch = process_batch(samples, rec.dt_s, &settings, Mode::Live).unwrap();
+    let batch = process_batch(samples, rec.dt_s, &settings, Pass::Live).unwrap();
     assert_eq!(batch.samples, whole);
 }
 
 #[test]
 fn calibration_finds_the_sensor_to_pivot_distance_and_says_how_well() {
     let (rec, settings) = recording(SensorModel::Mpu6050, 200.0, 10.0, 22);
-    let out = process_batch(&rec.samples, rec.dt_s, &settings, Mode::Offline).unwrap();
+    let out = process_batch(&rec.samples, rec.dt_s, &settings, Pass::Offline).unwrap();
     let c = out.calibration;
     let i = (c.ended_at_s / rec.dt_s).round() as usize;
     let truth_m = rec.sensor_to_tip_m - rec.truth[i].depth_m;
@@ -96,12 +97,12 @@ fn a_wrong_shaft_axis_is_reported_with_the_one_that_fits() {
         (ShaftAxis::NegX, "reversed"),
     ] {
         settings.geometry.shaft_axis = axis;
-        match process_batch(&rec.samples[..end], rec.dt_s, &settings, Mode::Live) {
-            Err(CalibrationError::ShaftAxisMismatch {
+        match process_batch(&rec.samples[..end], rec.dt_s, &settings, Pass::Live) {
+            Err(CalibrationError::Failed(CalibrationErrorKind::ShaftAxisMismatch {
                 configured,
                 suggested,
                 ..
-            }) => {
+            })) => {
                 assert_eq!(configured, axis);
                 assert_eq!(suggested, Some(ShaftAxis::PosX), "{reason}");
             }
@@ -152,8 +153,10 @@ fn rolling_about_the_shaft_is_not_enough_to_calibrate() {
     let mut samples = samples;
     samples.extend(synthetic(2.0, 0.0, dt, |_| (DVec3::ZERO, DVec3::ZERO)));
     let settings = InstrumentSettings::default();
-    match process_batch(&samples, dt, &settings, Mode::Offline) {
-        Err(CalibrationError::NotEnoughMotion { sigma_m, .. }) => assert!(sigma_m > 8e-3),
+    match process_batch(&samples, dt, &settings, Pass::Offline) {
+        Err(CalibrationError::Failed(CalibrationErrorKind::NotEnoughMotion {
+            sigma_m, ..
+        })) => assert!(sigma_m > 8e-3),
         other => panic!("{:?}", other.map(|o| o.calibration)),
     }
 }
@@ -169,40 +172,44 @@ fn bad_input_is_a_typed_error_not_a_panic() {
     });
     let settings = InstrumentSettings::default();
     assert!(matches!(
-        process_batch(&spinning, dt, &settings, Mode::Offline),
-        Err(CalibrationError::NoInitialRest { .. })
+        process_batch(&spinning, dt, &settings, Pass::Offline),
+        Err(CalibrationError::Failed(
+            CalibrationErrorKind::NoInitialRest { .. }
+        ))
     ));
     let still = synthetic(3.0, 0.0, dt, |_| (DVec3::ZERO, DVec3::ZERO));
     assert!(matches!(
-        process_batch(&still, dt, &settings, Mode::Live),
+        process_batch(&still, dt, &settings, Pass::Live),
         Err(CalibrationError::Incomplete { .. })
     ));
     assert!(matches!(
-        process_batch(&[], dt, &settings, Mode::Offline),
-        Err(CalibrationError::NoInitialRest { .. })
+        process_batch(&[], dt, &settings, Pass::Offline),
+        Err(CalibrationError::Failed(
+            CalibrationErrorKind::NoInitialRest { .. }
+        ))
     ));
     let mut nan = still.clone();
     nan[17].gyr_rad_s.y = f64::NAN;
     assert_eq!(
-        process_batch(&nan, dt, &settings, Mode::Offline),
+        process_batch(&nan, dt, &settings, Pass::Offline),
         Err(CalibrationError::NonFiniteSample { index: 17 })
     );
     for bad_dt in [0.0, -1.0, f64::NAN, 1e-9, 5.0] {
         assert!(matches!(
-            process_batch(&still, bad_dt, &settings, Mode::Offline),
+            process_batch(&still, bad_dt, &settings, Pass::Offline),
             Err(CalibrationError::InvalidSettings(_))
         ));
     }
     let mut s = settings;
     s.live_lag_s = 1e9;
     assert!(matches!(
-        process_batch(&still, dt, &s, Mode::Live),
+        process_batch(&still, dt, &s, Pass::Live),
         Err(CalibrationError::InvalidSettings(_))
     ));
     let mut s = settings;
     s.geometry.sensor_to_tip_m = -0.4;
     assert!(matches!(
-        process_batch(&still, dt, &s, Mode::Offline),
+        process_batch(&still, dt, &s, Pass::Offline),
         Err(CalibrationError::InvalidSettings(_))
     ));
     // The streaming tracker replaces a non-finite sample by the previous one.
@@ -216,10 +223,10 @@ fn bad_input_is_a_typed_error_not_a_panic() {
 }
 
 /// Tracks a simulated 5-minute task offline and scores it against the truth.
-fn five_minutes(sensor: SensorModel, rate_hz: f64, seed: u64) -> eval::TipErrors {
+fn five_minutes(sensor: SensorModel, rate_hz: f64, seed: u64) -> bench::TipErrors {
     let (rec, settings) = recording(sensor, rate_hz, 300.0, seed);
-    let out = process_batch(&rec.samples, rec.dt_s, &settings, Mode::Offline).unwrap();
-    let e = eval::score(&out.samples, &rec);
+    let out = process_batch(&rec.samples, rec.dt_s, &settings, Pass::Offline).unwrap();
+    let e = bench::score(&out.samples, &rec);
     eprintln!("{sensor:?} {rate_hz} Hz seed {seed} offline: {e:?}");
     assert!(e.true_path_length_m > 5.0, "a 5-minute task: {e:?}");
     e
@@ -229,7 +236,7 @@ fn five_minutes(sensor: SensorModel, rate_hz: f64, seed: u64) -> eval::TipErrors
 // held-out seeds 11-18 the MPU-6050 meets 3 mm tip RMSE on 4 of 8 (1.3-5.4 mm) and the
 // analog board 5 mm on 8 of 8 (1.9-3.6 mm); see the bench.
 
-/// Issue 4's targets for the MPU-6050: tip 3 mm, depth 3 mm, path length 3 %.
+/// The MPU-6050's offline targets: tip 3 mm, depth 3 mm, path length 3 %.
 #[test]
 fn five_minutes_with_the_mpu6050_offline_within_3_mm() {
     let e = five_minutes(SensorModel::Mpu6050, 1000.0, 11);
@@ -238,7 +245,7 @@ fn five_minutes_with_the_mpu6050_offline_within_3_mm() {
     assert!(e.path_length_error.abs() <= 0.03, "path {e:?}");
 }
 
-/// Issue 4's targets for the analog board: tip 5 mm, path length 3 %. The board's firmware
+/// The analog board's offline targets: tip 5 mm, path length 3 %. The board's firmware
 /// oversamples at 1 kHz: 4 reads, 11 bits.
 #[test]
 fn five_minutes_with_the_analog_board_offline_within_5_mm() {
@@ -247,10 +254,72 @@ fn five_minutes_with_the_analog_board_offline_within_5_mm() {
     assert!(e.path_length_error.abs() <= 0.03, "path {e:?}");
 }
 
-/// Issue 4's depth target (3 mm) on the analog board.
+/// The depth target (3 mm) on the analog board.
 #[test]
 #[ignore = "target missed on this held-out seed, measured 3.09 mm depth RMSE (target 3 mm)"]
 fn five_minutes_with_the_analog_board_depth_within_3_mm() {
     let e = five_minutes(SensorModel::SeedAnalog, 1000.0, 12);
     assert!(e.depth_rmse_m <= 3e-3, "depth {e:?}");
+}
+
+/// Sequence gaps of up to 200 ms (a USB hiccup, a busy lab PC): the live tracker is told
+/// each sample's real spacing and must carry on as if nothing had happened, within the live
+/// targets and close to its own run on the whole stream. A 5-minute MPU-6050 task (seed 13,
+/// held out) loses 200 ms every 20 s, 100 ms every 20 s in between, and single samples
+/// throughout: 1.6 % of the samples.
+///
+/// Missed: the whole stream gives 3.81 mm tip and 2.91 mm depth, the gappy one 5.25 mm and
+/// 4.52 mm (live targets 4.5 mm). Inflating the state's covariance across a gap by the
+/// motion it can hide (0.05-0.5 rad/s, 0.3-2 m/s²) made it worse (13-29 mm): the pivot
+/// updates after a gap then move states they should not, so the fix is in how the update
+/// after a gap is weighted, not in a larger prior alone.
+#[test]
+#[ignore = "target missed: live tip 5.25 mm with 200 ms gaps against 4.5 mm (3.81 mm without gaps)"]
+fn gaps_of_up_to_200_ms_are_ridden_through() {
+    let (rec, mut settings) = recording(SensorModel::Mpu6050, 1000.0, 300.0, 13);
+    // The default lag; only the input differs between the two runs.
+    settings.live_lag_s = InstrumentSettings::default().live_lag_s;
+    let n = rec.samples.len();
+    let dropped = |i: usize| -> bool {
+        if i <= rec.task_start {
+            return false;
+        }
+        let k = i - rec.task_start;
+        (k % 20_000) < 200 || (k % 20_000).abs_diff(10_000) < 50 || k.is_multiple_of(997)
+    };
+    let run = |keep: &dyn Fn(usize) -> bool| -> (Vec<DVec3>, Vec<f64>, Vec<usize>) {
+        let mut tracker = InstrumentTracker::new(settings, rec.dt_s).unwrap();
+        let kept: Vec<usize> = (0..n).filter(|&i| keep(i)).collect();
+        let mut poses: Vec<InstrumentPose> = Vec::with_capacity(kept.len());
+        let mut previous: Option<usize> = None;
+        for &i in &kept {
+            let dt_s = previous.map_or(rec.dt_s, |p| (i - p) as f64 * rec.dt_s);
+            tracker.push(&rec.samples[i], dt_s, |p| poses.push(p));
+            previous = Some(i);
+        }
+        tracker.finish(|p| poses.push(p));
+        assert_eq!(poses.len(), kept.len(), "one pose per sample pushed");
+        (
+            poses.iter().map(|p| p.tip_m).collect(),
+            poses.iter().map(|p| p.depth_m).collect(),
+            kept,
+        )
+    };
+    let score = |(tips, depths, kept): (Vec<DVec3>, Vec<f64>, Vec<usize>)| {
+        let truth: Vec<_> = kept.iter().map(|&i| rec.truth[i]).collect();
+        let from = kept.partition_point(|&i| i < rec.task_start);
+        bench::score_tips(&tips, Some(&depths), &truth, from)
+    };
+    let whole = score(run(&|_| true));
+    let gappy = score(run(&|i| !dropped(i)));
+    let lost = (0..n).filter(|&i| dropped(i)).count();
+    eprintln!("whole: {whole:?}\nwith {lost} samples lost in gaps: {gappy:?}");
+    assert!(lost > 4_000, "the gaps were made: {lost}");
+    assert!(gappy.tip_rmse_m <= 4.5e-3, "live tip target: {gappy:?}");
+    assert!(gappy.depth_rmse_m <= 4.5e-3, "live depth: {gappy:?}");
+    assert!(
+        gappy.tip_rmse_m <= whole.tip_rmse_m + 1e-3,
+        "within 1 mm of the whole stream's {:.2} mm: {gappy:?}",
+        whole.tip_rmse_m * 1e3
+    );
 }

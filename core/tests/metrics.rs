@@ -488,6 +488,113 @@ fn one_millimetre_of_white_noise_changes_path_length_by_less_than_5_percent() {
     assert!(raw(&noisy) > 3.0 * raw(&clean));
 }
 
+/// The stress task of long holds (20 s held by hand after every object, no rests).
+fn long_holds(seed: u64) -> SimConfig {
+    let task = laptrace_core::sim::TaskSettings::stress_cases()
+        .into_iter()
+        .find(|(name, _)| *name == "long_holds")
+        .expect("the long_holds stress case")
+        .1;
+    SimConfig {
+        seed,
+        task,
+        ..SimConfig::default()
+    }
+}
+
+/// `samples` with white noise of `sigma_m` per axis on the tip, depth and shaft direction
+/// recomputed from the noisy tip (the simulator's pivot is the origin).
+fn tip_noise(samples: &[TrajectorySample], sigma_m: f64, seed: u64) -> Vec<TrajectorySample> {
+    let mut rng = laptrace_core::sim::rng::Rng::new(seed);
+    laptrace_core::metrics::eval::with_tip_noise_through_pivot(
+        samples,
+        sigma_m,
+        DVec3::ZERO,
+        &mut rng,
+    )
+}
+
+#[test]
+fn one_millimetre_of_white_noise_on_long_holds_leaves_path_and_depth_path_within_2_percent() {
+    // Minutes of hand-held stillness: where white noise adds the most path. Seed 1003 is
+    // held out (the noise floor was chosen on seeds 1-10); 60 s keep the test short.
+    let mut config = long_holds(1003);
+    config.task.task_s = 60.0;
+    let clean: Vec<TrajectorySample> = truth_samples(&config, 0, 11.0, 1000.0)
+        .into_iter()
+        .map(|p| TrajectorySample::through_pivot(p.t_s, p.tip_m, DVec3::ZERO))
+        .collect();
+    let noisy = tip_noise(&clean, 1e-3, 77);
+    let s = MetricSettings::default();
+    let (a, b) = (
+        instrument_metrics(&clean, &s).unwrap(),
+        instrument_metrics(&noisy, &s).unwrap(),
+    );
+    let path = b.path_length_m / a.path_length_m - 1.0;
+    let depth = b.depth_path_m / a.depth_path_m - 1.0;
+    eprintln!(
+        "long holds, 1 mm noise: path {:.3} → {:.3} m ({:+.2} %), depth path {:.3} → {:.3} m ({:+.2} %)",
+        a.path_length_m,
+        b.path_length_m,
+        path * 100.0,
+        a.depth_path_m,
+        b.depth_path_m,
+        depth * 100.0
+    );
+    assert!(a.path_length_m > 1.0 && a.idle_time_s > 20.0, "{a:?}");
+    // The target is ±5 %; the noise floor reaches ±2 %.
+    assert!(path.abs() < 0.02, "path {:+.2} %", path * 100.0);
+    assert!(depth.abs() < 0.02, "depth path {:+.2} %", depth * 100.0);
+    // The plain polyline on the same filtered grid: the bias the floor removes.
+    let plain = MetricSettings {
+        path_noise_floor: 0.0,
+        ..s
+    };
+    let c = instrument_metrics(&noisy, &plain).unwrap();
+    let d = instrument_metrics(&clean, &plain).unwrap();
+    assert!(c.path_length_m / d.path_length_m > 1.10, "{c:?} vs {d:?}");
+    // On the clean truth the floor is (nearly) zero: it takes nothing off.
+    assert!(
+        rel(a.path_length_m, d.path_length_m) < 1e-3,
+        "{a:?} vs {d:?}"
+    );
+    assert!(rel(a.depth_path_m, d.depth_path_m) < 2e-3, "{a:?} vs {d:?}");
+}
+
+#[test]
+fn path_and_depth_path_agree_at_100_and_1000_hz() {
+    // The same simulated minute, clean and with white noise of one density (1 mm per
+    // axis at 1 kHz, 1/√10 mm at 100 Hz): within 0.5 % clean, 3 % noisy.
+    let mut config = long_holds(1004);
+    config.task.task_s = 60.0;
+    let s = MetricSettings::default();
+    let at = |rate_hz: f64, sigma_m: f64| {
+        let clean: Vec<TrajectorySample> = truth_samples(&config, 0, 11.0, rate_hz)
+            .into_iter()
+            .map(|p| TrajectorySample::through_pivot(p.t_s, p.tip_m, DVec3::ZERO))
+            .collect();
+        instrument_metrics(&tip_noise(&clean, sigma_m, 78), &s).unwrap()
+    };
+    let (slow, fast) = (at(100.0, 0.0), at(1000.0, 0.0));
+    assert!(
+        rel(slow.path_length_m, fast.path_length_m) < 0.005,
+        "{slow:?} vs {fast:?}"
+    );
+    assert!(
+        rel(slow.depth_path_m, fast.depth_path_m) < 0.005,
+        "{slow:?} vs {fast:?}"
+    );
+    let (slow_noisy, fast_noisy) = (at(100.0, 1e-3 / 10f64.sqrt()), at(1000.0, 1e-3));
+    for (name, x, y) in [
+        ("path", slow_noisy.path_length_m, fast.path_length_m),
+        ("path", fast_noisy.path_length_m, fast.path_length_m),
+        ("depth path", slow_noisy.depth_path_m, fast.depth_path_m),
+        ("depth path", fast_noisy.depth_path_m, fast.depth_path_m),
+    ] {
+        assert!(rel(x, y) < 0.03, "{name}: {x} vs {y} clean at 1 kHz");
+    }
+}
+
 #[test]
 fn rejects_bad_input() {
     let s = MetricSettings::default();
@@ -538,11 +645,11 @@ fn misses(p: &laptrace_core::metrics::eval::Paired) -> Vec<String> {
 }
 
 fn accuracy_case(sensor: laptrace_core::sim::SensorModel) {
-    use laptrace_core::instrument::Mode;
     use laptrace_core::metrics::eval::{accuracy_config, evaluate};
+    use laptrace_core::Pass;
     // Seed 15: held out (the bench reports 11-14; nothing was tuned on either).
     let config = accuracy_config(sensor, 1000.0, 15);
-    let p = evaluate(&config, Mode::Offline, &MetricSettings::default()).unwrap();
+    let p = evaluate(&config, Pass::Offline, &MetricSettings::default()).unwrap();
     assert!(p.truth.task_time_s > 290.0, "{:?}", p.truth);
     let missed = misses(&p);
     assert!(missed.is_empty(), "{sensor:?}: {}", missed.join("; "));
@@ -560,16 +667,16 @@ fn tracker_metrics_meet_the_targets_on_a_held_out_5_minute_task_mpu6050() {
 
 #[test]
 fn expert_and_novice_cohorts_separate_on_tracker_output() {
-    use laptrace_core::instrument::Mode;
     use laptrace_core::metrics::eval::{auc, cohort_config, evaluate};
     use laptrace_core::sim::{Cohort, SensorModel};
+    use laptrace_core::Pass;
     // Held-out subjects (the skill ranges were set on subjects 1-4 and 51-54), MPU-6050 at
     // 250 Hz to keep this quick; the bench runs 1 kHz and both sensors.
     let s = MetricSettings::default();
     let run = |cohort, subject| {
         evaluate(
             &cohort_config(cohort, SensorModel::Mpu6050, 250.0, subject),
-            Mode::Offline,
+            Pass::Offline,
             &s,
         )
         .unwrap()

@@ -14,10 +14,12 @@
 // period that comes before the last one was read is an overrun: counted in Status, its
 // sequence number skipped so the PC sees the gap too.
 //
-// Bandwidth: one IMU at 1000 Hz is half of a 500000-baud line. Two at 1000 Hz need the
-// whole of it, so with two IMUs the default rate drops to 500 Hz unless the sketch is
-// built for 1000000 baud (`make LAPTRACE_BAUD=1000000`, then `laptrace serve --baud
-// 1000000`). Reading two IMUs takes ~0.8 ms of the 1 ms period at 400 kHz I2C.
+// Time and bandwidth: one IMU at 1000 Hz is half of a 500000-baud line. Two at 1000 Hz
+// do not fit a 1 ms period at any baud: a period's work (two 14-byte bursts, then two
+// frames encoded and queued) takes 1.08 ms in simavr (tests/tests/mpu6050_in_simavr.rs),
+// whose I2C runs at 1 us per bit, and would take ~1.5 ms at a real 400 kHz (2.5 us per
+// bit). So with two IMUs the default rate is 500 Hz, at 500000 or 1000000 baud; the PC
+// may ask for more, and the Status then counts the overruns.
 //
 // Register references: InvenSense "MPU-6000 and MPU-6050 Register Map and Descriptions",
 // RM-MPU-6000A-00 rev 4.2 (sections 4.x); timer references: ATmega328P datasheet,
@@ -189,12 +191,12 @@ bool readImu(uint8_t address, int16_t raw[6]) {
   return true;
 }
 
-// Two IMUs at 1000 Hz need more than a 500000-baud line carries.
+// Two IMUs at 1000 Hz need more than a 1 ms period holds (see the top of this file).
 uint16_t startupRateHz() {
 #ifdef LAPTRACE_RATE_HZ
   return LAPTRACE_RATE_HZ;
 #else
-  return (gImuCount == 2 && LAPTRACE_BAUD < 1000000UL) ? 500 : 1000;
+  return gImuCount == 2 ? 500 : 1000;
 #endif
 }
 

@@ -8,7 +8,7 @@
 // devices' colours on the canvas (screenshot instruments-*.png); and the settings form:
 // a bad length is refused with a message, free mode is applied to device 1 at once,
 // remembered across a reload (localStorage), and instrument mode comes back the same way.
-// Then the replay: a session recorded from the bridge's first moment (so it holds the
+// Then the replay: a session recorded from the page's first moment (so it holds the
 // initial rest and the pivoting) in instrument mode replays with both instruments
 // calibrated, depths in range, both colours drawn (instruments-replay-webgl2.png).
 import { mkdirSync, mkdtempSync, rmSync } from 'node:fs';
@@ -24,9 +24,9 @@ const SCREENSHOT_DIR = process.env.SCREENSHOT_DIR || 'screenshots';
 mkdirSync(SCREENSHOT_DIR, { recursive: true });
 
 /// The simulator's default task: an initial rest (3 s), pivoting (6 s), a rest, the task.
-/// Calibration ends at the first rest after the pivoting, ~9-11 s into the stream; the page
-/// joins a second or two late. A page that misses the initial rest calibrates on the next
-/// rest of the task instead, so this leaves room for one.
+/// The script starts as the page connects (the simulator waits for its first consumer), so
+/// the calibration ends at the first rest after the pivoting, ~9-11 s after connecting;
+/// this leaves room for a slow machine.
 const CALIBRATED_WITHIN_S = 40;
 /// The simulator's truth is 117-177 mm (default seed, both hands); the tracker's live
 /// depth may stray a few millimetres beyond, and not more.
@@ -58,7 +58,16 @@ const consoleLines = [];
 let context;
 try {
   const base = await bridge.url;
-  // Recording from the start, as the live view sets the devices up by default.
+  context = await launch('webgl2');
+  const page = await context.newPage();
+  page.on('console', (m) => consoleLines.push(`[${m.type()}] ${m.text()}`));
+  // The page is the simulator's first consumer: its script (rest, pivoting, task) starts
+  // as the page connects, so the page sees the whole calibration.
+  await page.goto(`${base}/?backend=webgl2`);
+  await waitForStatus(page, (s) => s.connected === 'true', 'connected');
+  const connectedAt = Date.now();
+  // Recording at once, as the live view sets the devices up by default: the recording
+  // then holds the initial rest and the pivoting too.
   const geometry = (x) => ({ sensor_to_tip_m: 0.4, shaft_axis: 'x', port_m: [x, 0, 0] });
   const session = await api(base, 'POST', '/api/sessions', {
     trainee: 'Instrument Trainee',
@@ -69,12 +78,6 @@ try {
     ],
   });
   assert(session.status === 201, `recording: ${session.status} ${JSON.stringify(session.json)}`);
-  context = await launch('webgl2');
-  const page = await context.newPage();
-  page.on('console', (m) => consoleLines.push(`[${m.type()}] ${m.text()}`));
-  await page.goto(`${base}/?backend=webgl2`);
-  await waitForStatus(page, (s) => s.connected === 'true', 'connected');
-  const connectedAt = Date.now();
 
   await check('two devices, both in instrument mode, each with its port', async () => {
     const found = await waitForCards(page, (c) => c.length === 2, 'two instrument cards', 10000);
@@ -190,7 +193,11 @@ try {
     const stopped = await api(base, 'POST', `/api/sessions/${session.json.id}/stop`);
     assert(stopped.status === 200, `stop: ${stopped.status}`);
     assert(stopped.json.duration_s > 15, `recorded ${stopped.json.duration_s} s`);
+    // The live page is done: a page left open behind the replay's would keep the replay's
+    // from drawing (a hidden page gets no animation frames).
+    await page.close();
     const p = await context.newPage();
+    await p.bringToFront();
     p.on('console', (m) => consoleLines.push(`[replay ${m.type()}] ${m.text()}`));
     await p.goto(`${base}/?session=${session.json.id}&backend=webgl2`);
     await waitForStatus(p, (s) => s.state === 'ready', 'replay ready', 60000);

@@ -5,12 +5,15 @@
 // frames dropped; the backend asked for),
 // that the path is drawn (the canvas differs from the empty scene), and that the page
 // reconnects by itself when the bridge restarts. Screenshots go to $SCREENSHOT_DIR.
+// Also that the app arrives compressed (the .wasm with `content-encoding: br`, as Chromium
+// asks with `Accept-Encoding: gzip, deflate, br`), and prints the time from navigation to
+// the first drawn frame (asserted only drawn: a loaded CI machine says nothing of the page).
 import { mkdirSync } from 'node:fs';
 import { join } from 'node:path';
 import { launch } from './chromium.mjs';
 import { startBridge } from './bridge.mjs';
 import {
-  assert, differingPixels, status, tap, waitForFrames, waitForStatus,
+  assert, differingPixels, status, tap, waitForFrames, openPage, waitForStatus, PAGE_START_MS,
 } from './page.mjs';
 
 const SCREENSHOT_DIR = process.env.SCREENSHOT_DIR || 'screenshots';
@@ -28,8 +31,38 @@ async function runBackend(backend) {
   const page = await context.newPage();
   const consoleLines = [];
   page.on('console', (m) => consoleLines.push(`[${m.type()}] ${m.text()}`));
+  const wasmResponses = [];
+  page.on('response', (r) => {
+    if (new URL(r.url()).pathname.endsWith('.wasm')) wasmResponses.push(r);
+  });
+  // The first drawn frame's time since navigation started (performance.now()'s origin).
+  await page.addInitScript(() => {
+    new MutationObserver((changes, observer) => {
+      if (changes.some((c) => Number(c.target.dataset.framesRendered || 0) >= 1)) {
+        window.laptraceFirstFrameMs = performance.now();
+        observer.disconnect();
+      }
+    }).observe(document, { subtree: true, attributes: true, attributeFilter: ['data-frames-rendered'] });
+  });
   try {
     await page.goto(`${base}/?backend=${backend}`);
+
+    await check(`${backend}: the wasm module arrives brotli-compressed; first frame drawn`, async () => {
+      await waitForFrames(page, 1, PAGE_START_MS);
+      assert(wasmResponses.length >= 1, 'no .wasm response seen');
+      const wasm = wasmResponses[0];
+      const headers = await wasm.allHeaders();
+      const sent = (await wasm.request().allHeaders())['accept-encoding'];
+      const encoding = headers['content-encoding'];
+      const wireBytes = (await wasm.request().sizes()).responseBodySize;
+      const firstMs = await page.evaluate(() => window.laptraceFirstFrameMs);
+      console.log(`  ${backend}: first frame drawn ${firstMs === undefined ? '?' : firstMs.toFixed(0)} ms after navigation; `
+        + `wasm ${wasm.status()} content-encoding ${encoding}, ${wireBytes} bytes on the wire (Accept-Encoding: ${sent})`);
+      assert(wasm.status() === 200, `wasm status ${wasm.status()}`);
+      assert(encoding === 'br', `wasm content-encoding ${encoding} (Accept-Encoding: ${sent})`);
+      assert(headers.etag && headers.vary === 'Accept-Encoding', `wasm ETag ${headers.etag}, Vary ${headers.vary}`);
+      assert(typeof firstMs === 'number' && firstMs > 0, `first frame time ${firstMs}`);
+    });
 
     await check(`${backend}: status line reports ${SIM_SPS} ± 5 % samples/s, 0 dropped, backend ${backend}`, async () => {
       await waitForStatus(page, (s) => s.connected === 'true', 'connected');
@@ -48,9 +81,7 @@ async function runBackend(backend) {
       await page.locator('#view').screenshot({ path: join(SCREENSHOT_DIR, `live-${backend}.png`) });
       // Same fixed camera for both (no auto-framing), so only the path and its marker differ.
       const shot = async (query, name) => {
-        const p = await context.newPage();
-        await p.goto(`${base}/?backend=${backend}&autoframe=0${query}`);
-        await waitForFrames(p, 10);
+        const p = await openPage(context, `${base}/?backend=${backend}&autoframe=0${query}`, 10);
         if (!query) {
           await waitForStatus(p, (s) => s.connected === 'true', 'connected (fixed camera)');
           await p.waitForTimeout(2500);

@@ -36,11 +36,34 @@ export async function waitForStatus(page, pred, what, timeoutMs = 20000) {
   throw new Error(`timed out waiting for ${what}; status was ${JSON.stringify(last)}`);
 }
 
+/// Waits until the canvas has rendered `n` frames; on a timeout the error says how many it had
+/// and what the status line said, so a slow machine is told from a stalled render loop.
 export async function waitForFrames(page, n, timeoutMs = 20000) {
-  await page.waitForFunction((n) => {
-    const c = document.getElementById('view');
-    return c && Number(c.dataset.framesRendered || 0) >= n;
-  }, n, { timeout: timeoutMs });
+  const frames = () => page.evaluate(() => Number(document.getElementById('view')?.dataset.framesRendered || 0));
+  try {
+    await page.waitForFunction((n) => {
+      const c = document.getElementById('view');
+      return c && Number(c.dataset.framesRendered || 0) >= n;
+    }, n, { timeout: timeoutMs });
+  } catch (err) {
+    throw new Error(`${n} frames not rendered in ${timeoutMs} ms: ${await frames().catch(() => '?')} so far; `
+      + `status ${JSON.stringify(await status(page).catch(() => null))}`);
+  }
+}
+
+/// Time a freshly opened page may take to fetch and compile the wasm module and draw its
+/// first frames. CI shares two cores with the bridge, Chromium's other pages and SwiftShader,
+/// and a page's start there has been seen to take well over the 20 s of a steady-state wait.
+export const PAGE_START_MS = 90000;
+
+/// A new page of `context` at `url`, brought to the front (a page behind another gets its
+/// animation frames throttled) and waited on until it has rendered `frames` frames.
+export async function openPage(context, url, frames = 5) {
+  const p = await context.newPage();
+  await p.bringToFront();
+  await p.goto(url);
+  await waitForFrames(p, frames, PAGE_START_MS);
+  return p;
 }
 
 /// Hides everything drawn over the canvas, so a canvas screenshot shows the scene alone.
@@ -50,8 +73,8 @@ export async function hideOverlays(page) {
   });
 }
 
-/// Colours of the two devices' paths at their newest (instrument.rs `DEVICE_RAMPS`): a
-/// pixel counts for a device when it is near its hue, bright enough to be the path and not
+/// Colours of the two devices' paths at their newest (`web/src/instrument/colours.rs`,
+/// `DEVICE_RAMPS`): a pixel counts for a device when it is near its hue, bright enough to be the path and not
 /// the grid, and not the red X or blue Z axis (geometry.rs `AXIS_*`: greener, bluer).
 export const DEVICE_HUE = [
   ([r, g, b]) => r > 170 && r - b > 90 && g > 100 && g < r - 30,          // orange

@@ -1,9 +1,11 @@
 /*
  * LapTrace simulated board: runs a firmware ELF on libsimavr's ATmega328P at 16 MHz, answers
- * its ADC conversions with voltages from a file, and connects its UART to a pty of its own.
+ * its ADC conversions with voltages from a file, puts MPU-6050 register models on its TWI
+ * (I2C) bus, and connects its UART to a pty of its own.
  *
  *   gcc harness.c $(pkg-config --cflags --libs simavr) -lelf -lutil -o harness
- *   harness FIRMWARE.elf [--voltages FILE] [--seconds S] [--aref-mv MV] [--wait] [--verbose]
+ *   harness FIRMWARE.elf [--voltages FILE] [--mpu ADDR[=COUNTS_FILE]]...
+ *           [--mpu-silent-from ADDR:S] [--seconds S] [--aref-mv MV] [--wait] [--verbose]
  *
  * stdout, one line each:  "pty /dev/pts/N"   as soon as the pty exists
  *                         "done key=value..." when the simulated time is over
@@ -28,6 +30,40 @@
  *
  * simavr turns millivolts into codes as ADC = mV * 1023 / AREF_mV (truncated), not the
  * datasheet's * 1024; tests that predict codes must do the same.
+ *
+ * MPU-6050 model (--mpu 0x68, --mpu 0x69: one per AD0 level, up to two), written from
+ * InvenSense "MPU-6000 and MPU-6050 Register Map and Descriptions", RM-MPU-6000A-00 rev 4.2:
+ * a 128-byte register file on simavr's TWI messages (avr_twi.h; the pattern of simavr's
+ * examples/parts/i2c_eeprom.c). It ACKs its address, takes the first byte written as the
+ * register pointer and auto-increments it over burst writes and reads (section 3). Reset
+ * values are 0x00 except PWR_MGMT_1 = 0x40 (SLEEP) and WHO_AM_I = 0x68 (section 3);
+ * DEVICE_RESET (PWR_MGMT_1 bit 7) restores them and clears itself (4.28). WHO_AM_I (0x75)
+ * and the data registers ACCEL_XOUT_H..GYRO_ZOUT_L (0x3B..0x48: accel x y z, TEMP_OUT,
+ * gyro x y z, big-endian int16, 4.17-4.19) are read-only. SMPLRT_DIV, CONFIG, GYRO_CONFIG,
+ * ACCEL_CONFIG are stored as written and reported in the "done" line, so a test can check
+ * what the firmware configured. No FIFO (the firmware reads the data registers directly),
+ * no interrupts, no I2C master, no self-test.
+ *
+ * Counts: a read transaction that starts at ACCEL_XOUT_H latches the next row of its
+ * counts file into the data registers (4.17: the user-facing registers copy the internal
+ * ones while the serial interface is idle, so one burst reads one sampling instant). So
+ * the n-th burst reads row n whatever the timing, and a test predicts every count exactly;
+ * the real part updates at the sample rate instead, so the model also reports the shortest
+ * gap between two bursts, to compare with 1 kHz / (1 + SMPLRT_DIV) (4.2). While SLEEP is
+ * set the data registers read 0 and the read is counted. TEMP_OUT reads -3920 (25 C:
+ * T = TEMP_OUT / 340 + 36.53, 4.18), so a firmware that skips it at the wrong offset shows.
+ *   laptrace-mpu-counts 1
+ *   ax ay az gx gy gz             one row per burst, signed counts; after the last the last holds
+ * Without a file every burst reads ax = ay = 0, az = 8192 (1 g at +-4 g), gyro 0.
+ * An address not given has no device: nothing ACKs it. --mpu-silent-from ADDR:S makes the
+ * model at ADDR stop answering (no ACK, as if unplugged) from simulated second S on; simavr's
+ * TWI has no line levels, so a slave holding SDA low (the classic lock-up) is not modelled.
+ * Bus timing is libsimavr's, not the model's: simavr 1.6 times a TWI bit as 1 us whatever
+ * TWBR says (its avr_twi.c: "it cheats and uses one twi cycle == one usec"), 2.5 times
+ * faster than 400 kHz (measured: a 17-byte burst, 153 bit times, takes ~253 us here, under
+ * the 383 us its bits alone take at 400 kHz); the "done" line's burst_us_* (START of the
+ * pointer write to STOP of the read) show it, and a rate that fits here needs ~13.5 us more
+ * per byte (9 bits) on hardware.
  */
 #define _GNU_SOURCE
 #include <errno.h>
@@ -42,6 +78,7 @@
 #include <unistd.h>
 
 #include <avr_adc.h>
+#include <avr_twi.h>
 #include <avr_uart.h>
 #include <sim_avr.h>
 #include <sim_elf.h>
@@ -150,6 +187,239 @@ static int load_voltages(const char *path) {
 	return 0;
 }
 
+/* ---- MPU-6050 on the TWI bus (see the header; RM-MPU-6000A-00 rev 4.2) ---- */
+#define MPU_MAX 2
+enum {
+	MPU_SMPLRT_DIV = 0x19,   /* 4.2 */
+	MPU_CONFIG = 0x1A,       /* 4.3 */
+	MPU_GYRO_CONFIG = 0x1B,  /* 4.4 */
+	MPU_ACCEL_CONFIG = 0x1C, /* 4.5 */
+	MPU_ACCEL_XOUT_H = 0x3B, /* 4.17 */
+	MPU_TEMP_OUT_H = 0x41,   /* 4.18 */
+	MPU_GYRO_XOUT_H = 0x43,  /* 4.19 */
+	MPU_GYRO_ZOUT_L = 0x48,
+	MPU_PWR_MGMT_1 = 0x6B, /* 4.28: DEVICE_RESET bit 7, SLEEP bit 6, CLKSEL bits 2:0 */
+	MPU_WHO_AM_I = 0x75,   /* 4.32: 0x68 whatever AD0 is */
+};
+#define MPU_PWR_RESET 0x80
+#define MPU_PWR_SLEEP 0x40
+#define MPU_TEMP_25C (-3920)
+
+struct mpu {
+	uint8_t addr7; /* 0x68 (AD0 low) or 0x69 (AD0 high) */
+	uint8_t regs[128];
+	uint8_t ptr;
+	enum { MPU_IDLE, MPU_WRITING, MPU_READING } selected;
+	int pointer_set; /* this write transaction has set the register pointer */
+	int16_t (*rows)[6];
+	size_t row_count;
+	uint64_t bursts, rows_past_end, reads_asleep, resets, bytes_read, bytes_written;
+	uint64_t last_burst_cycle, min_burst_gap_cycles;
+	/* Bus time of a burst, from the START of the write that sets the pointer to the STOP. */
+	uint64_t write_start_cycle, burst_start_cycle, burst_cycles_sum, burst_cycles_max, bursts_timed;
+	int in_burst;
+	uint64_t silent_from_cycle; /* 0: always answers */
+	uint64_t ignored_starts;    /* addressed while silent */
+};
+static struct mpu mpus[MPU_MAX];
+static unsigned mpu_count;
+static avr_irq_t *twi_input;
+
+static void mpu_reset_registers(struct mpu *m) {
+	memset(m->regs, 0, sizeof m->regs);
+	m->regs[MPU_PWR_MGMT_1] = MPU_PWR_SLEEP;
+	m->regs[MPU_WHO_AM_I] = 0x68;
+}
+
+static void mpu_put16(struct mpu *m, uint8_t reg, int16_t v) {
+	m->regs[reg] = (uint8_t)((uint16_t)v >> 8);
+	m->regs[reg + 1] = (uint8_t)v;
+}
+
+/* A burst from ACCEL_XOUT_H: copy the next sampling instant into the data registers. */
+static void mpu_latch(struct mpu *m) {
+	if (m->bursts > 0) {
+		uint64_t gap = avr->cycle - m->last_burst_cycle;
+		if (m->bursts == 1 || gap < m->min_burst_gap_cycles)
+			m->min_burst_gap_cycles = gap;
+	}
+	m->last_burst_cycle = avr->cycle;
+	static const int16_t one_g[6] = {0, 0, 8192, 0, 0, 0};
+	const int16_t *row = one_g;
+	if (m->rows) {
+		size_t k = m->bursts;
+		if (k >= m->row_count) {
+			m->rows_past_end++;
+			k = m->row_count - 1;
+		}
+		row = m->rows[k];
+	}
+	m->bursts++;
+	int asleep = (m->regs[MPU_PWR_MGMT_1] & MPU_PWR_SLEEP) != 0;
+	for (int i = 0; i < 3; i++) {
+		mpu_put16(m, MPU_ACCEL_XOUT_H + 2 * i, asleep ? 0 : row[i]);
+		mpu_put16(m, MPU_GYRO_XOUT_H + 2 * i, asleep ? 0 : row[3 + i]);
+	}
+	mpu_put16(m, MPU_TEMP_OUT_H, asleep ? 0 : MPU_TEMP_25C);
+	if (asleep)
+		m->reads_asleep++;
+}
+
+static void mpu_write_register(struct mpu *m, uint8_t reg, uint8_t v) {
+	if (reg == MPU_WHO_AM_I || (reg >= MPU_ACCEL_XOUT_H && reg <= MPU_GYRO_ZOUT_L))
+		return; /* read-only */
+	if (reg == MPU_PWR_MGMT_1 && (v & MPU_PWR_RESET)) {
+		mpu_reset_registers(m); /* the bit clears itself once done (4.28) */
+		m->resets++;
+		return;
+	}
+	m->regs[reg] = v;
+}
+
+static void mpu_reply(struct mpu *m, uint8_t msg, uint8_t data) {
+	avr_raise_irq(twi_input, avr_twi_irq_msg(msg, (uint8_t)(m->addr7 << 1), data));
+}
+
+/* simavr's TWI master sends START with the address byte (SLA+R/W, 8 bits), then WRITE or
+ * READ per byte, and STOP; a slave ACKs synchronously, from inside this callback. */
+static void mpu_twi(struct avr_irq_t *irq, uint32_t value, void *param) {
+	(void)irq;
+	struct mpu *m = param;
+	avr_twi_msg_irq_t v = {.u.v = value};
+	uint8_t msg = v.u.twi.msg;
+	if ((msg & TWI_COND_STOP) && m->selected != MPU_IDLE) {
+		if (m->in_burst) {
+			uint64_t c = avr->cycle - m->burst_start_cycle;
+			m->burst_cycles_sum += c;
+			m->burst_cycles_max = c > m->burst_cycles_max ? c : m->burst_cycles_max;
+			m->bursts_timed++;
+		}
+		m->in_burst = 0;
+		m->selected = MPU_IDLE;
+	}
+	if (msg & TWI_COND_START) {
+		m->selected = MPU_IDLE;
+		m->in_burst = 0;
+		if ((v.u.twi.addr >> 1) != m->addr7)
+			return;
+		if (m->silent_from_cycle && avr->cycle >= m->silent_from_cycle) {
+			m->ignored_starts++;
+			return;
+		}
+		int read = v.u.twi.addr & 1;
+		m->selected = read ? MPU_READING : MPU_WRITING;
+		m->pointer_set = 0;
+		if (!read)
+			m->write_start_cycle = avr->cycle;
+		if (read && m->ptr == MPU_ACCEL_XOUT_H) {
+			mpu_latch(m);
+			m->in_burst = 1;
+			m->burst_start_cycle = m->write_start_cycle;
+		}
+		mpu_reply(m, TWI_COND_ACK, 1);
+		return;
+	}
+	if (m->selected == MPU_WRITING && (msg & TWI_COND_WRITE)) {
+		mpu_reply(m, TWI_COND_ACK, 1);
+		m->bytes_written++;
+		if (!m->pointer_set) {
+			m->ptr = v.u.twi.data & 0x7F;
+			m->pointer_set = 1;
+		} else {
+			mpu_write_register(m, m->ptr, v.u.twi.data);
+			m->ptr = (m->ptr + 1) & 0x7F;
+		}
+	} else if (m->selected == MPU_READING && (msg & TWI_COND_READ)) {
+		m->bytes_read++;
+		mpu_reply(m, TWI_COND_READ, m->regs[m->ptr]);
+		m->ptr = (m->ptr + 1) & 0x7F;
+	}
+}
+
+/* --mpu ADDR[=FILE] */
+static int add_mpu(const char *spec) {
+	if (mpu_count == MPU_MAX) {
+		fprintf(stderr, "harness: at most %d --mpu\n", MPU_MAX);
+		return -1;
+	}
+	char *end;
+	unsigned long addr = strtoul(spec, &end, 0);
+	if (addr != 0x68 && addr != 0x69) {
+		fprintf(stderr, "harness: --mpu %s: the MPU-6050's addresses are 0x68 and 0x69\n", spec);
+		return -1;
+	}
+	struct mpu *m = &mpus[mpu_count++];
+	memset(m, 0, sizeof *m);
+	m->addr7 = (uint8_t)addr;
+	mpu_reset_registers(m);
+	if (*end != '=')
+		return *end ? -1 : 0;
+	const char *path = end + 1;
+	FILE *f = fopen(path, "r");
+	unsigned version = 0;
+	if (!f || fscanf(f, " laptrace-mpu-counts %u", &version) != 1 || version != 1) {
+		fprintf(stderr, "harness: %s: cannot open it or no 'laptrace-mpu-counts 1' header\n",
+			path);
+		if (f)
+			fclose(f);
+		return -1;
+	}
+	size_t cap = 4096;
+	m->rows = malloc(cap * sizeof *m->rows);
+	for (;;) {
+		if (m->row_count == cap) {
+			cap *= 2;
+			m->rows = realloc(m->rows, cap * sizeof *m->rows);
+		}
+		int c = 0;
+		for (; c < 6; c++) {
+			int n;
+			if (fscanf(f, "%d", &n) != 1 || n < -32768 || n > 32767)
+				break;
+			m->rows[m->row_count][c] = (int16_t)n;
+		}
+		if (c == 0 && feof(f))
+			break;
+		if (c != 6) {
+			fprintf(stderr, "harness: %s: row %zu is not six int16 counts\n", path,
+				m->row_count + 1);
+			fclose(f);
+			return -1;
+		}
+		m->row_count++;
+	}
+	fclose(f);
+	if (m->row_count == 0) {
+		fprintf(stderr, "harness: %s holds no rows\n", path);
+		return -1;
+	}
+	return 0;
+}
+
+static void print_mpus(void) {
+	for (unsigned i = 0; i < mpu_count; i++) {
+		struct mpu *m = &mpus[i];
+		printf(" mpu%02x_bursts=%llu mpu%02x_rows_past_end=%llu mpu%02x_reads_asleep=%llu "
+		       "mpu%02x_resets=%llu mpu%02x_min_burst_gap_us=%.3f mpu%02x_bytes_read=%llu "
+		       "mpu%02x_bytes_written=%llu mpu%02x_pwr_mgmt_1=%u mpu%02x_smplrt_div=%u "
+		       "mpu%02x_config=%u mpu%02x_gyro_config=%u mpu%02x_accel_config=%u "
+		       "mpu%02x_burst_us_mean=%.3f mpu%02x_burst_us_max=%.3f mpu%02x_ignored_starts=%llu",
+		       m->addr7, (unsigned long long)m->bursts, m->addr7,
+		       (unsigned long long)m->rows_past_end, m->addr7,
+		       (unsigned long long)m->reads_asleep, m->addr7, (unsigned long long)m->resets,
+		       m->addr7, (double)m->min_burst_gap_cycles / (double)(F_CPU_HZ / 1000000),
+		       m->addr7, (unsigned long long)m->bytes_read, m->addr7,
+		       (unsigned long long)m->bytes_written, m->addr7, m->regs[MPU_PWR_MGMT_1],
+		       m->addr7, m->regs[MPU_SMPLRT_DIV], m->addr7, m->regs[MPU_CONFIG], m->addr7,
+		       m->regs[MPU_GYRO_CONFIG], m->addr7, m->regs[MPU_ACCEL_CONFIG], m->addr7,
+		       m->bursts_timed ? (double)m->burst_cycles_sum / (double)m->bursts_timed /
+						 (double)(F_CPU_HZ / 1000000)
+				       : 0.0,
+		       m->addr7, (double)m->burst_cycles_max / (double)(F_CPU_HZ / 1000000),
+		       m->addr7, (unsigned long long)m->ignored_starts);
+	}
+}
+
 /* ---- UART <-> pty ---- */
 static int pty_master = -1;
 static uint8_t tx_buf[1 << 16];
@@ -246,8 +516,8 @@ static void sleep_not(struct avr_t *a, avr_cycle_count_t how_long) {
 }
 
 static void usage(void) {
-	fprintf(stderr, "usage: harness FIRMWARE.elf [--voltages FILE] [--seconds S] "
-			"[--aref-mv MV] [--wait] [--verbose]\n");
+	fprintf(stderr, "usage: harness FIRMWARE.elf [--voltages FILE] [--mpu ADDR[=FILE]]... "
+			"[--mpu-silent-from ADDR:S] [--seconds S] [--aref-mv MV] [--wait] [--verbose]\n");
 	exit(64);
 }
 
@@ -258,7 +528,27 @@ int main(int argc, char **argv) {
 	for (int i = 1; i < argc; i++) {
 		if (!strcmp(argv[i], "--voltages") && i + 1 < argc)
 			voltages_path = argv[++i];
-		else if (!strcmp(argv[i], "--seconds") && i + 1 < argc)
+		else if (!strcmp(argv[i], "--mpu-silent-from") && i + 1 < argc) {
+			unsigned addr = 0;
+			double at_s = 0;
+			if (sscanf(argv[++i], "%i:%lf", &addr, &at_s) != 2 || at_s <= 0)
+				usage();
+			int found = 0;
+			for (unsigned k = 0; k < mpu_count; k++) {
+				if (mpus[k].addr7 == addr) {
+					mpus[k].silent_from_cycle = (uint64_t)(at_s * (double)F_CPU_HZ);
+					found = 1;
+				}
+			}
+			if (!found) {
+				fprintf(stderr, "harness: --mpu-silent-from %s: no --mpu at that address "
+						"before it\n", argv[i]);
+				return 2;
+			}
+		} else if (!strcmp(argv[i], "--mpu") && i + 1 < argc) {
+			if (add_mpu(argv[++i]))
+				return 2;
+		} else if (!strcmp(argv[i], "--seconds") && i + 1 < argc)
 			seconds = atof(argv[++i]);
 		else if (!strcmp(argv[i], "--aref-mv") && i + 1 < argc)
 			aref_mv = (uint32_t)atoi(argv[++i]);
@@ -311,6 +601,14 @@ int main(int argc, char **argv) {
 	avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_OUT_TRIGGER),
 				adc_trigger, NULL);
 	adc_inputs = avr_io_getirq(avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_ADC0);
+	twi_input = avr_io_getirq(avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_INPUT);
+	if (mpu_count && !twi_input) {
+		fprintf(stderr, "harness: this libsimavr's atmega328p has no TWI\n");
+		return 2;
+	}
+	for (unsigned i = 0; i < mpu_count; i++)
+		avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_OUTPUT),
+					mpu_twi, &mpus[i]);
 
 	/* The harness keeps the slave open too, so the pty never hangs up between readers. */
 	int slave;
@@ -354,12 +652,14 @@ int main(int argc, char **argv) {
 	}
 	flush_tx();
 	printf("done cycles=%llu seconds=%.6f tx_bytes=%llu rx_bytes=%llu adc_conversions=%llu "
-	       "rows=%zu rows_past_end=%llu clipped=%llu state=%s\n",
+	       "rows=%zu rows_past_end=%llu clipped=%llu state=%s",
 	       (unsigned long long)avr->cycle, (double)avr->cycle / (double)F_CPU_HZ,
 	       (unsigned long long)tx_total, (unsigned long long)rx_total,
 	       (unsigned long long)conversions, row_count, (unsigned long long)rows_past_end,
 	       (unsigned long long)clipped,
 	       state == cpu_Crashed ? "crashed" : state == cpu_Done ? "halted" : "running");
+	print_mpus();
+	printf("\n");
 	fflush(stdout);
 	if (state == cpu_Crashed) {
 		fprintf(stderr, "harness: the firmware crashed at pc 0x%x\n", avr->pc);

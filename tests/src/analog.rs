@@ -37,12 +37,6 @@ pub struct AnalogBoard {
     rng: Rng,
 }
 
-/// RMS of white noise of density `d` through a single-pole low-pass of bandwidth `f`
-/// (equivalent noise bandwidth `f π/2`), as in core's sensor model.
-fn rms_through_single_pole(density: f64, bandwidth_hz: f64) -> f64 {
-    density * (bandwidth_hz * std::f64::consts::FRAC_PI_2).sqrt()
-}
-
 impl AnalogBoard {
     /// Draws a board's errors from core's default spreads.
     pub fn new(seed: u64) -> Self {
@@ -57,18 +51,7 @@ impl AnalogBoard {
         let gyr_zero_v = std::array::from_fn(|_| GYR_ZERO_V + errors.gyr_zero_v * rng.normal());
         let gyr_v_per_rad_s =
             std::array::from_fn(|_| gyr_nominal * (1.0 + errors.scale * rng.normal()));
-        let gyr_rms_v = rms_through_single_pole(
-            noise.gyr_density_deg_s_sqrt_hz * GYR_V_PER_DEG_S,
-            noise.gyr_bandwidth_hz,
-        );
-        let mut noise_rms_v = [gyr_rms_v; 6];
-        let mut bandwidth_hz = [noise.gyr_bandwidth_hz; 6];
-        for axis in 0..3 {
-            let density_v = noise.acc_density_ug_sqrt_hz[axis] * 1e-6 * ACC_V_PER_G;
-            noise_rms_v[ACC_CHANNELS[axis]] =
-                rms_through_single_pole(density_v, noise.acc_bandwidth_hz);
-            bandwidth_hz[ACC_CHANNELS[axis]] = noise.acc_bandwidth_hz;
-        }
+        let (noise_rms_v, bandwidth_hz) = noise.per_channel();
         let mut rng = Rng::new(seed ^ 0x0A0A_0A0A_0A0A_0A0A);
         let noise_v = std::array::from_fn(|ch| noise_rms_v[ch] * rng.normal());
         Self {

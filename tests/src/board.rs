@@ -1,5 +1,6 @@
 //! The simulated board: `tests/simavr/harness` running a firmware ELF, and a link to its pty.
 
+use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufRead, BufReader, Read, Write};
 use std::os::unix::fs::OpenOptionsExt;
@@ -19,6 +20,8 @@ pub struct HarnessOptions {
     pub seconds: f64,
     /// AREF of the simulated board, millivolts.
     pub aref_mv: u16,
+    /// MPU-6050 models on the I²C bus (see `harness.c`); an address not listed answers nothing.
+    pub mpus: Vec<MpuOptions>,
 }
 
 impl Default for HarnessOptions {
@@ -27,8 +30,20 @@ impl Default for HarnessOptions {
             voltages: None,
             seconds: 10.0,
             aref_mv: 3300,
+            mpus: Vec::new(),
         }
     }
+}
+
+/// One MPU-6050 model on the simulated board's I²C bus.
+#[derive(Debug, Clone)]
+pub struct MpuOptions {
+    /// 7-bit address: 0x68 (AD0 low) or 0x69 (AD0 high).
+    pub address: u8,
+    /// Counts file (`crate::mpu::write_counts_file`); `None`: 1 g on z, no rotation.
+    pub counts: Option<PathBuf>,
+    /// From this simulated second on it answers nothing, as if unplugged; `None`: never.
+    pub silent_from_s: Option<f64>,
 }
 
 /// What the harness said when its simulated time was over.
@@ -46,6 +61,8 @@ pub struct Done {
     pub rows_past_end: u64,
     /// Conversions of a voltage above AREF.
     pub clipped: u64,
+    /// Every `key=value` of the line, including the MPU models' `mpuXX_*` counters.
+    pub fields: BTreeMap<String, String>,
 }
 
 impl Done {
@@ -55,6 +72,7 @@ impl Done {
             let Some((key, value)) = field.split_once('=') else {
                 continue;
             };
+            done.fields.insert(key.to_owned(), value.to_owned());
             let int = || value.parse::<u64>().unwrap_or(0);
             match key {
                 "seconds" => done.seconds = value.parse().unwrap_or(0.0),
@@ -68,6 +86,25 @@ impl Done {
             }
         }
         done
+    }
+
+    /// An integer counter of the MPU model at `address` (`mpu68_bursts` is `mpu(0x68,
+    /// "bursts")`); panics if the harness did not report it.
+    pub fn mpu(&self, address: u8, key: &str) -> u64 {
+        let name = format!("mpu{address:02x}_{key}");
+        self.fields
+            .get(&name)
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("the harness reported no integer {name}: {:?}", self.fields))
+    }
+
+    /// A decimal field of the MPU model at `address`, as [`Done::mpu`].
+    pub fn mpu_f64(&self, address: u8, key: &str) -> f64 {
+        let name = format!("mpu{address:02x}_{key}");
+        self.fields
+            .get(&name)
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("the harness reported no number {name}: {:?}", self.fields))
     }
 }
 
@@ -96,6 +133,18 @@ impl Harness {
             .stderr(Stdio::inherit());
         if let Some(v) = &options.voltages {
             cmd.arg("--voltages").arg(v);
+        }
+        for mpu in &options.mpus {
+            let mut spec = std::ffi::OsString::from(format!("{:#04x}", mpu.address));
+            if let Some(counts) = &mpu.counts {
+                spec.push("=");
+                spec.push(counts);
+            }
+            cmd.arg("--mpu").arg(spec);
+            if let Some(s) = mpu.silent_from_s {
+                cmd.arg("--mpu-silent-from")
+                    .arg(format!("{:#04x}:{s}", mpu.address));
+            }
         }
         let mut child = cmd
             .spawn()
@@ -310,11 +359,17 @@ pub struct Bridge {
 impl Bridge {
     /// Starts the bridge on `pty` and waits until it says where it serves.
     pub fn start(exe: &Path, pty: &Path) -> Self {
+        Self::start_with(exe, pty, &[])
+    }
+
+    /// As [`Bridge::start`], with more arguments to `laptrace serve` (`["--baud", "1000000"]`).
+    pub fn start_with(exe: &Path, pty: &Path, args: &[&str]) -> Self {
         let mut child = Command::new(exe)
             .arg("serve")
             .arg("--port")
             .arg(pty)
             .args(["--listen", "127.0.0.1:0"])
+            .args(args)
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())

@@ -6,7 +6,9 @@
 //! | [`build`] | checks the tools, builds sketches (arduino-mk), the harness (gcc), the bridge (cargo) |
 //! | [`board`] | runs `tests/simavr/harness` and talks to its pty |
 //! | [`analog`] | ground truth → per-period channel voltages, and the ADC codes they must give |
+//! | [`mpu`] | known counts for the harness's MPU-6050 model, and the frames they must give |
 //! | [`wire`] | decoding a captured stream and building commands |
+//! | [`ws`] | a WebSocket client of the bridge that collects a whole run |
 //!
 //! A missing tool is a test failure that names the Debian package, never a skip: CI installs
 //! them, and a test that quietly does nothing proves nothing.
@@ -14,7 +16,9 @@
 pub mod analog;
 pub mod board;
 pub mod build;
+pub mod mpu;
 pub mod wire;
+pub mod ws;
 
 use std::path::PathBuf;
 

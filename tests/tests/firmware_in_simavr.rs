@@ -8,15 +8,13 @@
 use std::fmt::Write as _;
 use std::time::{Duration, Instant};
 
-use futures_util::StreamExt;
 use glam::DVec3;
+use laptrace_core::free::{Tracker, TrackerSettings};
 use laptrace_core::profile::SensorProfile;
 use laptrace_core::protocol::{Command, Event, Info, Message, ProfileId, Sample};
-use laptrace_core::tracker::{Tracker, TrackerSettings};
 use laptrace_system_tests::analog::{expected_raw, expected_raw_constant, Session};
 use laptrace_system_tests::board::{Bridge, Harness, HarnessOptions, PtyLink};
-use laptrace_system_tests::{build, out_dir, wire};
-use tokio_tungstenite::tungstenite::Message as WsMessage;
+use laptrace_system_tests::{build, out_dir, wire, ws};
 
 const RATE_HZ: f64 = 1000.0;
 /// Simulated run: a little over 60 s, so at least 60 000 samples arrive.
@@ -90,6 +88,7 @@ async fn analog_firmware_streams_60_s_at_1_khz_through_the_bridge() {
             voltages: Some(voltages),
             seconds: SIM_SECONDS,
             aref_mv: AREF_MV,
+            ..HarnessOptions::default()
         },
     );
 
@@ -97,81 +96,14 @@ async fn analog_firmware_streams_60_s_at_1_khz_through_the_bridge() {
     let bridge = Bridge::start(&bridge_exe, harness.pty());
     let addr = bridge.addr.clone();
 
-    let (mut ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}/ws"))
-        .await
-        .expect("connecting to the bridge's WebSocket");
-
-    // A task of its own reads the WebSocket, so no read is ever cancelled half-way.
-    let (chunks_tx, mut chunks) = tokio::sync::mpsc::unbounded_channel();
-    let reader = tokio::spawn(async move {
-        while let Some(message) = ws.next().await {
-            match message {
-                Ok(WsMessage::Binary(b)) => {
-                    if chunks_tx.send(b).is_err() {
-                        break;
-                    }
-                }
-                Ok(_) => {}
-                Err(e) => panic!("WebSocket error: {e}"),
-            }
-        }
-    });
-
-    // The handshake completes before the bridge's handler subscribes to the stream; wait
-    // until the bridge counts this client (it subscribes in the same step), so the first
-    // frames are not broadcast before anyone listens.
-    let subscribed_by = Instant::now() + Duration::from_secs(10);
-    while !http_get(&addr, "/api/health")
-        .await
-        .contains("\"clients\":1")
-    {
-        assert!(
-            Instant::now() < subscribed_by,
-            "the bridge did not count the WebSocket client within 10 s"
-        );
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
-    // Only now does the firmware boot, so nothing it sends is missed.
-    harness.go();
-    let streaming_since = Instant::now();
-    let mut bytes = Vec::new();
-    let mut done = None;
-    let mut quiet_since = Instant::now();
-    loop {
-        match tokio::time::timeout(Duration::from_millis(200), chunks.recv()).await {
-            Ok(Some(b)) => {
-                bytes.extend_from_slice(&b);
-                quiet_since = Instant::now();
-            }
-            Ok(None) => panic!("the bridge closed the WebSocket"),
-            Err(_) => {}
-        }
-        if done.is_none() {
-            done = harness.try_done();
-        }
-        // After the simulated run, wait until all but the last (perhaps torn) frame has
-        // come through; a loaded machine may take a while, so only long silence ends it.
-        if let Some(d) = &done {
-            let all_but_torn = bytes.len() as u64 + 25 > d.tx_bytes;
-            let quiet = quiet_since.elapsed();
-            if (all_but_torn && quiet > Duration::from_millis(300))
-                || quiet > Duration::from_secs(15)
-            {
-                break;
-            }
-        }
-        assert!(
-            streaming_since.elapsed() < Duration::from_secs(180),
-            "the simulated run did not end within 3 minutes ({} bytes so far)",
-            bytes.len()
-        );
-    }
-    reader.abort();
-    let done = done.unwrap();
+    // The firmware boots only once the bridge counts the WebSocket client, so nothing it
+    // sends is missed; the capture ends when all but a last, perhaps torn, frame is in.
+    let ws::Capture {
+        bytes,
+        done,
+        health,
+    } = ws::capture(&mut harness, &addr).await;
     let streamed_s = started.elapsed().as_secs_f64() - prepared_s;
-    // The bridge's own view, for the report (and for telling a serial-side loss from a
-    // WebSocket-side one).
-    let health = http_get(&addr, "/api/health").await;
     tokio::task::block_in_place(move || harness.finish());
     drop(bridge);
 
@@ -351,24 +283,6 @@ async fn analog_firmware_streams_60_s_at_1_khz_through_the_bridge() {
         tilt_worst_deg < 3.0,
         "worst tilt error {tilt_worst_deg:.2}°"
     );
-}
-
-/// A plain HTTP/1.0 GET; returns the body (or what went wrong, as text).
-async fn http_get(addr: &str, path: &str) -> String {
-    use tokio::io::{AsyncReadExt, AsyncWriteExt};
-    let fetch = async {
-        let mut tcp = tokio::net::TcpStream::connect(addr).await?;
-        tcp.write_all(format!("GET {path} HTTP/1.0\r\nHost: {addr}\r\n\r\n").as_bytes())
-            .await?;
-        let mut text = String::new();
-        tcp.read_to_string(&mut text).await?;
-        Ok::<_, std::io::Error>(text.split("\r\n\r\n").nth(1).unwrap_or("").to_owned())
-    };
-    match tokio::time::timeout(Duration::from_secs(5), fetch).await {
-        Ok(Ok(body)) => body,
-        Ok(Err(e)) => format!("(GET {path} failed: {e})"),
-        Err(_) => format!("(GET {path} timed out)"),
-    }
 }
 
 /// Waits for the next sample after event `from` and returns it with its index.

@@ -1,6 +1,6 @@
 //! Every sketch and build variant compiles with Debian's arduino-mk, and fits the Uno with
-//! room for the stack. The MPU-6050 sketch cannot run in simavr (no I²C sensor model), so
-//! building it here is its test. Sizes are printed and written to
+//! room for the stack (the sketches run in `firmware_in_simavr.rs` and
+//! `mpu6050_in_simavr.rs`). Sizes are printed and written to
 //! `target/laptrace-system-tests/sketches/sizes.md` (firmware/README.md quotes them).
 
 use std::fmt::Write as _;

@@ -13,10 +13,10 @@
 //! after it stops): one [`Tracker::update`] per sample, as the live view runs it for each
 //! sample it receives.
 
+use laptrace_core::free::{Pose, Tracker, TrackerSettings};
 use laptrace_core::instrument::{InstrumentSettings, InstrumentTracker};
 use laptrace_core::profile::{ImuSample, SensorProfile};
 use laptrace_core::sim::{SimConfig, Simulator};
-use laptrace_core::tracker::{Pose, Tracker, TrackerSettings};
 
 /// Sample period of the simulated input, seconds (the firmware's 1 kHz).
 pub const DT_S: f64 = 1e-3;

@@ -28,7 +28,7 @@ pub const REPLAY_MAX_POINTS: usize = 60_000;
 /// How a recording is tracked.
 ///
 /// A recording is complete before it is replayed, so a batch (offline, smoothed) tracker
-/// that looks ahead as well as back can do better than the live one. `core::fusion` is
+/// that looks ahead as well as back can do better than the live one. `core::free` is
 /// gaining such a mode; when it lands, add a variant here and return it from
 /// [`for_recordings`](Self::for_recordings) — nothing else in the web app needs to change.
 #[derive(Debug, Clone)]
@@ -224,6 +224,20 @@ pub struct FixPoint {
     pub tracking: bool,
     /// Index into [`InstrumentTrack::statuses`].
     status: u32,
+}
+
+impl FixPoint {
+    /// This reading as the tracker's pose carried it, with its calibration state (from
+    /// [`InstrumentTrack::at`]), for what the readout and the tip marker decide; its tip
+    /// is in the scene frame.
+    pub fn instrument_fix(&self, calibration: CalibrationStatus) -> InstrumentFix {
+        InstrumentFix {
+            tip_m: self.tip_m,
+            depth_m: self.depth_m,
+            calibration,
+            tracking: self.tracking,
+        }
+    }
 }
 
 /// One device's instrument readings through a recording (instrument mode only).

@@ -9,6 +9,8 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Deserializer, Serialize};
 
+pub use laptrace_core::setup::DeviceSetup;
+
 use crate::instrument::{DeviceSettings, ModeChoice, SettingsBook};
 
 /// The tasks offered by the record form, as sent to the bridge and shown (the bridge keeps
@@ -53,52 +55,42 @@ pub struct Session {
     pub shares: Vec<Share>,
     /// The devices' setups as the session was started with them.
     #[serde(default)]
-    pub devices: Vec<SessionDevice>,
+    pub devices: Vec<DeviceSetup>,
 }
 
-/// One device of a session as the bridge lists it (lenient: the setup is the page's own
-/// free-form JSON, and older sessions say less).
-#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
-pub struct SessionDevice {
-    pub device_id: u8,
-    #[serde(default)]
-    pub mode: String,
-    #[serde(default)]
-    pub geometry: serde_json::Value,
+/// The settings a device of a session was recorded with, where it says: its mode, and the
+/// geometry's values over [`DeviceSettings::default_for`] where it leaves some out. `None`
+/// for a set-up without a mode, or one whose numbers do not pass the form's checks (a row
+/// older than the bridge's).
+pub fn recorded_settings(setup: &DeviceSetup) -> Option<DeviceSettings> {
+    let defaults = DeviceSettings::default_for(setup.device_id);
+    let g = setup.geometry.unwrap_or_default();
+    DeviceSettings {
+        mode: setup.mode?,
+        shaft_axis: g.shaft_axis.unwrap_or(defaults.shaft_axis),
+        sensor_to_tip_mm: g
+            .sensor_to_tip_m
+            .map_or(defaults.sensor_to_tip_mm, |m| m * 1e3),
+        port_mm: g.port_m.map_or(defaults.port_mm, |p| p.map(|m| m * 1e3)),
+    }
+    .checked()
+    .ok()
 }
 
-impl SessionDevice {
-    /// The settings the session was recorded with, where it says: `mode` free or
-    /// instrument (`trocar` too), geometry fields `shaft_axis`, `sensor_to_tip_m`, `port_m`
-    /// (missing ones take the defaults). `None` for a mode this page does not know, or
-    /// settings that do not pass the form's checks.
-    pub fn settings(&self) -> Option<DeviceSettings> {
-        let mode = match self.mode.trim() {
-            "free" => "free",
-            "instrument" | "trocar" => "instrument",
-            _ => return None,
-        };
-        let defaults = DeviceSettings::default_for(self.device_id);
-        let g = &self.geometry;
-        let axis = g
-            .get("shaft_axis")
-            .and_then(|v| v.as_str())
-            .unwrap_or(defaults.shaft_axis.name());
-        let length_mm = g
-            .get("sensor_to_tip_m")
-            .and_then(|v| v.as_f64())
-            .map_or(defaults.sensor_to_tip_mm, |m| m * 1e3);
-        let port_mm = g
-            .get("port_m")
-            .and_then(|v| v.as_array())
-            .map(|a| {
-                a.iter()
-                    .map(|c| c.as_f64().map_or("x".to_owned(), |m| (m * 1e3).to_string()))
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            })
-            .unwrap_or_else(|| defaults.port_text());
-        DeviceSettings::parse(mode, axis, &length_mm.to_string(), &port_mm).ok()
+/// The set-up of device `device_id` on `instrument` in `hand`, tracked with `settings`: what
+/// a new session records, so that its replay uses them.
+pub fn device_setup(
+    device_id: u8,
+    instrument: &str,
+    hand: &str,
+    settings: Option<&DeviceSettings>,
+) -> DeviceSetup {
+    DeviceSetup {
+        device_id,
+        instrument: instrument.to_owned(),
+        hand: hand.to_owned(),
+        mode: settings.map(|s| s.mode),
+        geometry: settings.map(DeviceSettings::geometry),
     }
 }
 
@@ -114,7 +106,7 @@ impl Session {
             ..SettingsBook::with_default_mode(ModeChoice::Free)
         };
         for device in &self.devices {
-            if let Some(settings) = device.settings() {
+            if let Some(settings) = recorded_settings(device) {
                 book.by_device.insert(device.device_id, settings);
             }
         }
@@ -137,9 +129,18 @@ pub struct Summary {
     pub path_length_m: f64,
 }
 
-/// A share link: `POST …/shares` answers with one.
+/// A share link. `POST …/shares` answers with its token, once; the lab's list
+/// (`GET …/shares`) has only its number and the token's first characters.
 #[derive(Clone, Debug, Default, Deserialize, PartialEq, Eq)]
 pub struct Share {
+    /// Its number (0 from a bridge older than numbered links).
+    #[serde(default)]
+    pub id: i64,
+    /// The token's first characters.
+    #[serde(default)]
+    pub prefix: String,
+    /// The whole token: only in the answer that made the link.
+    #[serde(default)]
     pub token: String,
     #[serde(default)]
     pub url: String,
@@ -148,13 +149,34 @@ pub struct Share {
 }
 
 impl Share {
-    /// The page's path for it (`/s/<token>`), whether or not the answer had one.
-    pub fn path(&self) -> String {
+    /// The page's path for it (`/s/<token>`), if this answer had the token.
+    pub fn path(&self) -> Option<String> {
         if self.url.starts_with('/') {
-            self.url.clone()
+            Some(self.url.clone())
+        } else if !self.token.is_empty() {
+            Some(format!("/s/{}", self.token))
         } else {
-            format!("/s/{}", self.token)
+            None
         }
+    }
+
+    /// What names it to the bridge and on the page: its number, else its token.
+    pub fn key(&self) -> String {
+        if self.id > 0 {
+            self.id.to_string()
+        } else {
+            self.token.clone()
+        }
+    }
+
+    /// What the list shows of a link whose token it does not have: `/s/ABCDEF…`.
+    pub fn hint(&self) -> String {
+        let start: String = if self.prefix.is_empty() {
+            self.token.chars().take(6).collect()
+        } else {
+            self.prefix.clone()
+        };
+        format!("/s/{start}…")
     }
 }
 
@@ -202,64 +224,6 @@ impl Session {
     }
 }
 
-/// One device's setup in a new session.
-#[derive(Clone, Debug, Serialize, PartialEq)]
-pub struct DeviceSetup {
-    pub device_id: u8,
-    pub instrument: String,
-    pub hand: String,
-    /// The tracker's mode: free (no pivot constraint).
-    pub mode: String,
-    pub geometry: Geometry,
-}
-
-/// The instrument's geometry, as `core::sim::InstrumentGeometry` names it, plus what
-/// instrument mode needs: the shaft axis and where the port is drawn.
-#[derive(Clone, Debug, Serialize, PartialEq)]
-pub struct Geometry {
-    pub sensor_to_tip_m: f64,
-    /// `x`, `-x`, … (instrument mode).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub shaft_axis: Option<String>,
-    /// The port's place in the scene, metres (instrument mode).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub port_m: Option<[f64; 3]>,
-}
-
-impl Default for Geometry {
-    /// A standard 5 mm laparoscopic instrument (core's default).
-    fn default() -> Self {
-        Self {
-            sensor_to_tip_m: 0.40,
-            shaft_axis: None,
-            port_m: None,
-        }
-    }
-}
-
-impl DeviceSetup {
-    pub fn new(device_id: u8, instrument: &str, hand: &str) -> Self {
-        Self {
-            device_id,
-            instrument: instrument.to_owned(),
-            hand: hand.to_owned(),
-            mode: "free".to_owned(),
-            geometry: Geometry::default(),
-        }
-    }
-
-    /// The setup with the mode and geometry the device is tracked with now.
-    pub fn with_settings(mut self, settings: &DeviceSettings) -> Self {
-        self.mode = settings.mode.key().to_owned();
-        self.geometry = Geometry {
-            sensor_to_tip_m: settings.sensor_to_tip_m(),
-            shaft_axis: Some(settings.shaft_axis.name().to_owned()),
-            port_m: Some(settings.port_mm.map(|mm| mm * 1e-3)),
-        };
-        self
-    }
-}
-
 /// The body of `POST /api/sessions`.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct NewSession {
@@ -283,8 +247,8 @@ pub fn error_message(status: u16, body: &str) -> String {
     }
     match status {
         0 => "the bridge did not answer; is `laptrace serve` running?".to_owned(),
-        401 | 403 => "this needs the lab token: open the page once with the ?token=… link \
-                      the bridge printed when it first started"
+        401 | 403 => "this needs the lab token: sign in at /login, or open the page once with \
+                      the ?token=… link the bridge printed when it first started"
             .to_owned(),
         404 => "not found (deleted?)".to_owned(),
         503 => "recording is off: start the bridge with --data-dir to record".to_owned(),
@@ -560,15 +524,21 @@ mod tests {
             task: "suturing".into(),
             notes: String::new(),
             expert: true,
-            devices: vec![DeviceSetup::new(0, "grasper", "right")],
+            devices: vec![
+                device_setup(0, "grasper", "right", None),
+                device_setup(1, "scissors", "left", Some(&DeviceSettings::default_for(1))),
+            ],
         };
         let json: serde_json::Value = serde_json::to_value(&body).unwrap();
         assert_eq!(
             json,
             serde_json::json!({
                 "trainee": "Ana", "task": "suturing", "notes": "", "expert": true,
-                "devices": [{"device_id": 0, "instrument": "grasper", "hand": "right",
-                             "mode": "free", "geometry": {"sensor_to_tip_m": 0.4}}]
+                "devices": [
+                    {"device_id": 0, "instrument": "grasper", "hand": "right"},
+                    {"device_id": 1, "instrument": "scissors", "hand": "left", "mode": "instrument",
+                     "geometry": {"shaft_axis": "x", "sensor_to_tip_m": 0.4, "port_m": [0.05, 0.0, 0.0]}},
+                ]
             })
         );
     }
@@ -597,13 +567,21 @@ mod tests {
 
     #[test]
     fn shares_have_a_page_path_and_can_be_revoked() {
-        let share: Share = serde_json::from_str(r#"{"token":"abc","url":"/s/abc"}"#).unwrap();
-        assert_eq!(share.path(), "/s/abc");
+        let share: Share = serde_json::from_str(
+            r#"{"id":3,"prefix":"abcdef","token":"abcdefg","url":"/s/abcdefg"}"#,
+        )
+        .unwrap();
+        assert_eq!(share.path().as_deref(), Some("/s/abcdefg"));
+        assert_eq!(share.key(), "3");
+        let listed: Share = serde_json::from_str(r#"{"id":4,"prefix":"xyzuvw"}"#).unwrap();
+        assert_eq!(listed.path(), None);
+        assert_eq!(listed.hint(), "/s/xyzuvw…");
         let bare = Share {
             token: "xyz".into(),
             ..Share::default()
         };
-        assert_eq!(bare.path(), "/s/xyz");
+        assert_eq!(bare.path().as_deref(), Some("/s/xyz"));
+        assert_eq!(bare.key(), "xyz");
         let s = Session {
             shares: vec![
                 share,
@@ -726,7 +704,12 @@ mod tests {
     #[test]
     fn a_session_recorded_in_instrument_mode_replays_in_it() {
         let settings = DeviceSettings::parse("instrument", "-y", "380", "-40, 10, 0").unwrap();
-        let setup = DeviceSetup::new(1, "grasper", "left").with_settings(&settings);
+        let setup = device_setup(1, "grasper", "left", Some(&settings));
+        assert_eq!(
+            setup.validate(),
+            Ok(()),
+            "what the form passes, the bridge passes"
+        );
         let json = serde_json::to_value(&setup).unwrap();
         assert_eq!(json["mode"], "instrument");
         assert_eq!(json["geometry"]["shaft_axis"], "-y");
@@ -737,20 +720,20 @@ mod tests {
             "devices": [
                 json,
                 {"device_id": 0, "mode": "free", "geometry": {"sensor_to_tip_m": 0.4}},
-                {"device_id": 2, "mode": "something new"},
+                {"device_id": 2, "instrument": "", "hand": ""},
                 {"device_id": 3, "mode": "instrument", "geometry": {"sensor_to_tip_m": 9.0}},
             ],
         }))
         .unwrap();
-        let back = session.devices[0].settings().unwrap();
+        let back = recorded_settings(&session.devices[0]).unwrap();
         assert_eq!(back.shaft_axis, settings.shaft_axis);
         assert!((back.sensor_to_tip_mm - 380.0).abs() < 1e-9);
         assert!((back.port_mm[0] + 40.0).abs() < 1e-9 && (back.port_mm[1] - 10.0).abs() < 1e-9);
-        let free = session.devices[1].settings().unwrap();
+        let free = recorded_settings(&session.devices[1]).unwrap();
         assert_eq!(free.mode, ModeChoice::Free);
         assert_eq!(free.port_mm, DeviceSettings::default_for(0).port_mm);
-        assert_eq!(session.devices[2].settings(), None);
-        assert_eq!(session.devices[3].settings(), None, "out of range");
+        assert_eq!(recorded_settings(&session.devices[2]), None, "no mode");
+        assert_eq!(recorded_settings(&session.devices[3]), None, "out of range");
         let remembered = DeviceSettings::parse("free", "z", "300", "0").unwrap();
         let book = session.settings_book(BTreeMap::from([("k".to_owned(), remembered)]));
         assert_eq!(book.by_device.keys().copied().collect::<Vec<_>>(), [0, 1]);

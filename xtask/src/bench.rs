@@ -11,17 +11,31 @@
 //! 4. Prints instrument mode's table on simulated training tasks (tip, depth and
 //!    path-length errors per sensor model, for task lengths 1, 2, 5, 10 min at 1 kHz and
 //!    rates 100, 250, 500, 1000 Hz at 5 min, live and offline, free mode beside it; the
-//!    numbers come from `laptrace_core::instrument::eval`, printed by
+//!    numbers come from `laptrace_core::instrument::bench`, printed by
 //!    `core/examples/instrument_bench.rs`), unless `--no-instrument`. 2.5-5 min here (two
 //!    cores shared with other builds).
 //!    Then the worst-case bench (worst and 90th percentile over the 32 held-out
 //!    seeds 1000-1031, 5-minute tasks at 1 kHz, analog oversampled and single reads and
 //!    MPU-6050, today's sensor error model and the datasheet-wide one, with how many seeds
 //!    meet the targets), unless `--no-worst-case`. ~10 min on two idle cores.
+//!    Then the same over the motions that stress a tracker (`TaskSettings::stress_cases`:
+//!    10 minutes without a rest, the fastest moves, 20 s holds), the analog board
+//!    (oversampled) on today's error model and the MPU-6050 on today's and the
+//!    datasheet-wide one (~75 min on two idle cores), unless `--no-stress`.
+//!    The 30- and 60-minute sessions take hours and are left to a run by hand
+//!    (`instrument_bench --worst-case --tasks session_30min,session_60min`).
+//!    Then the IMU calibration's worth: each held-out seed's datasheet-wide device does
+//!    the simulated calibration procedure and its task is tracked with and without it
+//!    (`core/examples/calibration_bench.rs`), unless `--no-calibration`.
 //! 5. Prints the skill metrics' tables (each metric on tracker output against the
 //!    same metric on the truth, 1 mm of noise on the truth, and expert-versus-novice
 //!    separation as effect size and AUC on held-out simulated subjects; printed by
 //!    `core/examples/metrics_bench.rs`), unless `--no-metrics`. ~2 min here.
+//!    Then path length and depth path before and after the noise floor, worst and 90th
+//!    percentile over the 32 held-out seeds: 1 mm of white noise on the truth per task and
+//!    rate (100-1000 Hz), and the tracker's output offline and live per sensor
+//!    (`core/examples/path_length_bench.rs`), unless `--no-path-length`. A few minutes (its
+//!    noise table took 6.5 min on two cores shared with four builds).
 //! 6. Measures the live tracker natively (`web/examples/bench.rs`) and as wasm in headless
 //!    Chromium (`tests/browser/bench.mjs`) on the same simulated input, and prints the
 //!    wasm throughput as a fraction of native and whether the poses are identical
@@ -191,13 +205,17 @@ fn native_versus_wasm() -> Result<()> {
 }
 
 /// `cargo xtask bench [--no-peers] [--no-criterion] [--no-instrument] [--no-worst-case]
-/// [--no-metrics] [--no-wasm] [--no-overhead] [-- ARGS for core/benches/broad.rs]`.
+/// [--no-stress] [--no-calibration] [--no-metrics] [--no-path-length] [--no-wasm]
+/// [--no-overhead] [-- ARGS for core/benches/broad.rs]`.
 pub fn run(args: &[String]) -> Result<()> {
     let mut peers = true;
     let mut criterion = true;
     let mut instrument = true;
     let mut worst_case = true;
+    let mut stress = true;
+    let mut calibration = true;
     let mut metrics = true;
+    let mut path_length = true;
     let mut wasm_bench = true;
     let mut overhead = true;
     let mut extra: Vec<String> = Vec::new();
@@ -208,7 +226,10 @@ pub fn run(args: &[String]) -> Result<()> {
             "--no-criterion" => criterion = false,
             "--no-instrument" => instrument = false,
             "--no-worst-case" => worst_case = false,
+            "--no-stress" => stress = false,
+            "--no-calibration" => calibration = false,
             "--no-metrics" => metrics = false,
+            "--no-path-length" => path_length = false,
             "--no-wasm" => wasm_bench = false,
             "--no-overhead" => overhead = false,
             "--" => extra.extend(it.by_ref().cloned()),
@@ -291,10 +312,47 @@ pub fn run(args: &[String]) -> Result<()> {
             || core_example("instrument_bench", &["--worst-case"]),
         )?;
     }
+    if stress {
+        sh::step(
+            "instrument mode, worst case over held-out seeds on the stress motions",
+            || {
+                let tasks = "no_rests_10min,fastest_moves,long_holds";
+                // Uncalibrated, a datasheet-wide analog board rarely starts (its zero-g
+                // offsets look like a wrong profile), so it runs on today's error model.
+                for (models, sensors) in [("today", "analog"), ("today,wide", "mpu")] {
+                    core_example(
+                        "instrument_bench",
+                        &[
+                            "--worst-case",
+                            "--tasks",
+                            tasks,
+                            "--models",
+                            models,
+                            "--sensors",
+                            sensors,
+                        ],
+                    )?;
+                }
+                Ok(())
+            },
+        )?;
+    }
+    if calibration {
+        sh::step(
+            "IMU calibration: held-out datasheet-wide devices tracked with and without it",
+            || core_example("calibration_bench", &["32", "1000", "wide"]),
+        )?;
+    }
     if metrics {
         sh::step("skill metrics: accuracy and separation", || {
             core_example("metrics_bench", &[])
         })?;
+    }
+    if path_length {
+        sh::step(
+            "path length and depth path: the noise floor, worst case over held-out seeds",
+            || core_example("path_length_bench", &[]),
+        )?;
     }
     if wasm_bench {
         sh::step(

@@ -1,7 +1,7 @@
 //! Installing what the commands need, when it is missing and can be installed here; saying
 //! exactly what to install when it cannot.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use anyhow::{bail, Result};
@@ -130,6 +130,12 @@ pub fn ensure_browser_test_deps() -> Result<()> {
     {
         return Ok(());
     }
+    npm(&dir, "install", "")
+}
+
+/// `npm SUBCOMMAND` in `dir`, quietly; says how to install npm when it is missing (`why`:
+/// what needs it, in brackets, or empty).
+fn npm(dir: &Path, subcommand: &str, why: &str) -> Result<()> {
     if sh::output({
         let mut c = Command::new("npm");
         c.arg("--version");
@@ -137,12 +143,34 @@ pub fn ensure_browser_test_deps() -> Result<()> {
     })
     .is_none()
     {
-        bail!(
-            "npm is missing: install Node.js 18 or newer (Debian: apt-get install -y nodejs npm)"
-        );
+        bail!("npm is missing{why}: install Node.js 18 or newer (Debian: apt-get install -y nodejs npm)");
     }
     let mut c = Command::new("npm");
-    c.current_dir(&dir)
-        .args(["install", "--no-audit", "--no-fund", "--loglevel=error"]);
+    c.current_dir(dir)
+        .args([subcommand, "--no-audit", "--no-fund", "--loglevel=error"]);
     sh::exec(c)
+}
+
+/// npm's binaryen (`xtask/web-tools/package.json`, pinned with its lock file), installed
+/// there when missing; returns its `wasm-opt` script (run with `node`). Debian's binaryen
+/// 108 is not used: its `wasm-opt` writes modules that fail to load.
+pub fn ensure_wasm_opt() -> Result<PathBuf> {
+    let dir = sh::root().join("xtask/web-tools");
+    let tool = dir.join("node_modules/binaryen/bin/wasm-opt");
+    if tool.exists() {
+        return Ok(tool);
+    }
+    npm(
+        &dir,
+        "ci",
+        " (the web app's build needs binaryen's wasm-opt from npm)",
+    )?;
+    if !tool.exists() {
+        bail!(
+            "npm installed binaryen in {} but {} is missing",
+            dir.display(),
+            tool.display()
+        );
+    }
+    Ok(tool)
 }

@@ -1,5 +1,5 @@
 //! A recording's metrics, computed natively: each device's samples read as `laptrace process`
-//! reads them ([`crate::process::read_raw`]), tracked offline in instrument mode
+//! reads them ([`crate::tracking::process::read_raw`]), tracked offline in instrument mode
 //! ([`laptrace_core::instrument::process_batch`], RTS-smoothed: the most accurate poses we
 //! have), then measured by [`laptrace_core::metrics`] over the part after the pivot
 //! calibration (pivoting about the port on purpose is not the task).
@@ -15,16 +15,16 @@
 use std::collections::BTreeSet;
 
 use glam::DVec3;
-use laptrace_core::instrument::{self, InstrumentSettings, ShaftAxis};
+use laptrace_core::instrument;
 use laptrace_core::metrics::{self, Dominant, Kinematics, MetricSettings, TrajectorySample};
 use laptrace_core::protocol::{Decoder, Event, Message, ProfileId};
-use serde_json::Value;
+use laptrace_core::setup::DeviceSetup;
 
 use super::{
     finite, Assessment, CalibrationSummary, GeometryUsed, InstrumentMetrics, InstrumentTraces,
     NamedValue, ASSESSMENT_VERSION, PATH_RATE_HZ,
 };
-use crate::process::{read_raw, time_step};
+use crate::tracking::process::{read_raw, time_step};
 use crate::tracking::{InstrumentConfig, TrackingConfig};
 
 /// Most points of a plotted time series (speed, depth) per instrument: a 10-minute session
@@ -44,62 +44,46 @@ fn device_ids(raw: &[u8]) -> BTreeSet<u8> {
     ids
 }
 
-/// The session's settings of `device_id`, if the page sent any.
-fn meta_of(devices: &Value, device_id: u8) -> Option<&Value> {
-    devices
-        .as_array()?
-        .iter()
-        .find(|d| d.get("device_id").and_then(Value::as_u64) == Some(u64::from(device_id)))
+/// The session's set-up of `device_id`, if the page sent one.
+fn setup_of(devices: &[DeviceSetup], device_id: u8) -> Option<&DeviceSetup> {
+    devices.iter().find(|d| d.device_id == device_id)
 }
 
 /// The geometry to track a device with: each of the session's values, else the bridge's
 /// instrument settings (laptrace.toml, `serve` flags; by default the simulator's).
-fn geometry(meta: Option<&Value>, fallback: &InstrumentConfig) -> Result<GeometryUsed, String> {
-    let geometry = meta.and_then(|m| m.get("geometry"));
-    let axis = geometry
-        .and_then(|g| g.get("shaft_axis"))
-        .and_then(Value::as_str);
-    let length = geometry.and_then(|g| g.get("sensor_to_tip_m"));
-    let shaft_axis = match axis {
-        Some(a) => a.parse::<ShaftAxis>().map_err(|e| e.to_string())?,
-        None => fallback.shaft_axis,
-    };
-    let sensor_to_tip_m = match length {
-        Some(v) => v
-            .as_f64()
-            .filter(|m| m.is_finite() && *m > 0.0 && *m < 5.0)
-            .ok_or_else(|| {
-                format!("geometry.sensor_to_tip_m {v} is not a length in metres (0-5 m)")
-            })?,
-        None => fallback.sensor_to_tip_m,
-    };
+fn geometry(
+    setup: Option<&DeviceSetup>,
+    fallback: &InstrumentConfig,
+) -> Result<GeometryUsed, String> {
+    let given = setup.and_then(|s| s.geometry).unwrap_or_default();
+    let used = given
+        .over(&fallback.geometry())
+        .map_err(|e| e.to_string())?;
     let bridge = if *fallback == InstrumentConfig::default() {
         "the simulator's instrument"
     } else {
         "laptrace.toml / serve flags"
     };
-    let source = match (axis.is_some(), length.is_some()) {
+    let source = match (given.shaft_axis.is_some(), given.sensor_to_tip_m.is_some()) {
         (true, true) => "session".to_owned(),
         (false, false) => bridge.to_owned(),
         _ => format!("session and {bridge}"),
     };
     Ok(GeometryUsed {
-        shaft_axis: shaft_axis.to_string(),
-        sensor_to_tip_m,
+        shaft_axis: used.shaft_axis.to_string(),
+        sensor_to_tip_m: used.sensor_to_tip_m,
         source,
     })
 }
 
 /// `left`/`right` from the session's `hand`, else by position (two devices: the lower id is
 /// the left hand, as the simulator's), else `instrument`; unique per session.
-fn roles(ids: &[u8], devices: &Value) -> Vec<String> {
+fn roles(ids: &[u8], devices: &[DeviceSetup]) -> Vec<String> {
     let hands: Vec<Option<String>> = ids
         .iter()
         .map(|&id| {
-            meta_of(devices, id)
-                .and_then(|m| m.get("hand"))
-                .and_then(Value::as_str)
-                .map(|h| h.trim().to_ascii_lowercase())
+            setup_of(devices, id)
+                .map(|m| m.hand.trim().to_ascii_lowercase())
                 .filter(|h| h == "left" || h == "right")
         })
         .collect();
@@ -118,7 +102,7 @@ fn roles(ids: &[u8], devices: &Value) -> Vec<String> {
 /// devices the session's settings say nothing about.
 pub fn assess(
     raw: &[u8],
-    devices: &Value,
+    devices: &[DeviceSetup],
     fallbacks: &TrackingConfig,
     computed_at_us: i64,
 ) -> Assessment {
@@ -160,8 +144,15 @@ fn processing_note(s: &MetricSettings) -> String {
     format!(
         "instrument mode, offline (RTS-smoothed) tracker; the part after the pivot calibration; \
          zero-phase 2nd-order Butterworth low-pass at {} Hz before differentiating, on a {} Hz grid; \
+         path length and depth path count a step only beyond a noise floor, {} standard deviations \
+         of the recording's own white noise after that filter (estimated from second differences), \
+         so that noise adds no path while the instrument is held still; \
          movements: tip speed above {} m/s until below {} m/s",
-        s.lowpass_hz, s.working_rate_hz, s.movement_onset_m_s, s.movement_offset_m_s
+        s.lowpass_hz,
+        s.working_rate_hz,
+        s.path_noise_floor,
+        s.movement_onset_m_s,
+        s.movement_offset_m_s
     )
 }
 
@@ -188,11 +179,14 @@ fn assess_device(
     raw: &[u8],
     device_id: u8,
     role: &str,
-    devices: &Value,
+    devices: &[DeviceSetup],
     fallback: &InstrumentConfig,
     settings: &MetricSettings,
 ) -> (InstrumentMetrics, Option<Vec<TrajectorySample>>) {
-    let geometry = match geometry(meta_of(devices, device_id), fallback) {
+    let setup = setup_of(devices, device_id)
+        .cloned()
+        .unwrap_or_else(|| DeviceSetup::new(device_id));
+    let geometry = match geometry(Some(&setup), fallback) {
         Ok(g) => g,
         Err(why) => return (failed(device_id, role, None, why), None),
     };
@@ -202,14 +196,16 @@ fn assess_device(
         Err(e) => return (failed(device_id, role, Some(geometry), e.to_string()), None),
     };
     let step = time_step(&rec.times_s);
-    let axis: ShaftAxis = geometry.shaft_axis.parse().unwrap_or_default();
     let profile = rec.profile.unwrap_or(ProfileId::SeedAnalog);
-    let tracker = InstrumentSettings::new(axis, geometry.sensor_to_tip_m, profile);
+    let tracker = match setup.instrument_settings(&fallback.geometry(), profile) {
+        Ok(t) => t,
+        Err(e) => return (failed(device_id, role, Some(geometry), e.to_string()), None),
+    };
     let out = match instrument::process_batch(
         &rec.samples,
         step.median_s,
         &tracker,
-        instrument::Mode::Offline,
+        laptrace_core::Pass::Offline,
     ) {
         Ok(out) => out,
         Err(e) => {
@@ -340,7 +336,16 @@ fn pair(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use laptrace_core::instrument::ShaftAxis;
     use serde_json::json;
+
+    fn setup(v: serde_json::Value) -> DeviceSetup {
+        serde_json::from_value(v).unwrap()
+    }
+
+    fn setups(v: serde_json::Value) -> Vec<DeviceSetup> {
+        serde_json::from_value(v).unwrap()
+    }
 
     #[test]
     fn geometry_from_the_session_or_the_simulators() {
@@ -348,8 +353,9 @@ mod tests {
         let g = geometry(None, &sim).unwrap();
         assert_eq!((g.shaft_axis.as_str(), g.sensor_to_tip_m), ("x", 0.40));
         assert_eq!(g.source, "the simulator's instrument");
-        let meta =
-            json!({"device_id": 0, "geometry": {"shaft_axis": "-y", "sensor_to_tip_m": 0.35}});
+        let meta = setup(
+            json!({"device_id": 0, "geometry": {"shaft_axis": "-y", "sensor_to_tip_m": 0.35}}),
+        );
         let g = geometry(Some(&meta), &sim).unwrap();
         assert_eq!(
             (g.shaft_axis.as_str(), g.sensor_to_tip_m, g.source.as_str()),
@@ -360,30 +366,35 @@ mod tests {
             shaft_axis: ShaftAxis::NegZ,
             ..InstrumentConfig::default()
         };
-        let only_length = json!({"geometry": {"sensor_to_tip_m": 0.38}});
+        let only_length = setup(json!({"device_id": 0, "geometry": {"sensor_to_tip_m": 0.38}}));
         let g = geometry(Some(&only_length), &file).unwrap();
         assert_eq!((g.shaft_axis.as_str(), g.sensor_to_tip_m), ("-z", 0.38));
         assert_eq!(g.source, "session and laptrace.toml / serve flags");
-        let bad = json!({"geometry": {"sensor_to_tip_m": -1}});
-        assert!(geometry(Some(&bad), &sim)
-            .unwrap_err()
-            .contains("sensor_to_tip_m"));
+        // A length out of range (an old row; new sessions are checked when they start).
+        let bad = setup(json!({"device_id": 0, "geometry": {"sensor_to_tip_m": -1.0}}));
+        let why = geometry(Some(&bad), &sim).unwrap_err();
+        assert!(
+            why.contains("sensor_to_tip_m") && why.contains("0.1-0.7 m"),
+            "{why}"
+        );
     }
 
     #[test]
     fn roles_from_hands_or_order() {
-        let none = json!([]);
+        let none = setups(json!([]));
         assert_eq!(roles(&[0, 1], &none), ["left", "right"]);
         assert_eq!(roles(&[3], &none), ["instrument"]);
-        let swapped = json!([{"device_id": 0, "hand": "Right"}, {"device_id": 1, "hand": "left"}]);
+        let swapped =
+            setups(json!([{"device_id": 0, "hand": "Right"}, {"device_id": 1, "hand": "left"}]));
         assert_eq!(roles(&[0, 1], &swapped), ["right", "left"]);
-        let twice = json!([{"device_id": 0, "hand": "right"}, {"device_id": 1, "hand": "right"}]);
+        let twice =
+            setups(json!([{"device_id": 0, "hand": "right"}, {"device_id": 1, "hand": "right"}]));
         assert_eq!(roles(&[0, 1], &twice), ["left", "right"]);
     }
 
     #[test]
     fn an_empty_recording_is_a_reason_not_a_panic() {
-        let a = assess(&[], &json!([]), &TrackingConfig::default(), 0);
+        let a = assess(&[], &[], &TrackingConfig::default(), 0);
         assert!(a.error.unwrap().contains("no samples"));
         assert!(a.instruments.is_empty());
     }

@@ -15,19 +15,18 @@ use axum::http::{header, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
 use serde::Deserialize;
-use serde_json::Value;
 
 use super::{
     build_report, progress, AssessError, Assessment, InstrumentTraces, Progress, Report, Viewer,
     ASSESSMENT_VERSION,
 };
+use crate::http::visible::Visible;
 use crate::http::{AppError, AppState};
-use crate::ids::SessionId;
-use crate::library::{Session, MAX_NAME_CHARS};
-use crate::recorder::now_us;
 use crate::report::{self, Links};
-use crate::sessions::Sessions;
-use crate::visible::Visible;
+use crate::store::ids::SessionId;
+use crate::store::recorder::now_us;
+use crate::store::sessions::Sessions;
+use crate::store::{Session, MAX_NAME_CHARS};
 
 /// How long a page waits for metrics still being computed before it says so.
 const PAGE_WAIT: Duration = Duration::from_secs(120);
@@ -88,7 +87,7 @@ pub(crate) async fn report_of(
         })
         .await?;
     let stored = stored.ok_or(AssessError::NotFound)?;
-    let session_json = session.to_json(now_us(), lab);
+    let session_view = session.view(now_us(), lab);
     tokio::task::spawn_blocking(move || {
         let assessment: Assessment =
             serde_json::from_str(&stored.metrics_json).map_err(json_error)?;
@@ -109,7 +108,7 @@ pub(crate) async fn report_of(
         let progress = (!history.is_empty())
             .then(|| progress(&session.trainee, Some(&session.task), &history));
         Ok(build_report(
-            session_json,
+            session_view,
             &assessment,
             &experts,
             progress,
@@ -151,9 +150,14 @@ fn attachment(
 /// The header of `metrics.csv`.
 pub const METRICS_CSV_HEADER: &str = "session_id,trainee,task,expert,instrument,device_id,metric,value,expert_median,expert_min,expert_max,expert_n,ratio_to_expert_median,verdict";
 
-/// A CSV field: quoted when it holds a comma, a quote or a line break.
-fn csv_field(s: &str) -> String {
-    if s.contains([',', '"', '\n', '\r']) {
+/// A text field of the CSV: quoted when it holds a comma, a quote or a line break. One that
+/// a spreadsheet would run as a formula (starting with `=`, `+`, `-`, `@`, a tab or a
+/// carriage return) gets a leading `'` and quotes, as OWASP's "CSV Injection" advises.
+pub fn csv_field(s: &str) -> String {
+    let formula = s.starts_with(['=', '+', '-', '@', '\t', '\r']);
+    if formula {
+        format!("\"'{}\"", s.replace('"', "\"\""))
+    } else if s.contains([',', '"', '\n', '\r']) {
         format!("\"{}\"", s.replace('"', "\"\""))
     } else {
         s.to_owned()
@@ -169,14 +173,12 @@ fn number(x: Option<f64>) -> String {
 /// `pair`), SI units as the names say; `.` decimal, `\n` line ends.
 pub fn metrics_csv(report: &Report) -> String {
     let s = &report.session;
-    let text = |k: &str| csv_field(s.get(k).and_then(Value::as_str).unwrap_or(""));
-    let expert = s.get("expert").and_then(Value::as_bool).unwrap_or(false);
     let prefix = format!(
         "{},{},{},{}",
-        text("id"),
-        text("trainee"),
-        text("task"),
-        u8::from(expert)
+        csv_field(&s.id),
+        csv_field(&s.trainee),
+        csv_field(&s.task),
+        u8::from(s.expert)
     );
     let mut out = String::from(METRICS_CSV_HEADER);
     out.push('\n');
@@ -350,5 +352,22 @@ pub(crate) async fn page(visible: Result<Visible, AppError>) -> Response {
                 "The bridge is still computing this session's metrics (older sessions are done first after an upgrade); reload this page in a minute.",
             ),
         ),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::csv_field;
+
+    #[test]
+    fn csv_cells_that_a_spreadsheet_would_run_are_neutralised() {
+        assert_eq!(csv_field("Ann"), "Ann");
+        assert_eq!(csv_field("O'Neil, Ann"), "\"O'Neil, Ann\"");
+        assert_eq!(csv_field("=HYPERLINK(\"x\")"), "\"'=HYPERLINK(\"\"x\"\")\"");
+        for cell in ["+1", "-2+3", "@SUM(A1)", "\tx", "\rx"] {
+            let out = csv_field(cell);
+            assert!(out.starts_with("\"'"), "{cell:?} → {out:?}");
+        }
+        assert_eq!(csv_field("a-b"), "a-b");
     }
 }

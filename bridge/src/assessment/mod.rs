@@ -29,8 +29,9 @@ pub use view::{
 };
 pub use worker::{AssessError, Assessor};
 
-/// Version of the computation; stored rows of another version are recomputed.
-pub const ASSESSMENT_VERSION: i64 = 1;
+/// Version of the computation; stored rows of another version are recomputed. 2: path
+/// length and depth path count only motion above the recording's own noise floor.
+pub const ASSESSMENT_VERSION: i64 = 2;
 
 /// Rate of the stored tip path, Hz: what [`laptrace_core::compare`] resamples to anyway.
 pub const PATH_RATE_HZ: f64 = 5.0;

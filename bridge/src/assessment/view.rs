@@ -19,12 +19,11 @@
 
 use laptrace_core::compare::{self, CompareSettings, TimedPath};
 use serde::Serialize;
-use serde_json::Value;
 
 use glam::{DQuat, DVec3};
 
 use super::{finite, Assessment, CalibrationSummary, GeometryUsed, InstrumentTraces, NamedValue};
-use crate::library::StoredAssessment;
+use crate::store::{SessionView, StoredAssessment};
 
 /// Expert sessions aligned at most per report (DTW of a 5-minute pair is ~0.1 s).
 pub const MAX_EXPERTS_ALIGNED: usize = 20;
@@ -406,8 +405,8 @@ pub struct Progress {
 /// Everything a report shows (what `/api/sessions/{id}/assessment` answers).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Report {
-    /// The session (`Session::to_json`, without notes for a share link).
-    pub session: Value,
+    /// The session (without notes for a share link).
+    pub session: SessionView,
     /// Why there is nothing.
     pub error: Option<String>,
     /// The processing, in words.
@@ -501,10 +500,10 @@ fn closest_expert(
 }
 
 /// The report of `assessment` (with its traces) against `experts` (the task's expert
-/// sessions, each with its traces when it has them). `session_json` is the session as the
+/// sessions, each with its traces when it has them). `session` is the session as the
 /// viewer may see it; `progress` is attached as given.
 pub fn build_report(
-    session_json: Value,
+    session: SessionView,
     assessment: &Assessment,
     experts: &[(StoredAssessment, StoredTraces)],
     progress: Option<Progress>,
@@ -581,7 +580,7 @@ pub fn build_report(
         })
         .collect();
     Report {
-        session: session_json,
+        session,
         error: assessment.error.clone(),
         processing: assessment.processing.clone(),
         computed_at_us: assessment.computed_at_us,

@@ -15,9 +15,9 @@ use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
 
 use super::{assess, Assessment, ASSESSMENT_VERSION};
-use crate::ids::SessionId;
-use crate::library::{raw_path, Library, LibraryError};
-use crate::recorder::now_us;
+use crate::store::ids::SessionId;
+use crate::store::recorder::now_us;
+use crate::store::{raw_path, Library, LibraryError};
 use crate::tracking::TrackingConfig;
 
 /// Why a session has no assessment to show.

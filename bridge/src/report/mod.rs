@@ -279,13 +279,8 @@ fn progress_section(out: &mut String, progress: &Progress, current_id: &str) {
 /// The whole page.
 pub fn page(report: &Report, links: &Links, shared: bool) -> String {
     let s = &report.session;
-    let text = |key: &str| s.get(key).and_then(|v| v.as_str()).unwrap_or("").to_owned();
-    let trainee = text("trainee");
-    let task = text("task");
-    let id = text("id");
-    let started = s.get("started_at_us").and_then(|v| v.as_i64()).unwrap_or(0);
-    let duration_s = s.get("duration_s").and_then(|v| v.as_f64()).unwrap_or(0.0);
-    let expert = s.get("expert").and_then(|v| v.as_bool()).unwrap_or(false);
+    let (trainee, task, id) = (&s.trainee, &s.task, &s.id);
+    let (started, duration_s, expert) = (s.started_at_us, s.duration_s, s.expert);
     let name_or = |x: &str, placeholder: &str| {
         if x.trim().is_empty() {
             placeholder.to_owned()
@@ -297,9 +292,9 @@ pub fn page(report: &Report, links: &Links, shared: bool) -> String {
     let _ = write!(
         out,
         r#"<!doctype html><html lang="en"><head><meta charset="utf-8"><meta name="viewport" content="width=device-width, initial-scale=1"><title>LapTrace report · {trainee_t} · {task_t}</title><style>{STYLE}</style></head><body><main id="report" data-session="{id}">"#,
-        trainee_t = name_or(&trainee, "no name"),
-        task_t = name_or(&task, "no task"),
-        id = escape(&id),
+        trainee_t = name_or(trainee, "no name"),
+        task_t = name_or(task, "no task"),
+        id = escape(id),
     );
     // The 3-D replay beside the closest expert, when there is one to align with.
     let compare = if report.instruments.iter().any(|i| i.expert.is_some()) {
@@ -321,8 +316,8 @@ pub fn page(report: &Report, links: &Links, shared: bool) -> String {
     let _ = write!(
         out,
         r#"<header><h1>Skill report: {trainee} · {task}{badge}</h1><p class="meta">{when} · {dur:.1} s recorded · {n} expert session{plural} of this task as reference{shared}</p></header>"#,
-        trainee = name_or(&trainee, "no name"),
-        task = name_or(&task, "no task"),
+        trainee = name_or(trainee, "no name"),
+        task = name_or(task, "no task"),
         badge = if expert {
             r#" <span class="badge">expert reference</span>"#
         } else {
@@ -467,7 +462,7 @@ pub fn page(report: &Report, links: &Links, shared: bool) -> String {
         out.push_str("</section>");
     }
     if let Some(p) = report.progress.as_ref().filter(|p| p.sessions > 1) {
-        progress_section(&mut out, p, &id);
+        progress_section(&mut out, p, id);
     }
     let _ = write!(
         out,

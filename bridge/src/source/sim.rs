@@ -1,6 +1,12 @@
 //! `--simulate`: core's simulated instruments (left and right hands, device ids 0 and 1,
 //! each through its own port), streamed in real time through the same encoder the firmware
 //! mirrors, so the browser cannot tell them from a board with two IMUs.
+//!
+//! The simulated instruments start their script (an initial rest in the ports, the
+//! pivoting that calibrates them, the task) when something first consumes the stream: a
+//! browser, a recording or the bridge's tracking ([`Relay::first_consumer`]). A page
+//! opened a minute after the bridge so still sees the whole calibration, as it would with a
+//! trainee who rests the instrument in its port once the page is up.
 
 use std::time::Duration;
 
@@ -37,10 +43,19 @@ pub fn config() -> SimConfig {
     }
 }
 
-/// Starts the simulated instruments on their own task.
+/// Starts the simulated instruments on their own task, once something consumes the stream.
 pub fn spawn(relay: &Relay) -> tokio::task::JoinHandle<()> {
     let feed = relay.add_source(SOURCE_NAME);
-    tokio::spawn(run(Simulator::new(config()), feed))
+    let relay = relay.clone();
+    tokio::spawn(async move {
+        if !relay.has_had_consumer() {
+            tracing::info!(
+                "simulator: starts its script (rest, pivoting, task) when a browser connects or a recording starts"
+            );
+        }
+        relay.first_consumer().await;
+        run(Simulator::new(config()), feed).await;
+    })
 }
 
 /// Streams `sim` forever: each tick encodes as many sample periods (one sample per device

@@ -4,12 +4,14 @@
 
 use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command, Output, Stdio};
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use futures_util::StreamExt;
+use laptrace_core::instrument::bench::{simulate_with, TipTruth};
 use laptrace_core::protocol::{encode, Decoder, DecoderStats, Event, Message, Sample};
+use laptrace_core::sim::{SimConfig, Simulator};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 use tokio_tungstenite::tungstenite::Message as WsMessage;
@@ -22,6 +24,54 @@ pub fn temp_dir(name: &str) -> PathBuf {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
+}
+
+/// The header of `laptrace process`'s CSV in free mode.
+pub const FREE_HEADER: &str = "time_s,quat_w,quat_x,quat_y,quat_z,pos_x_m,pos_y_m,pos_z_m";
+/// The header of `laptrace process --instrument`'s CSV.
+pub const INSTRUMENT_HEADER: &str =
+    "time_s,quat_w,quat_x,quat_y,quat_z,pos_x_m,pos_y_m,pos_z_m,tip_x_m,tip_y_m,tip_z_m,depth_m";
+
+/// Runs the real `laptrace` binary with `args` to the end, its stderr echoed to the test's
+/// output (a failing assertion then shows what the binary said).
+pub fn laptrace(args: &[&str]) -> Output {
+    let out = Command::new(env!("CARGO_BIN_EXE_laptrace"))
+        .args(args)
+        .output()
+        .unwrap();
+    eprintln!(
+        "laptrace {}: {}\n{}",
+        args.join(" "),
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// The rows of a CSV that `laptrace process` wrote, as numbers, after checking the header.
+pub fn read_rows(path: &Path, header: &str) -> Vec<Vec<f64>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some(header));
+    let width = header.split(',').count();
+    lines
+        .map(|l| {
+            let row: Vec<f64> = l.split(',').map(|f| f.parse().unwrap()).collect();
+            assert_eq!(row.len(), width, "row {l}");
+            row
+        })
+        .collect()
+}
+
+/// A simulated recording as the bridge records it (its Info, then every sample), with the
+/// truth per sample and where the task starts (after the calibration phase).
+pub fn simulated_recording(config: SimConfig) -> (Vec<u8>, Vec<TipTruth>, usize) {
+    let mut bytes = Vec::new();
+    for info in Simulator::new(config).infos() {
+        encode(&Message::Info(info), &mut bytes);
+    }
+    let pass = simulate_with(&config, |s| encode(&Message::Sample(*s), &mut bytes));
+    (bytes, pass.truth, pass.task_start)
 }
 
 /// A sample frame's message with a recognisable payload.
@@ -175,12 +225,18 @@ pub async fn http(
     let _ = stream.write_all(body).await;
     let mut response = Vec::new();
     let _ = stream.read_to_end(&mut response).await;
-    let split = response
+    parse_response(&response, "")
+}
+
+/// The status, headers (names in lower case) and body of the HTTP/1.1 answer in `bytes`,
+/// chunking undone (not for a `101`, whose bytes after the head are the new protocol's);
+/// `what` names the request in a panic.
+pub fn parse_response(bytes: &[u8], what: &str) -> HttpResponse {
+    let split = bytes
         .windows(4)
         .position(|w| w == b"\r\n\r\n")
-        .unwrap_or_else(|| panic!("no HTTP head in {:?}", String::from_utf8_lossy(&response)));
-    let head = String::from_utf8_lossy(&response[..split]).into_owned();
-    let mut body = response[split + 4..].to_vec();
+        .unwrap_or_else(|| panic!("{what}no HTTP head in {:?}", String::from_utf8_lossy(bytes)));
+    let head = String::from_utf8_lossy(&bytes[..split]).into_owned();
     let mut lines = head.split("\r\n");
     let status = lines
         .next()
@@ -194,9 +250,11 @@ pub async fn http(
         .filter_map(|l| l.split_once(':'))
         .map(|(n, v)| (n.trim().to_ascii_lowercase(), v.trim().to_owned()))
         .collect();
-    if headers
-        .iter()
-        .any(|(n, v)| n == "transfer-encoding" && v.contains("chunked"))
+    let mut body = bytes[split + 4..].to_vec();
+    if status != 101
+        && headers
+            .iter()
+            .any(|(n, v)| n == "transfer-encoding" && v.contains("chunked"))
     {
         body = dechunk(&body);
     }
@@ -207,7 +265,7 @@ pub async fn http(
     }
 }
 
-fn dechunk(mut bytes: &[u8]) -> Vec<u8> {
+pub fn dechunk(mut bytes: &[u8]) -> Vec<u8> {
     let mut out = Vec::new();
     loop {
         let line_end = bytes.windows(2).position(|w| w == b"\r\n").unwrap();
@@ -291,7 +349,21 @@ impl Bridge {
     /// Runs `laptrace serve ARGS --listen LISTEN`; the URL it returns always points at
     /// 127.0.0.1 (an unspecified address such as 0.0.0.0 is reached through loopback).
     pub fn serve_on(listen: &str, args: &[&str]) -> Self {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_laptrace"))
+        Self::serve_wrapped(&[], listen, args)
+    }
+
+    /// Like [`Bridge::serve_on`], run through `wrapper` (such as `ip netns exec NS`), which
+    /// must exec laptrace in its own place; the URL is the one laptrace prints.
+    pub fn serve_wrapped(wrapper: &[&str], listen: &str, args: &[&str]) -> Self {
+        let mut command = match wrapper.split_first() {
+            None => Command::new(env!("CARGO_BIN_EXE_laptrace")),
+            Some((program, rest)) => {
+                let mut c = Command::new(program);
+                c.args(rest).arg(env!("CARGO_BIN_EXE_laptrace"));
+                c
+            }
+        };
+        let mut child = command
             .arg("serve")
             .args(args)
             .args(["--listen", listen])
@@ -465,4 +537,39 @@ impl Drop for Socat {
             self.terminate();
         }
     }
+}
+
+/// `laptrace ARGS` under util-linux's `script`, so that its standard output and error are a
+/// real pseudo-terminal; `ci` sets `CI`. What the terminal showed comes back as stdout.
+pub fn on_terminal(args: &[&str], ci: bool) -> Output {
+    script(&[], args, ci)
+}
+
+/// Like [`on_terminal`] for a command that runs until stopped (`laptrace serve`): `timeout`
+/// sends it SIGINT after `seconds`.
+pub fn on_terminal_for(seconds: u32, args: &[&str]) -> Output {
+    let limit = seconds.to_string();
+    script(&["timeout", "-s", "INT", &limit], args, false)
+}
+
+fn script(prefix: &[&str], args: &[&str], ci: bool) -> Output {
+    let quoted: Vec<String> = prefix
+        .iter()
+        .copied()
+        .chain(std::iter::once(env!("CARGO_BIN_EXE_laptrace")))
+        .chain(args.iter().copied())
+        .map(|a| format!("'{}'", a.replace('\'', r"'\''")))
+        .collect();
+    let mut cmd = Command::new("script");
+    cmd.args(["-q", "-e", "-c", &quoted.join(" "), "/dev/null"])
+        .env("TERM", "xterm")
+        .env("COLUMNS", "120")
+        .stdin(Stdio::null());
+    if ci {
+        cmd.env("CI", "true");
+    } else {
+        cmd.env_remove("CI");
+    }
+    cmd.output()
+        .expect("`script` (util-linux) runs the command on a pseudo-terminal")
 }

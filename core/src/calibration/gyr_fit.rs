@@ -5,7 +5,7 @@
 //! unknowns: six misalignments (`Tᵍ` unit diagonal, all off-diagonal terms: it also turns
 //! the gyro's axes onto the accelerometer's orthogonalised frame, so a separate gyro chip's
 //! misalignment goes too) and three scales. The integration is the exact exponential map
-//! per sample (zero-order hold of each sample's rate; [`crate::fusion::quat::exp_rotation`]),
+//! per sample (zero-order hold of each sample's rate; [`crate::rotation::exp_rotation`]),
 //! where the paper uses Runge-Kutta 4: at 100 Hz-1 kHz and the rates of a hand-held turn
 //! the two differ by far less than the noise.
 
@@ -13,8 +13,8 @@ use glam::{DMat3, DQuat, DVec3};
 
 use super::lm::{self, LmResult};
 use super::{AccelerometerCalibration, GyroscopeCalibration};
-use crate::fusion::quat::{exp_rotation, renormalize};
 use crate::profile::ImuSample;
+use crate::rotation::{exp_rotation, renormalize};
 
 /// The calibrated gravity direction of a still pose at its first (`at_end == false`) or
 /// last sample: each sample's calibrated specific force turned into that sample's frame by

@@ -68,24 +68,7 @@ pub(crate) fn minimise<const N: usize>(
     while iterations < max_iterations && cost.is_finite() {
         iterations += 1;
         if stale {
-            for j in 0..N {
-                let mut xj = x;
-                xj[j] += steps[j];
-                residuals(&xj, &mut r_step);
-                for (row, (a, b)) in jac.iter_mut().zip(r_step.iter().zip(&r)) {
-                    row[j] = (a - b) / steps[j];
-                }
-            }
-            jtj = linalg::zeros::<N>();
-            g = [0.0; N];
-            for (row, ri) in jac.iter().zip(&r) {
-                for a in 0..N {
-                    g[a] += row[a] * ri;
-                    for b in 0..N {
-                        jtj[a][b] += row[a] * row[b];
-                    }
-                }
-            }
+            (jtj, g) = normal_equations(&x, steps, &r, &mut r_step, &mut jac, &mut residuals);
             stale = false;
         }
         if lambda < 0.0 {
@@ -137,22 +120,7 @@ pub(crate) fn minimise<const N: usize>(
     }
     if stale && cost.is_finite() {
         // The Jacobian at the final point, for the covariance.
-        for j in 0..N {
-            let mut xj = x;
-            xj[j] += steps[j];
-            residuals(&xj, &mut r_step);
-            for (row, (a, b)) in jac.iter_mut().zip(r_step.iter().zip(&r)) {
-                row[j] = (a - b) / steps[j];
-            }
-        }
-        jtj = linalg::zeros::<N>();
-        for row in &jac {
-            for a in 0..N {
-                for b in 0..N {
-                    jtj[a][b] += row[a] * row[b];
-                }
-            }
-        }
+        (jtj, _) = normal_equations(&x, steps, &r, &mut r_step, &mut jac, &mut residuals);
     }
     LmResult {
         params: x,
@@ -162,6 +130,37 @@ pub(crate) fn minimise<const N: usize>(
         iterations,
         converged: converged && cost.is_finite(),
     }
+}
+
+/// `JᵀJ` and `Jᵀr` at `x`, with the Jacobian `J` by forward differences of `steps` (written
+/// into `jac`; `r` holds the residuals at `x`, `r_step` is scratch).
+fn normal_equations<const N: usize>(
+    x: &[f64; N],
+    steps: &[f64; N],
+    r: &[f64],
+    r_step: &mut Vec<f64>,
+    jac: &mut [[f64; N]],
+    residuals: &mut impl FnMut(&[f64; N], &mut Vec<f64>),
+) -> ([[f64; N]; N], [f64; N]) {
+    for j in 0..N {
+        let mut xj = *x;
+        xj[j] += steps[j];
+        residuals(&xj, r_step);
+        for (row, (a, b)) in jac.iter_mut().zip(r_step.iter().zip(r)) {
+            row[j] = (a - b) / steps[j];
+        }
+    }
+    let mut jtj = linalg::zeros::<N>();
+    let mut g = [0.0; N];
+    for (row, ri) in jac.iter().zip(r) {
+        for a in 0..N {
+            g[a] += row[a] * ri;
+            for b in 0..N {
+                jtj[a][b] += row[a] * row[b];
+            }
+        }
+    }
+    (jtj, g)
 }
 
 #[cfg(test)]

@@ -413,6 +413,8 @@ struct Candidate {
     intervals: Vec<Interval>,
     means: Vec<DVec3>,
     fit: lm::LmResult<9>,
+    /// The calibration `fit` gives.
+    acc: AccelerometerCalibration,
     mean_sq: f64,
 }
 
@@ -505,16 +507,28 @@ pub fn calibrate(
         if distinct < settings.min_poses {
             continue;
         }
-        if let Err(e) = check_spread(&means, settings) {
-            spread_error.get_or_insert(e);
-            continue;
-        }
+        // Coverage is judged on the corrected directions: a zero-g offset of a large
+        // fraction of g (an analog accelerometer on a mismatched supply) bends the raw
+        // ones so far that a pose with an axis straight up reads tens of degrees off it.
+        // A set that truly misses a direction still fails: either the fit cannot converge
+        // (the raw test's message then says what is missing) or Levenberg-Marquardt's
+        // damping keeps the parameters it cannot observe near their starting values, and
+        // the corrected poses miss the same direction.
         let fit = acc_fit::fit(&means, settings.gravity_m_s2);
         if !fit.converged {
-            not_converged.get_or_insert(ImuCalibrationError::NotConverged {
-                which: "accelerometer",
-                iterations: fit.iterations,
-            });
+            match check_spread(&means, settings) {
+                Err(e) => spread_error.get_or_insert(e),
+                Ok(()) => not_converged.get_or_insert(ImuCalibrationError::NotConverged {
+                    which: "accelerometer",
+                    iterations: fit.iterations,
+                }),
+            };
+            continue;
+        }
+        let acc = AccelerometerCalibration::from_params(&fit.params);
+        let corrected: Vec<DVec3> = means.iter().map(|&m| acc.apply(m)).collect();
+        if let Err(e) = check_spread(&corrected, settings) {
+            spread_error.get_or_insert(e);
             continue;
         }
         let mean_sq = fit.cost / means.len() as f64;
@@ -524,6 +538,7 @@ pub fn calibrate(
                 intervals,
                 means,
                 fit,
+                acc,
                 mean_sq,
             });
         }
@@ -545,7 +560,7 @@ pub fn calibrate(
         });
     };
 
-    let acc = AccelerometerCalibration::from_params(&best.fit.params);
+    let acc = best.acc;
     let acc_errors = acc_fit::magnitude_errors(&acc, &best.means, settings.gravity_m_s2);
     let acc_rms = rms(&acc_errors);
     if acc_rms > settings.max_acc_residual_m_s2 {

@@ -1,9 +1,10 @@
 //! A whole recording at once: the entry point of `laptrace process --instrument`.
 //!
 //! ```ignore
-//! use laptrace_core::instrument::{process_batch, InstrumentSettings, Mode, ShaftAxis};
+//! use laptrace_core::instrument::{process_batch, InstrumentSettings, ShaftAxis};
+//! use laptrace_core::Pass;
 //! let settings = InstrumentSettings::new(ShaftAxis::PosX, 0.40, ProfileId::SeedAnalog);
-//! let out = process_batch(&samples, 1e-3, &settings, Mode::Offline)?;
+//! let out = process_batch(&samples, 1e-3, &settings, Pass::Offline)?;
 //! for (s, pose) in samples.iter().zip(&out.samples) {
 //!     // CSV row: time_s, quat_w..z and pos_x_m..z (free-mode columns, the sensor's
 //!     // pose), then tip_x_m, tip_y_m, tip_z_m, depth_m.
@@ -19,23 +20,15 @@
 use std::convert::Infallible;
 use std::ops::Range;
 
-use super::calibration::{Calibration, CalibrationError, CalibrationStatus};
 use super::filter::{ErrVec, N};
+use super::pivot_calibration::{
+    Calibration, CalibrationError, CalibrationErrorKind, CalibrationStatus,
+};
 use super::smoother::{OutputSmoother, StepRecord};
 use super::tracker::{validate, Core, InstrumentPose, InstrumentTracker};
 use super::{InstrumentSettings, ShaftAxis};
 use crate::profile::ImuSample;
-
-/// Causal, or the whole recording at once.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Mode {
-    /// What the live view shows: the filter with its fixed-lag smoother
-    /// ([`InstrumentSettings::live_lag_s`]); each pose uses samples at most that far ahead.
-    Live,
-    /// Rauch-Tung-Striebel smoothed over the whole recording: more accurate.
-    #[default]
-    Offline,
-}
+use crate::Pass;
 
 /// A processed recording.
 #[derive(Debug, Clone, PartialEq)]
@@ -61,9 +54,9 @@ pub fn process_batch(
     samples: &[ImuSample],
     dt_s: f64,
     settings: &InstrumentSettings,
-    mode: Mode,
+    pass: Pass,
 ) -> Result<InstrumentOutput, CalibrationError> {
-    if mode == Mode::Offline {
+    if pass == Pass::Offline {
         let mut out = Vec::with_capacity(samples.len());
         let calibration = process_offline(
             &mut SliceSource(samples),
@@ -97,10 +90,10 @@ pub fn process_batch(
         CalibrationStatus::Pending => return Err(CalibrationError::Incomplete { phase }),
         CalibrationStatus::Failed(kind) => {
             let mut e = CalibrationError::from(kind);
-            if let CalibrationError::ShaftAxisMismatch {
+            if let CalibrationError::Failed(CalibrationErrorKind::ShaftAxisMismatch {
                 suggested: suggested @ None,
                 ..
-            } = &mut e
+            }) = &mut e
             {
                 let mut buffer = Vec::with_capacity(default_segment_samples(0, dt_s));
                 *suggested = axis_that_fits(&mut SliceSource(samples), dt_s, settings, &mut buffer)
@@ -276,10 +269,10 @@ pub fn process_offline<S: SampleSource>(
         }
         CalibrationStatus::Failed(kind) => {
             let mut e = CalibrationError::from(kind);
-            if let CalibrationError::ShaftAxisMismatch {
+            if let CalibrationError::Failed(CalibrationErrorKind::ShaftAxisMismatch {
                 suggested: suggested @ None,
                 ..
-            } = &mut e
+            }) = &mut e
             {
                 *suggested = axis_that_fits(source, dt_s, settings, &mut buffer)?;
             }
@@ -439,7 +432,7 @@ fn axis_that_fits<S: SampleSource>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::instrument::eval::{settings_for, sim_config, simulate, BenchCase};
+    use crate::instrument::bench::{settings_for, sim_config, simulate, BenchCase};
     use crate::sim::{AnalogReads, SensorModel, TaskSettings};
 
     fn case(sensor: SensorModel, rate_hz: f64) -> BenchCase {
@@ -566,7 +559,7 @@ mod tests {
                 "{sensor:?} {rate_hz} Hz: no segment boundary in a rest"
             );
             // And the default segment length, through process_batch.
-            let out = process_batch(&rec.samples, rec.dt_s, &settings, Mode::Offline).unwrap();
+            let out = process_batch(&rec.samples, rec.dt_s, &settings, Pass::Offline).unwrap();
             assert!(out
                 .samples
                 .iter()

@@ -50,8 +50,9 @@
 use glam::{DMat3, DQuat, DVec3};
 
 use super::{FilterSettings, Geometry};
-use crate::linalg::{self, Mat};
+use crate::linalg::{self, set_block, Mat};
 use crate::profile::ImuSample;
+use crate::rotation::{exp_rotation, skew};
 
 /// Size of the error state.
 pub const N: usize = 28;
@@ -181,9 +182,6 @@ impl ShaftLine {
     }
 }
 
-/// Rotation by a rotation vector (the exponential map), shared with free mode.
-pub use crate::fusion::quat::exp_rotation;
-
 fn vec3(x: &ErrVec, i: usize) -> DVec3 {
     DVec3::new(x[i], x[i + 1], x[i + 2])
 }
@@ -192,23 +190,6 @@ fn put3(row: &mut ErrVec, i: usize, v: DVec3) {
     row[i] = v.x;
     row[i + 1] = v.y;
     row[i + 2] = v.z;
-}
-
-fn set_block(m: &mut Cov, r: usize, c: usize, b: &DMat3) {
-    for i in 0..3 {
-        for j in 0..3 {
-            // DMat3 is column-major: col(j)[i] is row i, column j.
-            m[r + i][c + j] = b.col(j)[i];
-        }
-    }
-}
-
-fn skew(a: DVec3) -> DMat3 {
-    DMat3::from_cols(
-        DVec3::new(0.0, a.z, -a.y),
-        DVec3::new(-a.z, 0.0, a.x),
-        DVec3::new(a.y, -a.x, 0.0),
-    )
 }
 
 impl Nominal {

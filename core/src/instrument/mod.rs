@@ -10,9 +10,9 @@
 //! | `filter.rs` | the error-state Kalman filter: strapdown + pivot constraint + zero-velocity updates |
 //! | `smoother.rs` | Rauch-Tung-Striebel smoothing: fixed-lag (live) and fixed-interval (offline); the output's last smoothing (rests, the port crossing, orientation noise) |
 //! | `tracker.rs` | [`InstrumentTracker`]: the live pipeline, one sample at a time, state saved and restored |
-//! | `calibration.rs` | the pivot calibration's result and its failures |
+//! | `pivot_calibration.rs` | the pivot calibration's result and its failures (the IMU's own calibration is [`crate::calibration`]) |
 //! | `batch.rs` | [`process_batch`]: a whole recording, live or offline (what `laptrace process --instrument` calls) |
-//! | `eval.rs` | scoring against the simulator's truth and the bench behind `examples/instrument_bench.rs` |
+//! | [`bench`](mod@bench) | simulated recordings ([`bench::SimRecording`]), scoring against the simulator's truth and the bench behind `examples/instrument_bench.rs` |
 //!
 //! ## Model
 //!
@@ -54,9 +54,9 @@
 //!   sways by a millimetre a second).
 
 mod batch;
-mod calibration;
-pub mod eval;
+pub mod bench;
 mod filter;
+mod pivot_calibration;
 mod rest;
 mod smoother;
 mod tracker;
@@ -67,10 +67,12 @@ use std::str::FromStr;
 use glam::DVec3;
 
 pub use batch::{
-    default_segment_samples, process_batch, process_offline, InstrumentOutput, Mode, SampleSource,
+    default_segment_samples, process_batch, process_offline, InstrumentOutput, SampleSource,
     SliceSource, StreamError,
 };
-pub use calibration::{Calibration, CalibrationError, CalibrationErrorKind, CalibrationStatus};
+pub use pivot_calibration::{
+    Calibration, CalibrationError, CalibrationErrorKind, CalibrationStatus,
+};
 pub use rest::RestSettings;
 pub use tracker::{Estimates, InstrumentPose, InstrumentState, InstrumentTracker};
 
@@ -176,6 +178,21 @@ impl FromStr for ShaftAxis {
             "-z" => Ok(ShaftAxis::NegZ),
             _ => Err(ParseShaftAxisError(s.to_owned())),
         }
+    }
+}
+
+/// As its name: `"x"`, `"-x"`, … `"-z"`.
+impl serde::Serialize for ShaftAxis {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.serialize_str(self.name())
+    }
+}
+
+/// From any spelling [`ShaftAxis::from_str`] reads; the error says which six there are.
+impl<'de> serde::Deserialize<'de> for ShaftAxis {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let text = String::deserialize(deserializer)?;
+        text.parse().map_err(serde::de::Error::custom)
     }
 }
 
@@ -523,6 +540,7 @@ impl InstrumentSettings {
         s.geometry.shaft_axis = shaft_axis;
         s.geometry.sensor_to_tip_m = sensor_to_tip_m;
         s.filter.noise = SensorNoise::for_profile(profile);
+        s.rest = RestSettings::for_profile(profile);
         s
     }
 

@@ -21,6 +21,7 @@ use std::collections::VecDeque;
 use glam::DVec3;
 
 use crate::profile::ImuSample;
+use crate::protocol::ProfileId;
 
 /// Thresholds of the instrument-mode rest detector.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -68,6 +69,33 @@ impl Default for RestSettings {
             initial_max_gravity_error_m_s2: 2.0,
             acc_noise_floor_m_s2: 3.0e-3,
             gyr_noise_floor_rad_s: 0.02f64.to_radians(),
+        }
+    }
+}
+
+impl RestSettings {
+    /// The defaults with the initial rest's checks widened to what the profile's
+    /// datasheets allow an uncalibrated part, so that a board within its specification is
+    /// never refused: its mean gyro rate may be as large as the zero-rate offsets on all
+    /// three axes at once (MPU-6050, PS-MPU-6000A rev 3.4 Table 6.1: ±20 °/s initial plus
+    /// ≤ 1.3 °/s of warm-up per axis (±20 °/s over 125 °C, ΔT ≤ 8 °C), √3 · 21.3 = 37 °/s,
+    /// over the default 25 °/s; the analog board's LPR530AL/LY530ALH at an assumed
+    /// ±10.4 °/s give 18 °/s, within it). The accelerometer's magnitude check stays at
+    /// 2 m/s² for both: the MPU-6050's limits (Table 6.2: ±50/50/80 mg zero-g, ±3 %
+    /// sensitivity) give 0.14 g, within it, and an ADXL335 at its limits (rev B Table 1:
+    /// ±0.5 g x/y, ±1 g z, ±10 %: 1.33 g) is indistinguishable from a wrong profile or a
+    /// moving start until it is calibrated (`crate::calibration`).
+    pub fn for_profile(profile: ProfileId) -> Self {
+        let defaults = Self::default();
+        let zero_rate_all_axes_deg_s = match profile {
+            ProfileId::Mpu6050 => 3f64.sqrt() * (20.0 + 20.0 / 125.0 * 8.0),
+            ProfileId::SeedAnalog | ProfileId::Unknown => 3f64.sqrt() * (10.0 + 0.05 * 8.0),
+        };
+        Self {
+            initial_max_gyr_rad_s: defaults
+                .initial_max_gyr_rad_s
+                .max(zero_rate_all_axes_deg_s.to_radians()),
+            ..defaults
         }
     }
 }

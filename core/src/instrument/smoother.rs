@@ -30,12 +30,10 @@ use std::collections::VecDeque;
 
 use glam::{DQuat, DVec3};
 
-use super::filter::{
-    exp_rotation, Cov, ErrVec, Shaft, ShaftLine, SmootherFactors, DIR, N, OFF, P, TH,
-};
+use super::filter::{Cov, ErrVec, Shaft, ShaftLine, SmootherFactors, DIR, N, OFF, P, TH};
 use super::tracker::InstrumentPose;
-use crate::fusion::quat::log_rotation;
 use crate::linalg;
+use crate::rotation::{exp_rotation, log_rotation};
 
 /// The nominal pose of one sample.
 #[derive(Debug, Clone, Copy, PartialEq)]

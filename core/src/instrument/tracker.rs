@@ -15,8 +15,8 @@
 
 use glam::{DQuat, DVec3};
 
-use super::calibration::{Calibration, CalibrationErrorKind, CalibrationStatus};
 use super::filter::{Filter, SampleNoise, Shaft, ShaftLine, N};
+use super::pivot_calibration::{Calibration, CalibrationErrorKind, CalibrationStatus};
 use super::rest::{Moments, RestDetector};
 use super::smoother::{FixedLag, Gain, OutputSmoother, SampleRecord, StepRecord};
 use super::{CalibrationError, InstrumentSettings};

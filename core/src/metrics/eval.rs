@@ -8,10 +8,11 @@ use glam::DVec3;
 use super::{
     instrument_metrics, InstrumentMetrics, MetricSettings, MetricsError, TrajectorySample,
 };
-use crate::instrument::eval::{settings_for, simulate, BenchCase, Recording};
-use crate::instrument::{process_batch, CalibrationError, InstrumentPose, Mode};
+use crate::instrument::bench::{settings_for, simulate, BenchCase, SimRecording};
+use crate::instrument::{process_batch, CalibrationError, InstrumentPose};
 use crate::sim::rng::Rng;
 use crate::sim::{AnalogReads, Cohort, SensorModel, SimConfig, Skill, TaskSettings};
+use crate::Pass;
 
 /// The metrics that have accuracy targets (tracker against truth), with each one's
 /// largest relative error.
@@ -28,7 +29,7 @@ pub const ACCURACY_TARGETS: [(&str, f64); 7] = [
 /// `(tip, depth)` per sample of `rec` (pivot at the origin), from its task's start (after
 /// the pivot calibration) on, as metric samples.
 fn task_trajectory(
-    rec: &Recording,
+    rec: &SimRecording,
     per_sample: impl Iterator<Item = (DVec3, f64)>,
 ) -> Vec<TrajectorySample> {
     per_sample
@@ -44,7 +45,7 @@ fn task_trajectory(
 }
 
 /// The truth of `rec` from its task's start (after the pivot calibration) on.
-pub fn truth_trajectory(rec: &Recording) -> Vec<TrajectorySample> {
+pub fn truth_trajectory(rec: &SimRecording) -> Vec<TrajectorySample> {
     task_trajectory(rec, rec.truth.iter().map(|t| (t.tip_m, t.depth_m)))
 }
 
@@ -64,9 +65,26 @@ pub fn with_tip_noise(
         .collect()
 }
 
+/// [`with_tip_noise`], with the depth and the shaft direction following the noisy tip
+/// through `pivot_m`: what a tracker whose tip is noisy would also report for them.
+pub fn with_tip_noise_through_pivot(
+    samples: &[TrajectorySample],
+    sigma_m: f64,
+    pivot_m: DVec3,
+    rng: &mut Rng,
+) -> Vec<TrajectorySample> {
+    samples
+        .iter()
+        .map(|p| {
+            let e = DVec3::new(rng.normal(), rng.normal(), rng.normal());
+            TrajectorySample::through_pivot(p.t_s, p.tip_m + sigma_m * e, pivot_m)
+        })
+        .collect()
+}
+
 /// The tracker's output over the same samples as [`truth_trajectory`] (its world frame
 /// has the pivot at the origin; its heading is its own, which no metric sees).
-pub fn tracked_trajectory(poses: &[InstrumentPose], rec: &Recording) -> Vec<TrajectorySample> {
+pub fn tracked_trajectory(poses: &[InstrumentPose], rec: &SimRecording) -> Vec<TrajectorySample> {
     task_trajectory(rec, poses.iter().map(|p| (p.tip_m, p.depth_m)))
 }
 
@@ -93,17 +111,11 @@ pub struct Paired {
 /// Simulates `config`, tracks it (`mode`) and computes the metrics of both.
 pub fn evaluate(
     config: &SimConfig,
-    mode: Mode,
+    mode: Pass,
     settings: &MetricSettings,
 ) -> Result<Paired, EvalError> {
     let rec = simulate(config);
-    let case = BenchCase {
-        sensor: config.sensor,
-        analog_reads: config.analog_reads,
-        rate_hz: config.sample_rate_hz,
-        task_s: config.task.task_s,
-        seed: config.seed,
-    };
+    let case = BenchCase::of(config);
     let out = process_batch(
         &rec.samples,
         rec.dt_s,

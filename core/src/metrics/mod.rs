@@ -6,6 +6,7 @@
 //! | --- | --- |
 //! | `mod.rs` | input, settings, the metrics and their definitions |
 //! | `filter.rs` | resampling and the zero-phase Butterworth low-pass |
+//! | `path.rs` | path length above the input's white-noise floor |
 //! | `segment.rs` | movement segmentation (speed thresholds with hysteresis, as ICSAD) |
 //! | `smoothness.rs` | normalised jerk, LDLJ, SPARC (and the FFT it needs) |
 //! | `hull.rs` | convex-hull volume |
@@ -30,6 +31,13 @@
 //!    ([`MetricSettings::working_rate_hz`], 100 Hz), and velocity, acceleration and jerk
 //!    come from central differences on it.
 //! 4. Movements are segmented from the tip speed ([`Movement`], `segment.rs`).
+//! 5. Path length and depth path count a grid step only beyond a noise floor: 3 standard
+//!    deviations of what the recording's own white noise, estimated from its second
+//!    differences at the input rate, moves the filtered signal (`path.rs`). The filter
+//!    alone leaves the noise inside its pass band, which adds path wherever the true steps
+//!    are small: 1 mm per axis at 1 kHz adds 3-4 % to the default task and ~20 % to a task
+//!    of long holds; with the floor, within ±2.2 %. Input without white noise has a floor
+//!    of (nearly) zero, so its path is the plain polyline.
 //!
 //! Every metric depends only on distances, angles between shaft directions, depths and
 //! times, so all are invariant to a rotation about the vertical through the pivot (the
@@ -42,7 +50,13 @@
 //!   ≤ 2.6 %, depth path ≤ 1.9 %, angular path ≤ 1.5 %, normalised jerk ≤ 2.6 %, LDLJ ≤ 1.1 %,
 //!   SPARC ≤ 0.2 % (issue targets 5 % and 10 %). Hull volume reads 6-16 % large (tracking
 //!   noise widens the hull); the event counts are small numbers and move by several counts.
-//! - 1 mm white noise per axis on the truth: path length +3.3 to +3.7 %.
+//! - 1 mm white noise per axis on the truth (`examples/path_length_bench.rs`, 5-minute
+//!   tasks, held-out seeds 1000-1031, worst case): at 1 kHz path length +0.3 % (the plain
+//!   polyline on the same grid: +3.6 %), +1.0 % on long holds (+21.5 %) and −0.7 % on the
+//!   fastest moves (+2.5 %); depth path −0.8, −2.2 and −1.6 %. The same noise per sample
+//!   at 100 Hz, ten times the noise power in the pass band: path and depth path within
+//!   +5.9 % (plain: +81 %). The floor takes at most 0.3 % off the clean truth's paths,
+//!   and the clean paths at 100-500 Hz are within 0.3 % of 1 kHz's.
 //! - Limits: `economy_of_motion` depends on the segmentation (slow chained moves split into
 //!   straight movements), so it does not separate the simulated cohorts; SPARC barely moves
 //!   on the simulator's minimum-jerk sub-movements; the 95 % ellipsoid assumes a normal
@@ -52,6 +66,7 @@
 pub mod eval;
 mod filter;
 mod hull;
+mod path;
 mod segment;
 mod smoothness;
 
@@ -112,6 +127,11 @@ pub struct MetricSettings {
     /// The convex hull is built from the tip path at this rate, Hz (a 5 Hz path has no
     /// corners between 20 Hz samples worth a hull's volume).
     pub hull_rate_hz: f64,
+    /// Path length counts a step only beyond this many standard deviations of what the
+    /// input's estimated white noise moves the filtered tip between two points, and depth
+    /// path beyond the floor noise exceeds as often (`path.rs`); 0: the plain polyline
+    /// `Σ|Δ|` on the working grid.
+    pub path_noise_floor: f64,
 }
 
 impl Default for MetricSettings {
@@ -127,9 +147,19 @@ impl Default for MetricSettings {
             speed_event_m_s: 0.2,
             acceleration_event_m_s2: 1.0,
             hull_rate_hz: 20.0,
+            path_noise_floor: PATH_NOISE_FLOOR,
         }
     }
 }
+
+/// [`MetricSettings::path_noise_floor`]'s default: 3 standard deviations, which the
+/// distance between two points of filtered 3-D normal noise exceeds with probability
+/// 2.9 % (`path.rs`). Chosen on the simulator's tuning seeds 1-10 (1 mm of white noise
+/// on the truth of the default, long-hold and fastest-move tasks at 100-1000 Hz,
+/// `examples/path_length_bench.rs --tuning --seeds 10 --floor K`): its worst error over
+/// that grid, path or depth path, is 5.8 %, against 14.4 % at 2.5 (noise gets through on
+/// long holds at 100 Hz) and 6.7 % at 3.5 (real motion is taken off).
+pub const PATH_NOISE_FLOOR: f64 = 3.0;
 
 /// Why metrics could not be computed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -181,6 +211,11 @@ pub struct Kinematics {
     pub speed_m_s: Vec<f64>,
     /// The movements, in order.
     pub movements: Vec<Movement>,
+    /// Estimated white noise of the input's tip after the low-pass, standard deviation per
+    /// axis, metres (`path.rs`).
+    pub tip_noise_m: f64,
+    /// The same for the depth, metres.
+    pub depth_noise_m: f64,
 }
 
 /// The metrics of one instrument. Sums and averages over the task span (first movement's
@@ -195,12 +230,15 @@ pub struct InstrumentMetrics {
     /// for objective assessment of psychomotor skills in laparoscopic surgery", J. Surg.
     /// Res. 171(1), 2011). Leading and trailing idle time is not the trainee's.
     pub task_time_s: f64,
-    /// Tip path length, `Σ|Δtip|` over the whole input, metres (Chmarra et al., TrEndo:
+    /// Tip path length, `Σ|Δtip|` over the whole input, metres, counting only steps beyond
+    /// the input's white-noise floor (`path.rs`, [`MetricSettings::path_noise_floor`])
+    /// (Chmarra et al., TrEndo:
     /// "Force feedback and basic laparoscopic skills", Surg. Endosc. 22, 2008; Chmarra et
     /// al., "The influence of experience and camera holding on laparoscopic instrument
     /// movements measured with the TrEndo tracking system", Surg. Endosc. 21, 2007).
     pub path_length_m: f64,
-    /// Depth perception: path along the shaft, `Σ|Δdepth|`, metres (TrEndo's "depth
+    /// Depth perception: path along the shaft, `Σ|Δdepth|` above the depth's noise floor
+    /// (as the tip path), metres (TrEndo's "depth
     /// perception", Chmarra et al. 2007; Oropesa et al., "EVA: laparoscopic instrument
     /// tracking based on endoscopic video analysis for psychomotor skills assessment",
     /// Surg. Endosc. 27(3), 2013).
@@ -337,11 +375,16 @@ fn validate_settings(s: &MetricSettings) -> Result<(), MetricsError> {
     if positive.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
         return bad("rates, cut-off and thresholds must be positive and finite");
     }
-    if [s.min_pause_s, s.min_movement_s, s.max_extension_s]
-        .iter()
-        .any(|x| !(x.is_finite() && *x >= 0.0))
+    if [
+        s.min_pause_s,
+        s.min_movement_s,
+        s.max_extension_s,
+        s.path_noise_floor,
+    ]
+    .iter()
+    .any(|x| !(x.is_finite() && *x >= 0.0))
     {
-        return bad("durations must be non-negative and finite");
+        return bad("durations and the path's noise floor must be non-negative and finite");
     }
     if s.movement_offset_m_s > s.movement_onset_m_s {
         return bad("movement_offset_m_s must not exceed movement_onset_m_s");
@@ -407,15 +450,29 @@ pub fn kinematics(
     let input_times: Vec<f64> = (0..input_count)
         .map(|k| t0_s + k as f64 * input_dt_s)
         .collect();
+    // The white noise of the tip (3-D) and of the depth at the input's rate, for the
+    // path's noise floor (`path.rs`).
+    let (mut tip_second_differences, mut depth_noise) = (Vec::new(), 0.0);
     let filtered: Vec<Vec<f64>> = channels
         .iter()
-        .map(|get| {
+        .enumerate()
+        .map(|(channel, get)| {
             let raw: Vec<f64> = samples.iter().map(get).collect();
             let uniform = filter::resample(&times, &raw, t0_s, input_dt_s, input_count);
+            match channel {
+                0..=2 => {
+                    path::add_squared_second_differences(&uniform, &mut tip_second_differences)
+                }
+                3 => depth_noise = path::white_noise_sigma(&uniform),
+                _ => {}
+            }
             let smooth = filter::filtfilt(&uniform, settings.lowpass_hz, input_rate_hz);
             filter::resample(&input_times, &smooth, t0_s, dt_s, count)
         })
         .collect();
+    let noise_gain = path::filtered_noise_gain(settings.lowpass_hz, input_rate_hz);
+    let tip_noise_m = path::white_noise_sigma_3d(tip_second_differences) * noise_gain;
+    let depth_noise_m = depth_noise * noise_gain;
     let tip_m: Vec<DVec3> = (0..count)
         .map(|k| DVec3::new(filtered[0][k], filtered[1][k], filtered[2][k]))
         .collect();
@@ -439,6 +496,8 @@ pub fn kinematics(
         jerk_m_s3,
         speed_m_s,
         movements,
+        tip_noise_m,
+        depth_noise_m,
     })
 }
 
@@ -459,7 +518,7 @@ fn second_difference(x: &[DVec3], dt_s: f64) -> Vec<DVec3> {
     out
 }
 
-fn path(points: &[DVec3]) -> f64 {
+fn polyline_length(points: &[DVec3]) -> f64 {
     points.windows(2).map(|w| (w[1] - w[0]).length()).sum()
 }
 
@@ -526,8 +585,12 @@ impl Kinematics {
             .iter()
             .map(|m| (m.active.1.min(last).saturating_sub(m.active.0)) as f64 * dt)
             .sum();
-        let path_length_m = path(&self.tip_m);
-        let depth_path_m: f64 = self.depth_m.windows(2).map(|w| (w[1] - w[0]).abs()).sum();
+        // The floors are on the difference of two noisy points: √2 of one point's noise.
+        let k = settings.path_noise_floor;
+        let two = std::f64::consts::SQRT_2;
+        let path_length_m = path::tip_path(&self.tip_m, k * two * self.tip_noise_m);
+        let depth_floor_m = path::matched_scalar_floor(k) * two * self.depth_noise_m;
+        let depth_path_m = path::scalar_path(&self.depth_m, depth_floor_m);
         let angular_path_rad: f64 = self
             .shaft_unit
             .windows(2)
@@ -541,7 +604,7 @@ impl Kinematics {
                 continue;
             }
             let duration_s = (b - a) as f64 * dt;
-            let len = path(&self.tip_m[a..b]);
+            let len = polyline_length(&self.tip_m[a..b]);
             chord += (self.tip_m[b - 1] - self.tip_m[a]).length();
             arc += len;
             let jerk_sq: f64 = self.jerk_m_s3[a..b]

@@ -32,8 +32,9 @@ pub enum Event {
     },
 }
 
-/// Counters of everything the decoder saw, so that no loss goes unreported.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+/// Counters of everything the decoder saw, so that no loss goes unreported. Serialised
+/// field by field in a recording's JSON export.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct DecoderStats {
     /// Frames decoded intact.
     pub frames_ok: u64,

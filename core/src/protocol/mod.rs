@@ -217,6 +217,14 @@ pub enum Message {
     Mark(Mark),
 }
 
+/// The message one wire block carries (a frame's bytes before its delimiter) if it is a
+/// whole, valid frame: for a relay that sorts frames one by one, apart from its [`Decoder`].
+pub fn decode_block(block: &[u8]) -> Option<Message> {
+    let mut frame = Vec::with_capacity(block.len());
+    cobs::decode(block, &mut frame).ok()?;
+    parse(&frame).ok()
+}
+
 /// Appends one complete wire frame for `msg` (COBS-encoded, CRC-16, trailing 0x00) to `out`.
 pub fn encode(msg: &Message, out: &mut Vec<u8>) {
     let mut frame = [0u8; HEADER_LEN + SAMPLE_PAYLOAD_LEN + CRC_LEN];

@@ -343,11 +343,7 @@ impl Simulator {
         out: &mut Vec<u8>,
     ) {
         for period in 0..periods {
-            let infos_due = match info_every_periods {
-                None => period == 0,
-                Some(every) => period.is_multiple_of(every),
-            };
-            if infos_due {
+            if infos_due(period, info_every_periods) {
                 for info in self.infos() {
                     encode(&Message::Info(info), out);
                 }
@@ -444,6 +440,15 @@ impl Simulator {
             depth_m: pose.tip_m.length(),
             activity,
         }
+    }
+}
+
+/// Whether a board sends its Info message before sample period `period`: at the start, and
+/// every `info_every_periods` periods when that is given (`Some(0)` reads as every period).
+pub(crate) fn infos_due(period: usize, info_every_periods: Option<usize>) -> bool {
+    match info_every_periods {
+        None => period == 0,
+        Some(every) => period.is_multiple_of(every.max(1)),
     }
 }
 

@@ -394,11 +394,7 @@ impl CalibrationProcedure {
         out: &mut Vec<u8>,
     ) {
         for period in 0..periods {
-            let due = match info_every_periods {
-                None => period == 0,
-                Some(every) => period.is_multiple_of(every.max(1)),
-            };
-            if due {
+            if super::infos_due(period, info_every_periods) {
                 encode(&Message::Info(self.info), out);
             }
             encode(&Message::Sample(self.next_sample()), out);

@@ -391,6 +391,27 @@ fn rms_through_single_pole(density: f64, bandwidth_hz: f64) -> f64 {
     density * (bandwidth_hz * std::f64::consts::FRAC_PI_2).sqrt()
 }
 
+impl AnalogNoise {
+    /// The stationary RMS noise (volts) and the output filter's bandwidth (Hz) of each of
+    /// the six ADC channels, in channel order: each sensor's datasheet density through the
+    /// board's single-pole filter (what the firmware test also puts on the pins).
+    pub fn per_channel(&self) -> ([f64; 6], [f64; 6]) {
+        let gyr_rms_v = rms_through_single_pole(
+            self.gyr_density_deg_s_sqrt_hz * GYR_V_PER_DEG_S,
+            self.gyr_bandwidth_hz,
+        );
+        let mut noise_rms_v = [gyr_rms_v; 6];
+        let mut bandwidth_hz = [self.gyr_bandwidth_hz; 6];
+        for axis in 0..3 {
+            let density_v = self.acc_density_ug_sqrt_hz[axis] * 1e-6 * ACC_V_PER_G;
+            noise_rms_v[ACC_CHANNELS[axis]] =
+                rms_through_single_pole(density_v, self.acc_bandwidth_hz);
+            bandwidth_hz[ACC_CHANNELS[axis]] = self.acc_bandwidth_hz;
+        }
+        (noise_rms_v, bandwidth_hz)
+    }
+}
+
 /// A device's drawn errors, in SI units and the sensor frame: `x̃ = b + (I + M)·x`, with
 /// the drifting part of `b` as it is now.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -534,18 +555,7 @@ impl AnalogImu {
     ) -> Self {
         let acc_drift = GaussMarkov::new(rng, errors.acc_drift_v, errors.drift_tau_s);
         let gyr_drift = GaussMarkov::new(rng, errors.gyr_drift_v, errors.drift_tau_s);
-        let gyr_rms_v = rms_through_single_pole(
-            noise.gyr_density_deg_s_sqrt_hz * GYR_V_PER_DEG_S,
-            noise.gyr_bandwidth_hz,
-        );
-        let mut noise_rms_v = [gyr_rms_v; 6];
-        let mut bandwidth_hz = [noise.gyr_bandwidth_hz; 6];
-        for axis in 0..3 {
-            let density_v = noise.acc_density_ug_sqrt_hz[axis] * 1e-6 * ACC_V_PER_G;
-            noise_rms_v[ACC_CHANNELS[axis]] =
-                rms_through_single_pole(density_v, noise.acc_bandwidth_hz);
-            bandwidth_hz[ACC_CHANNELS[axis]] = noise.acc_bandwidth_hz;
-        }
+        let (noise_rms_v, bandwidth_hz) = noise.per_channel();
         let noise_v = std::array::from_fn(|ch| noise_rms_v[ch] * rng.normal());
         let volts_per_lsb = f64::from(adc_ref_mv) / 1000.0 / 1024.0;
         Self {

@@ -1,5 +1,7 @@
-//! The bridge's sessions API over `fetch` (docs/SESSIONS-API.md), and the lab token that
-//! writes carry.
+//! The bridge's sessions API over `fetch` (docs/SESSIONS-API.md), and the sign-in with the
+//! lab token (docs/ACCESS.md): the token from `?token=` is exchanged once for the bridge's
+//! `HttpOnly` session cookie, which every later request and the WebSocket carry by
+//! themselves; the page keeps no token.
 
 use js_sys::{ArrayBuffer, Promise, Uint8Array};
 use serde::de::DeserializeOwned;
@@ -12,8 +14,8 @@ use super::dom;
 use crate::route::take_query_param;
 use crate::sessions::error_message;
 
-/// Where the page keeps the lab token between visits.
-const TOKEN_KEY: &str = "laptrace.labToken";
+/// Where older pages kept the lab token: read once to sign in, then removed.
+const OLD_TOKEN_KEY: &str = "laptrace.labToken";
 
 /// A failed call: the HTTP status (0 when the bridge did not answer) and a sentence.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -44,23 +46,22 @@ impl std::fmt::Display for ApiError {
     }
 }
 
-/// Reads `?token=` once: keeps it in localStorage and takes it out of the address bar, so it
-/// does not stay in the history or in a link someone copies.
-pub fn adopt_token_from_url() {
-    let Some(window) = web_sys::window() else {
-        return;
-    };
+/// Takes `?token=` out of the address bar at once, so that it stays in no history entry, no
+/// bookmark and no link someone copies; returns it (or a token an older page kept in
+/// localStorage, which is removed).
+pub fn take_token_from_url() -> Option<String> {
+    let window = web_sys::window()?;
+    let from_storage = window.local_storage().ok().flatten().and_then(|storage| {
+        let token = storage.get_item(OLD_TOKEN_KEY).ok().flatten();
+        let _ = storage.remove_item(OLD_TOKEN_KEY);
+        token
+    });
     let location = window.location();
-    let Ok(search) = location.search() else {
-        return;
-    };
+    let search = location.search().ok()?;
     let (token, rest) = take_query_param(&search, "token");
     let Some(token) = token.filter(|t| !t.is_empty()) else {
-        return;
+        return from_storage.filter(|t| !t.is_empty());
     };
-    if let Ok(Some(storage)) = window.local_storage() {
-        let _ = storage.set_item(TOKEN_KEY, &token);
-    }
     let path = location.pathname().unwrap_or_else(|_| "/".into());
     let hash = location.hash().unwrap_or_default();
     if let Ok(history) = window.history() {
@@ -70,25 +71,31 @@ pub fn adopt_token_from_url() {
             Some(&format!("{path}{rest}{hash}")),
         );
     }
+    Some(token)
 }
 
-fn lab_token() -> Option<String> {
-    let storage = web_sys::window()?.local_storage().ok()??;
-    storage.get_item(TOKEN_KEY).ok()?.filter(|t| !t.is_empty())
+/// Signs in with the lab token: the bridge answers with its session cookie. A wrong token
+/// is said on the console; the page then works as far as it may without one.
+pub async fn sign_in(token: &str) {
+    let body = serde_json::json!({ "token": token }).to_string();
+    let result = match start("POST", "/api/login", Some(body)) {
+        Ok(request) => response(request).await.map(|_| ()),
+        Err(e) => Err(e),
+    };
+    if let Err(error) = result {
+        web_sys::console::warn_1(
+            &format!("LapTrace: signing in with the ?token= link failed: {error}").into(),
+        );
+    }
 }
 
-/// Starts a request (it runs while the caller does other things); `body` is JSON. Writes
-/// carry the lab token when the page has one.
+/// Starts a request (it runs while the caller does other things); `body` is JSON. The
+/// session cookie goes with it by itself (fetch's default: same-origin credentials).
 pub fn start(method: &str, url: &str, body: Option<String>) -> Result<Promise, ApiError> {
     let window = web_sys::window().ok_or_else(|| ApiError::unreachable(&"no window".into()))?;
     let init = RequestInit::new();
     init.set_method(method);
     let headers = Headers::new().map_err(|e| ApiError::unreachable(&e))?;
-    if method != "GET" {
-        if let Some(token) = lab_token() {
-            let _ = headers.set("Authorization", &format!("Bearer {token}"));
-        }
-    }
     if let Some(body) = body {
         let _ = headers.set("Content-Type", "application/json");
         init.set_body(&JsValue::from_str(&body));

@@ -12,12 +12,12 @@ use wasm_bindgen::prelude::*;
 use web_sys::{Document, Element, HtmlElement};
 
 use super::dom;
-use super::Pane;
 use crate::compare::{expert_colour, CompareMode, ExpertPath};
 use crate::geometry::LineVertex;
 use crate::instrument::{
     css_gradient_of, css_ramp, legend_stripes, port_segments, DeviceSettings, ModeChoice,
 };
+use crate::pane::Pane;
 use crate::path::PathPoint;
 use crate::replay::{Recording, Track};
 use crate::sessions::format_seconds;

@@ -40,9 +40,10 @@ use crate::geometry::{
     axes_segments, device_path_strip, marker_segments, scene_labels, GridSpec, LineVertex,
 };
 use crate::instrument::{
-    calibration_view, css_ramp, legend_stripes, port_segments, shaft_segments, shown_depth_m,
-    tip_is_known, DeviceModes, DeviceSettings, ModeChoice, Readout, SettingsBook, HEADING_NOTE,
+    css_ramp, instrument_segments, legend_stripes, tip_is_known, DeviceModes, DeviceSettings,
+    MarkerSizes, ModeChoice, Readout, SettingsBook, ShaftAt, HEADING_NOTE,
 };
+use crate::pane::Pane;
 use crate::path::PathBuffer;
 use crate::rate::RateMeter;
 use crate::render::{FixedScene, FrameInput, RenderError, Renderer, View, Viewport, MAX_VIEWS};
@@ -104,8 +105,11 @@ async fn run() -> Result<(), StartError> {
     let canvas: HtmlCanvasElement = dom::element_by_id(&document, "view")?
         .dyn_into()
         .map_err(|_| StartError::Page("the element id=\"view\" is not a <canvas>".into()))?;
-    // The lab token leaves the address bar before anything else reads the URL.
-    api::adopt_token_from_url();
+    // The lab token leaves the address bar before anything else reads the URL, and is
+    // exchanged for the session cookie before the first request that may need it.
+    if let Some(token) = api::take_token_from_url() {
+        api::sign_in(&token).await;
+    }
     let location = window.location();
     let search = location.search()?;
     let request = BackendRequest::from_query(&search)?;
@@ -278,15 +282,6 @@ struct App {
     panes: [Pane; MAX_VIEWS],
 }
 
-/// What one view of the canvas draws besides the grid and axes.
-#[derive(Debug, Default)]
-pub struct Pane {
-    /// Parts of the uploaded path strips.
-    pub ranges: Vec<Range<u32>>,
-    /// Segment pairs: cursors, ports, shafts.
-    pub markers: Vec<LineVertex>,
-}
-
 /// What the page shows: the live stream or a recording.
 enum Mode {
     Live(Box<Live>),
@@ -411,8 +406,10 @@ impl App {
         // Every view looks through the one camera, so they turn and zoom together.
         let aspect = viewports[0].aspect();
         let distance_m = self.camera.borrow().distance_m;
-        let marker_size_m = distance_m * MARKER_SIZE_PER_DISTANCE;
-        let port_size_m = distance_m * PORT_SIZE_PER_DISTANCE;
+        let sizes = MarkerSizes {
+            marker_m: distance_m * MARKER_SIZE_PER_DISTANCE,
+            port_m: distance_m * PORT_SIZE_PER_DISTANCE,
+        };
 
         for pane in &mut self.panes {
             pane.markers.clear();
@@ -429,7 +426,7 @@ impl App {
                         &mut self.panes[0].ranges,
                     );
                 }
-                live.draw_instruments(marker_size_m, port_size_m, &mut self.panes[0].markers);
+                live.draw_instruments(sizes, &mut self.panes[0].markers);
                 self.instruments.show(&live.cards());
                 live.status.samples_per_s = live.rate.per_second(now_ms);
                 (live.paths_bounds_m, path_legend_text(live.path_span_s))
@@ -442,12 +439,7 @@ impl App {
                         .borrow_mut()
                         .follow(view.bounds_m(), aspect, 60.0);
                 }
-                view.frame(
-                    f64::from(dt_s),
-                    &self.path_vertices,
-                    (marker_size_m, port_size_m),
-                    &mut self.panes,
-                );
+                view.frame(f64::from(dt_s), &self.path_vertices, sizes, &mut self.panes);
                 self.instruments.show(&view.cards());
                 view.sync_controls();
                 (view.bounds_m(), view.legend_text())
@@ -530,22 +522,24 @@ impl Live {
     }
 
     /// Ports, shafts and tip markers (instrument mode) or the IMU's marker (free mode).
-    fn draw_instruments(&self, marker_size_m: f32, port_size_m: f32, out: &mut Vec<LineVertex>) {
+    fn draw_instruments(&self, sizes: MarkerSizes, out: &mut Vec<LineVertex>) {
         for (device_id, settings) in self.modes.devices() {
             match settings.mode {
                 ModeChoice::Instrument => {
-                    let port_m = settings.port_m();
-                    port_segments(port_m, port_size_m, out);
-                    if let Some(latest) = self.fixes.get(&device_id).filter(|f| f.fix.tracking) {
-                        shaft_segments(device_id, latest.sensor_m, port_m, latest.tip_m, out);
-                        if tip_is_known(&latest.fix) {
-                            marker_segments(latest.tip_m, marker_size_m, out);
-                        }
-                    }
+                    let shaft =
+                        self.fixes
+                            .get(&device_id)
+                            .filter(|f| f.fix.tracking)
+                            .map(|latest| ShaftAt {
+                                outer_m: latest.sensor_m,
+                                tip_m: latest.tip_m,
+                                tip_known: tip_is_known(&latest.fix),
+                            });
+                    instrument_segments(device_id, settings.port_m(), shaft, sizes, out);
                 }
                 ModeChoice::Free => {
                     if let Some(latest) = self.paths.get(&device_id).and_then(PathBuffer::latest) {
-                        marker_segments(latest.position_m.as_vec3(), marker_size_m, out);
+                        marker_segments(latest.position_m.as_vec3(), sizes.marker_m, out);
                     }
                 }
             }
@@ -558,19 +552,15 @@ impl Live {
             .devices()
             .map(|(device_id, settings)| {
                 let fix = self.fixes.get(&device_id).map(|f| f.fix);
-                let readout = Readout {
+                let readout = Readout::of(
                     device_id,
-                    mode: settings.mode,
-                    depth_m: fix.as_ref().and_then(shown_depth_m),
+                    settings.mode,
+                    fix.as_ref(),
                     // While it converges, the filter's uncertainty now (the poses lag).
-                    calibration: calibration_view(
-                        settings.mode,
-                        fix.as_ref(),
-                        self.tracker
-                            .estimates(device_id)
-                            .map(|e| e.sensor_to_pivot_sigma_m),
-                    ),
-                };
+                    self.tracker
+                        .estimates(device_id)
+                        .map(|e| e.sensor_to_pivot_sigma_m),
+                );
                 (device_id, CardContent { settings, readout })
             })
             .collect()

@@ -1,0 +1,231 @@
+//! The replay's scene, decided without a GPU: every path (each device's, then each
+//! expert's) laid out once as two strips, one coloured by time and one dimmed
+//! ([`lay_out`]), and what a frame draws of them at the time cursor ([`draw_to_cursor`]):
+//! the coloured strip up to the cursor, the dimmed one after it, the cursor's marker and
+//! the two short segments that join the strips to the exact cursor position. Uploading
+//! both strips once and choosing ranges per frame keeps a 10-minute replay's frame cheap.
+
+use crate::compare::expert_colour;
+use crate::geometry::{device_path_strip, dimmed, marker_segments, ramp_path_strip, LineVertex};
+use crate::pane::Pane;
+use crate::path::PathPoint;
+use crate::replay::Track;
+
+/// Whose path a strip is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PathSource {
+    /// A device of the recording, in its own hue.
+    Device(u8),
+    /// An expert of the comparison (its index among the aligned experts), in ivory.
+    Expert(usize),
+}
+
+/// Where one path's strips lie in the uploaded vertices.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Layout {
+    pub source: PathSource,
+    /// First vertex of the coloured copy.
+    pub coloured: u32,
+    /// First vertex of the dimmed copy.
+    pub dimmed: u32,
+    /// Vertices in each copy: one per kept point of the path.
+    pub len: u32,
+}
+
+/// Lays out `paths` (source, track, the time range its colours span) into `vertices`, each
+/// as its strip coloured by time followed by the same strip dimmed, and says where in
+/// `layouts`. Both are cleared first.
+pub fn lay_out<'a>(
+    paths: impl IntoIterator<Item = (PathSource, &'a Track, (f64, f64))>,
+    vertices: &mut Vec<LineVertex>,
+    layouts: &mut Vec<Layout>,
+) {
+    vertices.clear();
+    layouts.clear();
+    for (source, track, t_range_s) in paths {
+        let coloured = vertices.len() as u32;
+        strip(source, track.points().iter().copied(), t_range_s, vertices);
+        let len = vertices.len() as u32 - coloured;
+        let dimmed_start = vertices.len() as u32;
+        vertices.extend_from_within(coloured as usize..);
+        dim_from(vertices, dimmed_start as usize);
+        layouts.push(Layout {
+            source,
+            coloured,
+            dimmed: dimmed_start,
+            len,
+        });
+    }
+}
+
+/// Appends the strip of `source`'s `points`, coloured by time over `t_range_s`: each device
+/// in its hue, the experts in ivory.
+fn strip(
+    source: PathSource,
+    points: impl Iterator<Item = PathPoint>,
+    t_range_s: (f64, f64),
+    out: &mut Vec<LineVertex>,
+) {
+    match source {
+        PathSource::Device(id) => device_path_strip(id, points, t_range_s, out),
+        PathSource::Expert(_) => ramp_path_strip(expert_colour, points, t_range_s, out),
+    }
+}
+
+/// Draws `layout`'s path (tracked as `track`) in `pane` as it is at `t_s`: coloured up to
+/// the cursor, dimmed after it, the cursor's marker, and the two short segments that join
+/// the strips to the exact cursor position (between kept points).
+pub fn draw_to_cursor(
+    layout: &Layout,
+    track: &Track,
+    (t_s, t_range_s): (f64, (f64, f64)),
+    vertices: &[LineVertex],
+    marker_size_m: f32,
+    pane: &mut Pane,
+) {
+    let k = (track.count_until(t_s) as u32).min(layout.len);
+    pane.ranges.push(layout.coloured..layout.coloured + k);
+    pane.ranges
+        .push(layout.dimmed + k..layout.dimmed + layout.len);
+    let Some(position) = track.position_at(t_s) else {
+        return;
+    };
+    let cursor = position.as_vec3();
+    let markers = &mut pane.markers;
+    if k > 0 {
+        let mut head = Vec::with_capacity(1);
+        let point = PathPoint {
+            t_s,
+            position_m: position,
+        };
+        strip(layout.source, std::iter::once(point), t_range_s, &mut head);
+        let before = vertices[(layout.coloured + k - 1) as usize];
+        markers.extend([before, head[0]]);
+    }
+    if k < layout.len {
+        let after = vertices[(layout.dimmed + k) as usize];
+        markers.extend([LineVertex::new(cursor, after.colour_srgba), after]);
+    }
+    marker_segments(cursor, marker_size_m, markers);
+}
+
+/// Makes the tail of `vertices` from `start` the dimmed copy.
+fn dim_from(vertices: &mut [LineVertex], start: usize) {
+    for v in &mut vertices[start..] {
+        *v = dimmed(*v);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::{DVec3, Vec3};
+
+    use super::*;
+
+    /// Points one second and one centimetre apart along X from `x0_m`.
+    fn track(n: usize, x0_m: f64) -> Track {
+        Track::from_points((0..n).map(|k| PathPoint {
+            t_s: k as f64,
+            position_m: DVec3::new(x0_m + k as f64 * 0.01, 0.0, 0.0),
+        }))
+    }
+
+    #[test]
+    fn each_path_is_laid_out_coloured_then_dimmed_one_after_another() {
+        let (a, b) = (track(4, 0.0), track(3, 0.1));
+        let mut vertices = vec![LineVertex::new(Vec3::ONE, [1.0; 4])];
+        let mut layouts = vec![];
+        lay_out(
+            [
+                (PathSource::Device(1), &a, (0.0, 3.0)),
+                (PathSource::Expert(0), &b, (0.0, 2.0)),
+            ],
+            &mut vertices,
+            &mut layouts,
+        );
+        assert_eq!(
+            layouts,
+            [
+                Layout {
+                    source: PathSource::Device(1),
+                    coloured: 0,
+                    dimmed: 4,
+                    len: 4
+                },
+                Layout {
+                    source: PathSource::Expert(0),
+                    coloured: 8,
+                    dimmed: 11,
+                    len: 3
+                },
+            ]
+        );
+        assert_eq!(vertices.len(), 14);
+        let mut device = Vec::new();
+        device_path_strip(1, a.points().iter().copied(), (0.0, 3.0), &mut device);
+        assert_eq!(vertices[..4], device[..]);
+        assert_eq!(
+            vertices[4..8],
+            device.iter().map(|v| dimmed(*v)).collect::<Vec<_>>()[..]
+        );
+        let mut expert = Vec::new();
+        ramp_path_strip(
+            expert_colour,
+            b.points().iter().copied(),
+            (0.0, 2.0),
+            &mut expert,
+        );
+        assert_eq!(vertices[8..11], expert[..]);
+        assert_ne!(vertices[8].colour_srgba, vertices[0].colour_srgba);
+    }
+
+    #[test]
+    fn the_cursor_splits_the_path_and_joins_both_strips_to_itself() {
+        let a = track(4, 0.0);
+        let mut vertices = Vec::new();
+        let mut layouts = Vec::new();
+        lay_out(
+            [(PathSource::Device(0), &a, (0.0, 3.0))],
+            &mut vertices,
+            &mut layouts,
+        );
+        let layout = layouts[0];
+        let draw = |t_s| {
+            let mut pane = Pane::default();
+            draw_to_cursor(&layout, &a, (t_s, (0.0, 3.0)), &vertices, 0.002, &mut pane);
+            pane
+        };
+        let mut cross = Vec::new();
+        marker_segments(Vec3::ZERO, 0.002, &mut cross);
+
+        // Between the second and the third point: two coloured, two dimmed.
+        let mid = draw(1.5);
+        assert_eq!(mid.ranges, [0..2, 6..8]);
+        let cursor = Vec3::new(0.015, 0.0, 0.0);
+        let [before, head, from_cursor, after] = mid.markers[..4] else {
+            panic!("{:?}", mid.markers);
+        };
+        assert_eq!(before, vertices[1]);
+        assert!((head.position_m - cursor).length() < 1e-6);
+        // Coloured as the path would be at 1.5 s: between its neighbours' colours.
+        let (c1, c2) = (vertices[1].colour_srgba, vertices[2].colour_srgba);
+        assert!((0..3).all(|c| (head.colour_srgba[c] - (c1[c] + c2[c]) / 2.0).abs() < 1e-4));
+        assert_eq!(from_cursor.position_m, head.position_m);
+        assert_eq!(from_cursor.colour_srgba, vertices[6].colour_srgba);
+        assert_eq!(after, vertices[6]);
+        assert_eq!(mid.markers.len(), 4 + cross.len());
+        assert!((mid.markers[4].position_m - cursor).length() < 0.0021);
+
+        // Before the first point: all dimmed, no cursor.
+        let early = draw(-1.0);
+        assert_eq!(early.ranges, [0..0, 4..8]);
+        assert!(early.markers.is_empty());
+
+        // After the end: all coloured, the cursor stays at the last point, nothing after it.
+        let late = draw(9.0);
+        assert_eq!(late.ranges, [0..4, 8..8]);
+        assert_eq!(late.markers.len(), 2 + cross.len());
+        assert_eq!(late.markers[0], vertices[3]);
+        assert!((late.markers[1].position_m - Vec3::new(0.03, 0.0, 0.0)).length() < 1e-6);
+    }
+}
