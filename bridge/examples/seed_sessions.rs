@@ -17,7 +17,7 @@ use std::process::ExitCode;
 
 use laptrace_bridge::store::ids::SessionId;
 use laptrace_bridge::store::recorder::now_us;
-use laptrace_bridge::store::{Library, NewSession};
+use laptrace_bridge::store::{Library, NewSession, StopReason};
 use laptrace_core::protocol::{encode, Mark, MarkKind, Message};
 use laptrace_core::setup::{DeviceMode, DeviceSetup, InstrumentGeometry};
 use laptrace_core::sim::{Cohort, Simulator, Skill};
@@ -155,8 +155,14 @@ fn main() -> ExitCode {
             std::fs::write(lib.raw_path(&id), &raw).map_err(|e| e.to_string())?;
             let summary = laptrace_core::summary::summarize(&raw);
             let ended = started_at_us as i64 + (args.seconds * 1e6) as i64;
-            lib.close(&id, ended, raw.len() as u64, Some(&summary), false)
-                .map_err(|e| e.to_string())?;
+            lib.close(
+                &id,
+                ended,
+                raw.len() as u64,
+                Some(&summary),
+                &StopReason::Requested,
+            )
+            .map_err(|e| e.to_string())?;
             Ok::<_, String>(id)
         })();
         match result {

@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 
 use common::{http, post_json, status_of, temp_dir};
 use laptrace_bridge::relay::Feed;
-use laptrace_bridge::store::{Library, NewSession};
+use laptrace_bridge::store::{Library, NewSession, StopReason};
 use laptrace_bridge::{app, AppState, Relay, Sessions};
 use laptrace_core::metrics::{kinematics, MetricSettings, TrajectorySample};
 use laptrace_core::protocol::{encode, Mark, MarkKind, Message};
@@ -384,6 +384,57 @@ async fn metrics_at_close_expert_reference_progress_exports_and_access() {
             overlay["heading_rad"].as_f64().unwrap().to_degrees()
         );
     }
+    // The comparison is stored once per expert set: a second report reads it, and moving
+    // an expert to the trash computes it again against the one left.
+    let comparison_at = || {
+        let db = rusqlite::Connection::open(dir.join("laptrace.sqlite")).unwrap();
+        db.query_row(
+            "SELECT computed_at_us, experts_key FROM comparisons WHERE session_id = ?1",
+            [&id],
+            |row| Ok((row.get::<_, i64>(0)?, row.get::<_, String>(1)?)),
+        )
+        .unwrap()
+    };
+    let (first_at, key) = comparison_at();
+    assert_eq!(key.split(',').count(), 2, "{key}");
+    let again = get(&url, &format!("/api/sessions/{id}/assessment"))
+        .await
+        .json();
+    assert_eq!(again["instruments"], report["instruments"]);
+    assert_eq!(comparison_at().0, first_at, "read, not computed again");
+    let b_id = expert_b["id"].as_str().unwrap();
+    let trashed = http(&url, "DELETE", &format!("/api/sessions/{b_id}"), &[], &[]).await;
+    assert_eq!(trashed.status, 204, "{}", trashed.text());
+    let one = get(&url, &format!("/api/sessions/{id}/assessment"))
+        .await
+        .json();
+    assert_eq!(one["expert_sessions"], 1);
+    assert_eq!(
+        by_role(&one["instruments"], "right")["expert"]["experts_compared"],
+        1
+    );
+    let (at, key) = comparison_at();
+    assert!(
+        at > first_at && key == expert_a["id"].as_str().unwrap(),
+        "{key}"
+    );
+    let restored = http(
+        &url,
+        "POST",
+        &format!("/api/trash/{b_id}/restore"),
+        &[],
+        &[],
+    )
+    .await;
+    assert_eq!(restored.status, 200, "{}", restored.text());
+    let both = get(&url, &format!("/api/sessions/{id}/assessment"))
+        .await
+        .json();
+    assert_eq!(
+        both["instruments"], report["instruments"],
+        "the same as before"
+    );
+
     let pair = report["pair"].as_array().unwrap();
     assert!(pair.iter().any(|m| m["name"] == "speed_correlation"));
     assert!(
@@ -665,8 +716,14 @@ async fn sessions_closed_by_an_older_bridge_are_assessed_at_start_up() {
         }
         mark(MarkKind::RecordingStopped, &mut bytes);
         std::fs::write(lib.raw_path(&id), &bytes).unwrap();
-        lib.close(&id, 1_700_000_020_000_000, bytes.len() as u64, None, false)
-            .unwrap();
+        lib.close(
+            &id,
+            1_700_000_020_000_000,
+            bytes.len() as u64,
+            None,
+            &StopReason::Requested,
+        )
+        .unwrap();
         assert!(lib.assessment(&id).unwrap().is_none());
     }
     let relay = Relay::new();

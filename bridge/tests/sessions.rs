@@ -319,7 +319,7 @@ async fn record_list_export_share_revoke_delete() {
     let twice = http(&url, "DELETE", &format!("/api/shares/{token}"), &[], &[]).await;
     assert_eq!(twice.status, 404);
 
-    // Delete: the row, the file and the shares go.
+    // Delete: to the trash, out of the list and its share links; restorable; then for good.
     let share = http(
         &url,
         "POST",
@@ -339,7 +339,41 @@ async fn record_list_export_share_revoke_delete() {
         status_of(&url, "GET", &format!("/api/shared/{token}")).await,
         404
     );
-    assert!(!dir.join("sessions").join(format!("{id}.ltraw")).exists());
+    let listed = http(&url, "GET", "/api/sessions", &[], &[]).await.json();
+    assert_eq!(listed, json!([]), "a deleted session leaves the list");
+    let file = dir.join("sessions").join(format!("{id}.ltraw"));
+    assert!(file.exists(), "the trash keeps the recording");
+    let trash = http(&url, "GET", "/api/trash", &[], &[]).await.json();
+    assert_eq!(trash["keep_days"], 30.0);
+    assert_eq!(trash["sessions"][0]["id"], id.as_str());
+    assert_eq!(trash["sessions"][0]["trainee"], "Ann O'Neil");
+    let deleted_at = trash["sessions"][0]["deleted_at_us"].as_i64().unwrap();
+    assert_eq!(
+        trash["sessions"][0]["purge_at_us"].as_i64().unwrap() - deleted_at,
+        30 * 86_400 * 1_000_000
+    );
+    let restored = http(&url, "POST", &format!("/api/trash/{id}/restore"), &[], &[]).await;
+    assert_eq!(restored.status, 200, "{}", restored.text());
+    assert_eq!(restored.json()["summary"]["samples"], SAMPLES);
+    assert!(restored.json().get("deleted_at_us").is_none());
+    assert_eq!(
+        status_of(&url, "GET", &format!("/api/shared/{token}")).await,
+        200,
+        "restored as it was, its share link with it"
+    );
+    let again = http(&url, "POST", &format!("/api/trash/{id}/restore"), &[], &[]).await;
+    assert_eq!(again.status, 404, "not in the trash any more");
+    let deleted = http(&url, "DELETE", &format!("/api/sessions/{id}"), &[], &[]).await;
+    assert_eq!(deleted.status, 204, "{}", deleted.text());
+    let purged = http(&url, "DELETE", &format!("/api/trash/{id}"), &[], &[]).await;
+    assert_eq!(purged.status, 204, "{}", purged.text());
+    assert!(!file.exists());
+    let trash = http(&url, "GET", "/api/trash", &[], &[]).await.json();
+    assert_eq!(trash["sessions"], json!([]));
+    assert_eq!(
+        status_of(&url, "GET", &format!("/api/shared/{token}")).await,
+        404
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -11,9 +11,14 @@
 //! [`crate::instrument`]), so two sessions' worlds differ by an unknown heading.
 //!
 //! Paths are first resampled to [`CompareSettings::rate_hz`] (hand motion has little above
-//! a few hertz, and DTW costs `O(n·m)`), and the warping path is kept within a Sakoe-Chiba
-//! band of [`CompareSettings::band_fraction`] of the longer path, which forbids pairing the
-//! start of one execution with the end of the other.
+//! a few hertz), or more coarsely where the longer path would pass
+//! [`CompareSettings::max_points`], and the warping path is kept within a Sakoe-Chiba band
+//! of [`CompareSettings::band_fraction`] of the longer path, which forbids pairing the start
+//! of one execution with the end of the other. Only the band's cells are stored, so time and
+//! memory are `O(n·band)`, bounded whatever the sessions' lengths: at most 2 million cells
+//! (24 MB) per warping, where an hour-long session at 5 Hz was an 18 000 × 15 000 grid
+//! (3.2 GB; `examples/compare_bench.rs`). The heading search tries its headings on paths of
+//! [`CompareSettings::coarse_points`] and refines only the best at full resolution.
 
 use glam::{DQuat, DVec3};
 
@@ -27,6 +32,13 @@ pub struct CompareSettings {
     pub band_fraction: f64,
     /// Headings tried before refining, evenly spaced over a full turn.
     pub heading_steps: usize,
+    /// Most points of a resampled path: a longer session is resampled more coarsely (an
+    /// hour at 2000 points is one every 1.8 s; the distance, measured to the path between
+    /// samples, moves by < 10 % from 20 to 60 minutes in `examples/compare_bench.rs`).
+    pub max_points: usize,
+    /// Points of the paths the headings are tried on (the refinement runs at full
+    /// resolution).
+    pub coarse_points: usize,
 }
 
 impl Default for CompareSettings {
@@ -35,6 +47,8 @@ impl Default for CompareSettings {
             rate_hz: 5.0,
             band_fraction: 0.25,
             heading_steps: 24,
+            max_points: 2000,
+            coarse_points: 300,
         }
     }
 }
@@ -53,7 +67,8 @@ pub struct TimedPath<'a> {
 pub struct Alignment {
     /// The rotation about world Z applied to the second path (`b`), radians.
     pub heading_rad: f64,
-    /// Mean distance between paired points along the warping path, metres: the aligned
+    /// Mean distance, over the warping path's pairs, from each paired point of `a` to the
+    /// path of `b` around its partner (the segments either side), metres: the aligned
     /// distance metric (`dtw_distance_m`).
     pub distance_m: f64,
     /// The warping path: pairs of times `(t_a, t_b)`, seconds, both non-decreasing, from the
@@ -110,40 +125,87 @@ fn resample(path: TimedPath<'_>, rate_hz: f64) -> Result<(Vec<f64>, Vec<DVec3>),
     Ok((times, points))
 }
 
+/// The cells of a Sakoe-Chiba band over an `n × m` grid, row by row: row `i` holds the
+/// columns `lo[i]..hi[i]`, stored from `start[i]`. The cell `(i, j)` is in the band when
+/// `|i·m/n − j| ≤ band` (the band follows the diagonal of a non-square grid).
+struct Band {
+    lo: Vec<usize>,
+    hi: Vec<usize>,
+    start: Vec<usize>,
+    cells: usize,
+}
+
+impl Band {
+    fn new(n: usize, m: usize, band: usize) -> Self {
+        let in_band =
+            |i: usize, j: usize| (i as f64 * m as f64 / n as f64 - j as f64).abs() <= band as f64;
+        let (mut lo, mut hi, mut start) = (Vec::new(), Vec::new(), Vec::new());
+        let mut cells = 0;
+        for i in 0..n {
+            // Near the exact bounds, then settled by the test itself (no rounding doubt).
+            let centre = i as f64 * m as f64 / n as f64;
+            let mut l = ((centre - band as f64).ceil().max(0.0) as usize).min(m);
+            while l > 0 && in_band(i, l - 1) {
+                l -= 1;
+            }
+            while l < m && !in_band(i, l) {
+                l += 1;
+            }
+            let mut h = l;
+            while h < m && in_band(i, h) {
+                h += 1;
+            }
+            lo.push(l);
+            hi.push(h);
+            start.push(cells);
+            cells += h - l;
+        }
+        Self {
+            lo,
+            hi,
+            start,
+            cells,
+        }
+    }
+
+    /// Where the cell `(i, j)` is stored, if it is in the band.
+    fn index(&self, i: usize, j: usize) -> Option<usize> {
+        (self.lo[i] <= j && j < self.hi[i]).then(|| self.start[i] + j - self.lo[i])
+    }
+}
+
 /// DTW over `a` and `b` (already resampled) within a band; returns the mean pair distance
 /// and the index pairs. Cost: Euclidean distance; steps (1,0), (0,1), (1,1) (the symmetric
-/// form without slope weights).
+/// form without slope weights). Only the band is stored: 12 bytes a cell.
 fn dtw(a: &[DVec3], b: &[DVec3], band: usize) -> (f64, Vec<(usize, usize)>) {
     let (n, m) = (a.len(), b.len());
     let band = band.max(n.abs_diff(m)).max(1);
-    // The cell (i, j) is in the band when |i·m/n − j| ≤ band (the band follows the diagonal
-    // of a non-square grid).
-    let in_band =
-        |i: usize, j: usize| (i as f64 * m as f64 / n as f64 - j as f64).abs() <= band as f64;
-    let mut cost = vec![f64::INFINITY; n * m];
+    let cells = Band::new(n, m, band);
+    let mut cost = vec![f64::INFINITY; cells.cells];
     // Number of pairs on the best path to each cell, for the mean.
-    let mut steps = vec![0u32; n * m];
+    let mut steps = vec![0u32; cells.cells];
+    let at = |cost: &[f64], steps: &[u32], i: usize, j: usize| {
+        cells
+            .index(i, j)
+            .map_or((f64::INFINITY, 0), |k| (cost[k], steps[k]))
+    };
     for (i, ai) in a.iter().enumerate() {
-        for (j, bj) in b.iter().enumerate() {
-            if !in_band(i, j) {
-                continue;
-            }
+        let (lo, hi) = (cells.lo[i], cells.hi[i]);
+        for (j, bj) in b.iter().enumerate().take(hi).skip(lo) {
             let d = ai.distance(*bj);
-            let idx = i * m + j;
+            let idx = cells.start[i] + j - cells.lo[i];
             if i == 0 && j == 0 {
                 cost[idx] = d;
                 steps[idx] = 1;
                 continue;
             }
+            // The original order of the three, so that ties break as they always did.
             let mut best = (f64::INFINITY, 0);
-            if i > 0 {
-                best = min_cell(best, cost[idx - m], steps[idx - m]);
-            }
-            if j > 0 {
-                best = min_cell(best, cost[idx - 1], steps[idx - 1]);
-            }
-            if i > 0 && j > 0 {
-                best = min_cell(best, cost[idx - m - 1], steps[idx - m - 1]);
+            for (di, dj) in [(1, 0), (0, 1), (1, 1)] {
+                if i >= di && j >= dj {
+                    let (c, s) = at(&cost, &steps, i - di, j - dj);
+                    best = min_cell(best, c, s);
+                }
             }
             cost[idx] = best.0 + d;
             steps[idx] = best.1 + 1;
@@ -156,7 +218,7 @@ fn dtw(a: &[DVec3], b: &[DVec3], band: usize) -> (f64, Vec<(usize, usize)>) {
         let mut next = (i, j);
         let mut best = f64::INFINITY;
         let mut consider = |ii: usize, jj: usize| {
-            let c = cost[ii * m + jj];
+            let c = at(&cost, &steps, ii, jj).0;
             if c < best {
                 best = c;
                 next = (ii, jj);
@@ -175,8 +237,8 @@ fn dtw(a: &[DVec3], b: &[DVec3], band: usize) -> (f64, Vec<(usize, usize)>) {
         pairs.push(next);
     }
     pairs.reverse();
-    let last = (n - 1) * m + (m - 1);
-    (cost[last] / f64::from(steps[last].max(1)), pairs)
+    let (total, count) = at(&cost, &steps, n - 1, m - 1);
+    (total / f64::from(count.max(1)), pairs)
 }
 
 fn min_cell(best: (f64, u32), cost: f64, steps: u32) -> (f64, u32) {
@@ -228,28 +290,68 @@ fn rotated(points: &[DVec3], heading_rad: f64) -> Vec<DVec3> {
     points.iter().map(|p| r * *p).collect()
 }
 
+/// The resampling rate at most `rate_hz` that gives a path of `span_s` at most `max_points`.
+fn capped_rate_hz(rate_hz: f64, max_points: usize, span_s: f64) -> f64 {
+    let cap = (max_points.max(2) - 1) as f64 / span_s;
+    if cap.is_finite() && cap > 0.0 {
+        rate_hz.min(cap)
+    } else {
+        rate_hz
+    }
+}
+
+/// First to last time of a path, seconds (0 for fewer than two samples).
+fn span_s(path: TimedPath<'_>) -> f64 {
+    match (path.time_s.first(), path.time_s.last()) {
+        (Some(first), Some(last)) => last - first,
+        _ => 0.0,
+    }
+}
+
+/// The best of `steps` headings evenly spaced over a turn: (distance, heading, pairs).
+fn scan_headings(a: &[DVec3], b: &[DVec3], band: usize, steps: usize) -> Warped {
+    let mut best = (f64::INFINITY, 0.0, Vec::new());
+    for k in 0..steps {
+        let heading_rad = std::f64::consts::TAU * k as f64 / steps as f64;
+        let (d, pairs) = dtw(a, &rotated(b, heading_rad), band);
+        if d < best.0 {
+            best = (d, heading_rad, pairs);
+        }
+    }
+    best
+}
+
+/// A warping at a heading: (mean pair distance, heading, index pairs).
+type Warped = (f64, f64, Vec<(usize, usize)>);
+
 /// Aligns path `b` (e.g. the expert's) to path `a` (the trainee's) in heading and in time.
 ///
-/// The heading is found by trying [`CompareSettings::heading_steps`] headings, then
-/// alternating Procrustes and DTW from the best until the pairs stop changing (at most a
-/// few rounds).
+/// The heading is found by trying [`CompareSettings::heading_steps`] headings (on paths of
+/// [`CompareSettings::coarse_points`] where the paths are longer), then alternating
+/// Procrustes and DTW from the best at full resolution until the pairs stop changing (at
+/// most a few rounds).
 pub fn align(
     a: TimedPath<'_>,
     b: TimedPath<'_>,
     settings: &CompareSettings,
 ) -> Result<Alignment, CompareError> {
-    let (ta, pa) = resample(a, settings.rate_hz)?;
-    let (tb, pb) = resample(b, settings.rate_hz)?;
-    let band = (settings.band_fraction * pa.len().max(pb.len()) as f64).ceil() as usize;
+    let longest_s = span_s(a).max(span_s(b));
+    let rate_hz = capped_rate_hz(settings.rate_hz, settings.max_points, longest_s);
+    let (ta, pa) = resample(a, rate_hz)?;
+    let (tb, pb) = resample(b, rate_hz)?;
+    let band_for = |n: usize, m: usize| (settings.band_fraction * n.max(m) as f64).ceil() as usize;
+    let band = band_for(pa.len(), pb.len());
     let steps = settings.heading_steps.max(1);
-    let mut best = (f64::INFINITY, 0.0, Vec::new());
-    for k in 0..steps {
-        let heading_rad = std::f64::consts::TAU * k as f64 / steps as f64;
+    let coarse_hz = capped_rate_hz(rate_hz, settings.coarse_points, longest_s);
+    let mut best = if coarse_hz < rate_hz {
+        let (_, ca) = resample(a, coarse_hz)?;
+        let (_, cb) = resample(b, coarse_hz)?;
+        let heading_rad = scan_headings(&ca, &cb, band_for(ca.len(), cb.len()), steps).1;
         let (d, pairs) = dtw(&pa, &rotated(&pb, heading_rad), band);
-        if d < best.0 {
-            best = (d, heading_rad, pairs);
-        }
-    }
+        (d, heading_rad, pairs)
+    } else {
+        scan_headings(&pa, &pb, band, steps)
+    };
     for _ in 0..5 {
         let heading_rad = best.1 + best_heading_rad(&pa, &rotated(&pb, best.1), &best.2);
         let (d, pairs) = dtw(&pa, &rotated(&pb, heading_rad), band);
@@ -262,7 +364,17 @@ pub fn align(
             break;
         }
     }
-    let (distance_m, heading_rad, pairs) = best;
+    let (_, heading_rad, pairs) = best;
+    // The distance reported: each paired point of `a` to the path of `b` between its
+    // samples, not to the sample itself, so that it does not grow as the resampling of a
+    // long session coarsens (half a sample's spacing of phase between two samplings of the
+    // same curve would otherwise read as distance).
+    let pb = rotated(&pb, heading_rad);
+    let distance_m = pairs
+        .iter()
+        .map(|&(i, j)| pa[i].distance(nearest_on_path(&pb, j, pa[i])))
+        .sum::<f64>()
+        / pairs.len().max(1) as f64;
     Ok(Alignment {
         heading_rad: heading_rad.rem_euclid(std::f64::consts::TAU),
         distance_m,
@@ -394,6 +506,168 @@ mod tests {
                 &s
             ),
             Err(CompareError::TooShort)
+        );
+    }
+
+    /// The full-grid DTW the banded one replaced: the reference it must equal.
+    fn dtw_full(a: &[DVec3], b: &[DVec3], band: usize) -> (f64, Vec<(usize, usize)>) {
+        let (n, m) = (a.len(), b.len());
+        let band = band.max(n.abs_diff(m)).max(1);
+        let in_band =
+            |i: usize, j: usize| (i as f64 * m as f64 / n as f64 - j as f64).abs() <= band as f64;
+        let mut cost = vec![f64::INFINITY; n * m];
+        let mut steps = vec![0u32; n * m];
+        for (i, ai) in a.iter().enumerate() {
+            for (j, bj) in b.iter().enumerate() {
+                if !in_band(i, j) {
+                    continue;
+                }
+                let d = ai.distance(*bj);
+                let idx = i * m + j;
+                if i == 0 && j == 0 {
+                    cost[idx] = d;
+                    steps[idx] = 1;
+                    continue;
+                }
+                let mut best = (f64::INFINITY, 0);
+                if i > 0 {
+                    best = min_cell(best, cost[idx - m], steps[idx - m]);
+                }
+                if j > 0 {
+                    best = min_cell(best, cost[idx - 1], steps[idx - 1]);
+                }
+                if i > 0 && j > 0 {
+                    best = min_cell(best, cost[idx - m - 1], steps[idx - m - 1]);
+                }
+                cost[idx] = best.0 + d;
+                steps[idx] = best.1 + 1;
+            }
+        }
+        let mut pairs = vec![(n - 1, m - 1)];
+        let (mut i, mut j) = (n - 1, m - 1);
+        while i > 0 || j > 0 {
+            let mut next = (i, j);
+            let mut best = f64::INFINITY;
+            let mut consider = |ii: usize, jj: usize| {
+                if cost[ii * m + jj] < best {
+                    best = cost[ii * m + jj];
+                    next = (ii, jj);
+                }
+            };
+            if i > 0 && j > 0 {
+                consider(i - 1, j - 1);
+            }
+            if i > 0 {
+                consider(i - 1, j);
+            }
+            if j > 0 {
+                consider(i, j - 1);
+            }
+            (i, j) = next;
+            pairs.push(next);
+        }
+        pairs.reverse();
+        let last = (n - 1) * m + (m - 1);
+        (cost[last] / f64::from(steps[last].max(1)), pairs)
+    }
+
+    #[test]
+    fn the_banded_warping_equals_the_full_grid() {
+        // Paths of unequal lengths and paces, bands from the narrowest to wider than both.
+        // xorshift64 (Marsaglia 2003): a random walk with no dependency.
+        let mut state = 0x9E37_79B9_7F4A_7C15_u64;
+        let mut step = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for (n, m, band) in [
+            (2, 2, 1),
+            (5, 17, 1),
+            (40, 31, 3),
+            (120, 80, 30),
+            (64, 64, 100),
+            (300, 211, 75),
+        ] {
+            let mut walk = |len: usize| {
+                let mut p = DVec3::ZERO;
+                (0..len)
+                    .map(|_| {
+                        p += DVec3::new(step(), step(), step()) * 1e-3;
+                        p
+                    })
+                    .collect::<Vec<_>>()
+            };
+            let (a, b) = (walk(n), walk(m));
+            let (d_band, pairs_band) = dtw(&a, &b, band);
+            let (d_full, pairs_full) = dtw_full(&a, &b, band);
+            assert_eq!(pairs_band, pairs_full, "{n}×{m}, band {band}");
+            assert!(
+                (d_band - d_full).abs() <= 1e-15 * d_full.abs().max(1.0),
+                "{d_band} {d_full}"
+            );
+        }
+    }
+
+    #[test]
+    fn an_hour_is_warped_on_a_capped_band() {
+        // An hour against 50 minutes at the default 5 Hz would be 18 001 × 15 001 cells.
+        let s = CompareSettings::default();
+        let rate_hz = capped_rate_hz(s.rate_hz, s.max_points, 3600.0);
+        let (ta, pa) = path(36_001, 3600.0, |x| x);
+        let (_, pb) = path(30_001, 3000.0, |x| x * x * (3.0 - 2.0 * x));
+        let tb: Vec<f64> = (0..pb.len()).map(|i| i as f64 * 0.1).collect();
+        let (ra, rb) = (
+            resample(
+                TimedPath {
+                    time_s: &ta,
+                    tip_m: &pa,
+                },
+                rate_hz,
+            )
+            .unwrap()
+            .1,
+            resample(
+                TimedPath {
+                    time_s: &tb,
+                    tip_m: &pb,
+                },
+                rate_hz,
+            )
+            .unwrap()
+            .1,
+        );
+        assert!(
+            ra.len() <= s.max_points && ra.len() >= s.max_points - 1,
+            "{}",
+            ra.len()
+        );
+        let band = (s.band_fraction * ra.len() as f64).ceil() as usize;
+        let cells = Band::new(ra.len(), rb.len(), band.max(ra.len() - rb.len())).cells;
+        assert!(cells <= 2_100_000, "{cells} cells (12 bytes each)");
+        let al = align(
+            TimedPath {
+                time_s: &ta,
+                tip_m: &pa,
+            },
+            TimedPath {
+                time_s: &tb,
+                tip_m: &pb,
+            },
+            &s,
+        )
+        .unwrap();
+        assert!(
+            al.distance_m < 3e-3,
+            "the same figure at another pace: {}",
+            al.distance_m
+        );
+        assert!(
+            al.heading_rad
+                .to_degrees()
+                .min(360.0 - al.heading_rad.to_degrees())
+                < 2.0
         );
     }
 }

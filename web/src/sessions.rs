@@ -48,6 +48,12 @@ pub struct Session {
     pub expert: bool,
     #[serde(default, deserialize_with = "lenient_bool")]
     pub recovered: bool,
+    /// Why it stopped; absent while it records and from bridges older than the reason.
+    #[serde(default)]
+    pub stop: Option<Stop>,
+    /// When it was moved to the trash (only sessions in the trash have it).
+    #[serde(default)]
+    pub deleted_at_us: Option<i64>,
     #[serde(default)]
     pub summary: Option<Summary>,
     /// Share links, where the bridge lists them.
@@ -56,6 +62,51 @@ pub struct Session {
     /// The devices' setups as the session was started with them.
     #[serde(default)]
     pub devices: Vec<DeviceSetup>,
+}
+
+/// `GET /api/trash`: the deleted sessions, restorable for `keep_days`.
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+pub struct Trash {
+    #[serde(default)]
+    pub keep_days: f64,
+    #[serde(default)]
+    pub sessions: Vec<Trashed>,
+}
+
+/// A session in the trash and when the bridge deletes it for good.
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+pub struct Trashed {
+    #[serde(flatten)]
+    pub session: Session,
+    #[serde(default)]
+    pub purge_at_us: i64,
+}
+
+/// Why a session stopped, as the bridge says it (docs/SESSIONS-API.md).
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+pub struct Stop {
+    /// `requested`, `shutdown`, `longest_session`, `disk_low`, `write_failed`, `recovered`,
+    /// `adopted` (a newer bridge may add more).
+    #[serde(default)]
+    pub kind: String,
+    /// The reason in a sentence.
+    #[serde(default)]
+    pub message: String,
+}
+
+impl Stop {
+    /// The library list's badge for a stop the lab did not ask for; `None` for one it did.
+    pub fn badge(&self) -> Option<&'static str> {
+        match self.kind.as_str() {
+            "requested" => None,
+            "shutdown" => Some("stopped at shutdown"),
+            "longest_session" => Some("stopped: time limit"),
+            "disk_low" => Some("stopped: disk full"),
+            "write_failed" => Some("stopped: write failed"),
+            "recovered" | "adopted" => Some("recovered"),
+            _ => Some("stopped"),
+        }
+    }
 }
 
 /// The settings a device of a session was recorded with, where it says: its mode, and the
@@ -508,6 +559,36 @@ mod tests {
         assert_eq!(open.notes, None);
         assert_eq!(open.duration_s(43_500_000), 42.5);
         assert_eq!(headline(&open), "recording…");
+        assert_eq!(open.stop, None, "no reason while it records");
+        // Why it stopped: a badge for what the lab did not ask for, its sentence as the title.
+        let stopped: Session = serde_json::from_str(
+            r#"{"id":"c","ended_at_us":5,"stop":{"kind":"disk_low","free_bytes":1,
+                "min_free_bytes":2,"message":"stopped because the disk is nearly full"}}"#,
+        )
+        .unwrap();
+        let stop = stopped.stop.unwrap();
+        assert_eq!(stop.badge(), Some("stopped: disk full"));
+        assert_eq!(stop.message, "stopped because the disk is nearly full");
+        let badge = |kind: &str| {
+            Stop {
+                kind: kind.into(),
+                message: String::new(),
+            }
+            .badge()
+        };
+        assert_eq!(badge("requested"), None);
+        assert_eq!(badge("longest_session"), Some("stopped: time limit"));
+        assert_eq!(badge("adopted"), Some("recovered"));
+        assert_eq!(badge("from_a_newer_bridge"), Some("stopped"));
+        let trash: Trash = serde_json::from_str(
+            r#"{"keep_days":30,"sessions":[{"id":"d","trainee":"Ana","deleted_at_us":7,
+                "purge_at_us":2592000000007,"stop":{"kind":"requested","message":"m"}}]}"#,
+        )
+        .unwrap();
+        assert_eq!(trash.keep_days, 30.0);
+        assert_eq!(trash.sessions[0].session.trainee, "Ana");
+        assert_eq!(trash.sessions[0].session.deleted_at_us, Some(7));
+        assert_eq!(trash.sessions[0].purge_at_us, 2_592_000_000_007);
         let odd: Session = serde_json::from_str(
             r#"{"id":"b","summary":{"samples":0,"devices":0,"frames_dropped":0,"gaps":0,
                 "duration_s":null,"path_length_m":null}}"#,

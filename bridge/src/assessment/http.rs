@@ -17,8 +17,8 @@ use axum::Json;
 use serde::Deserialize;
 
 use super::{
-    build_report, progress, AssessError, Assessment, InstrumentTraces, Progress, Report, Viewer,
-    ASSESSMENT_VERSION,
+    build_report, experts_key, progress, AssessError, Assessment, Comparison, InstrumentTraces,
+    Progress, Report, Viewer, ASSESSMENT_VERSION,
 };
 use crate::http::visible::Visible;
 use crate::http::{AppError, AppState};
@@ -58,32 +58,39 @@ pub(crate) async fn report_of(
     if session.ended_at_us.is_none() {
         return Err(AssessError::StillOpen(session.id).into());
     }
+    // Metrics, then the comparison with the task's experts, both computed (if at all) on
+    // the assessor's one thread: a report only reads what is stored.
     sessions.assessor().ensure(&session.id).await?;
     let id = session.id.clone();
     let task = session.task.clone();
     let trainee = session.trainee.clone();
     let lab = viewer == Viewer::Lab;
-    let (stored, traces, experts, history) = sessions
+    let read = {
+        let (id, task) = (id.clone(), task.clone());
+        move |lib: &crate::store::Library| {
+            let experts = lib.expert_assessments(&task, &id, ASSESSMENT_VERSION)?;
+            let comparison = lib.comparison(&id)?;
+            Ok((experts, comparison))
+        }
+    };
+    let (mut experts, mut comparison) = sessions.db(read.clone()).await?;
+    if comparison
+        .as_ref()
+        .is_none_or(|(key, _)| *key != experts_key(&experts))
+    {
+        sessions.assessor().ensure_comparison(&id).await?;
+        (experts, comparison) = sessions.db(read).await?;
+    }
+    let (stored, traces, history) = sessions
         .db(move |lib| {
             let stored = lib.assessment(&id)?;
             let traces = lib.assessment_traces(&id)?;
-            let experts = lib.expert_assessments(&task, &id, ASSESSMENT_VERSION)?;
-            let mut with_traces = Vec::with_capacity(experts.len());
-            for (k, e) in experts.into_iter().enumerate() {
-                // Only the newest experts are aligned; the rest count in the reference.
-                let t = if k < super::view::MAX_EXPERTS_ALIGNED {
-                    lib.assessment_traces(&e.session.id)?
-                } else {
-                    None
-                };
-                with_traces.push((e, t));
-            }
             let history = if lab && !trainee.trim().is_empty() {
                 lib.trainee_assessments(&trainee, Some(&task), ASSESSMENT_VERSION)?
             } else {
                 Vec::new()
             };
-            Ok((stored, traces, with_traces, history))
+            Ok((stored, traces, history))
         })
         .await?;
     let stored = stored.ok_or(AssessError::NotFound)?;
@@ -96,21 +103,17 @@ pub(crate) async fn report_of(
             None => Vec::new(),
         };
         let assessment = assessment.join(traces);
-        let experts: Vec<_> = experts
-            .into_iter()
-            .map(|(e, t)| {
-                let t = t
-                    .and_then(|t| serde_json::from_str(&t).ok())
-                    .unwrap_or_default();
-                (e, t)
-            })
-            .collect();
+        let comparison: Comparison = match comparison {
+            Some((_, json)) => serde_json::from_str(&json).map_err(json_error)?,
+            None => Comparison::default(),
+        };
         let progress = (!history.is_empty())
             .then(|| progress(&session.trainee, Some(&session.task), &history));
         Ok(build_report(
             session_view,
             &assessment,
             &experts,
+            &comparison,
             progress,
             viewer,
         ))

@@ -6,7 +6,7 @@
 //! | --- | --- |
 //! | `compute.rs` | a recording → tracker → [`laptrace_core::metrics`] per instrument (+ the pair), and what the report plots |
 //! | `worker.rs` | the one thread that computes them, off the async runtime, at close and for older sessions at start-up |
-//! | `view.rs` | the reference per task (median, range, n), ratios and sentences, DTW to the closest expert, progress |
+//! | `view.rs` | the reference per task (median, range, n), ratios and sentences, the comparison with the closest expert (DTW, stored per expert set), progress |
 //! | `http.rs` | `/api/sessions/{id}/assessment`, `metrics.csv`/`.json`, `/api/trainees/{name}/progress`, the shared variants |
 //!
 //! Stored in the library's `assessments` table (one row per session, the metrics apart
@@ -23,9 +23,9 @@ use serde::{Deserialize, Serialize};
 
 pub use compute::assess;
 pub use view::{
-    build_report, format_value, metric_info, progress, sentence, Direction, InstrumentView,
-    MetricInfo, MetricView, Overlay, Progress, ProgressPoint, ProgressSeries, Reference, Report,
-    Viewer,
+    build_report, compare_with_experts, experts_key, format_value, metric_info, progress, sentence,
+    Comparison, Direction, InstrumentView, MetricInfo, MetricView, Overlay, Progress,
+    ProgressPoint, ProgressSeries, Reference, Report, StoredTraces, Viewer,
 };
 pub use worker::{AssessError, Assessor};
 

@@ -18,7 +18,7 @@
 //!   (its path turned by the found heading) and the warping pairs, downsampled.
 
 use laptrace_core::compare::{self, CompareSettings, TimedPath};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use glam::{DQuat, DVec3};
 
@@ -315,7 +315,7 @@ pub enum Viewer {
 }
 
 /// The closest expert's path and the alignment to it.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Overlay {
     /// The expert session (lab view only).
     pub session_id: Option<String>,
@@ -446,11 +446,11 @@ fn points(tip_m: &[[f32; 3]]) -> Vec<DVec3> {
         .collect()
 }
 
-/// The expert (of `experts`, with their traces) closest to `mine` by DTW distance.
+/// The expert (of `experts`, with their traces) closest to `mine` by DTW distance, with
+/// its id and name (a share link's report leaves them out: [`Overlay::for_viewer`]).
 fn closest_expert(
     mine: &InstrumentTraces,
     experts: &[(&StoredAssessment, InstrumentTraces)],
-    viewer: Viewer,
 ) -> Option<Overlay> {
     let (ta, pa) = (mine.path_times_s(), points(&mine.tip_m));
     let a = TimedPath {
@@ -486,10 +486,9 @@ fn closest_expert(
         .collect();
     let (tip_m, time_s) = downsample(&turned, MAX_OVERLAY_POINTS).into_iter().unzip();
     let pairs: Vec<[f64; 2]> = al.pairs_s.iter().map(|&(a, b)| [a, b]).collect();
-    let lab = viewer == Viewer::Lab;
     Some(Overlay {
-        session_id: lab.then(|| stored.session.id.as_str().to_owned()),
-        trainee: lab.then(|| stored.session.trainee.clone()),
+        session_id: Some(stored.session.id.as_str().to_owned()),
+        trainee: Some(stored.session.trainee.clone()),
         dtw_distance_m: al.distance_m,
         heading_rad: al.heading_rad,
         experts_compared: experts.len(),
@@ -499,19 +498,91 @@ fn closest_expert(
     })
 }
 
+impl Overlay {
+    /// The overlay as `viewer` may see it: a share link's holder learns no other
+    /// session's id or trainee.
+    #[must_use]
+    pub fn for_viewer(mut self, viewer: Viewer) -> Self {
+        if viewer != Viewer::Lab {
+            self.session_id = None;
+            self.trainee = None;
+        }
+        self
+    }
+}
+
+/// A session's alignment with the closest expert, per instrument role: computed once by
+/// the assessor (DTW against up to 20 experts is seconds of CPU for long sessions) and
+/// stored with the expert set it was computed against, so every report reads it, and it
+/// is computed again only when that set changes.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Comparison {
+    /// [`experts_key`] of the experts it was computed against.
+    pub experts_key: String,
+    /// The closest expert of each instrument role that has one.
+    pub by_role: Vec<(String, Overlay)>,
+}
+
+/// Names the expert set a comparison is computed against: the ids of the experts aligned
+/// (the newest `MAX_EXPERTS_ALIGNED` (20) of the task, newest first). A session closed,
+/// deleted or restored as an expert of the task changes it.
+pub fn experts_key(experts: &[StoredAssessment]) -> String {
+    experts
+        .iter()
+        .take(MAX_EXPERTS_ALIGNED)
+        .map(|e| e.session.id.as_str())
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+/// Aligns each instrument of `assessment` (with its traces) with the closest of `experts`
+/// (the task's, newest first, with their traces) of the same role.
+pub fn compare_with_experts(
+    assessment: &Assessment,
+    experts: &[(StoredAssessment, StoredTraces)],
+) -> Comparison {
+    let parsed: Vec<(&StoredAssessment, Assessment, &StoredTraces)> = experts
+        .iter()
+        .take(MAX_EXPERTS_ALIGNED)
+        .filter_map(|(s, t)| parse(s).map(|a| (s, a, t)))
+        .collect();
+    let by_role = assessment
+        .instruments
+        .iter()
+        .filter_map(|inst| {
+            let expert_traces: Vec<(&StoredAssessment, InstrumentTraces)> = parsed
+                .iter()
+                .filter_map(|(s, a, traces)| {
+                    let id = a.instrument(&inst.role)?.device_id;
+                    let t = traces.iter().find(|(d, _)| *d == id)?;
+                    Some((*s, t.1.clone()))
+                })
+                .collect();
+            let overlay = closest_expert(inst.traces.as_ref()?, &expert_traces)?;
+            Some((inst.role.clone(), overlay))
+        })
+        .collect();
+    let metrics_only: Vec<StoredAssessment> = experts.iter().map(|(s, _)| s.clone()).collect();
+    Comparison {
+        experts_key: experts_key(&metrics_only),
+        by_role,
+    }
+}
+
 /// The report of `assessment` (with its traces) against `experts` (the task's expert
-/// sessions, each with its traces when it has them). `session` is the session as the
-/// viewer may see it; `progress` is attached as given.
+/// sessions, newest first) and its stored `comparison` with the closest of them. `session`
+/// is the session as the viewer may see it; `progress` is attached as given.
 pub fn build_report(
     session: SessionView,
     assessment: &Assessment,
-    experts: &[(StoredAssessment, StoredTraces)],
+    experts: &[StoredAssessment],
+    comparison: &Comparison,
     progress: Option<Progress>,
     viewer: Viewer,
 ) -> Report {
-    let parsed: Vec<(&StoredAssessment, Assessment, &StoredTraces)> = experts
+    let parsed: Vec<(&StoredAssessment, Assessment)> = experts
         .iter()
-        .filter_map(|(s, t)| parse(s).map(|a| (s, a, t)))
+        .filter_map(|s| parse(s).map(|a| (s, a)))
         .collect();
     let instruments = assessment
         .instruments
@@ -519,7 +590,7 @@ pub fn build_report(
         .map(|inst| {
             let peers: Vec<(&StoredAssessment, &super::InstrumentMetrics)> = parsed
                 .iter()
-                .filter_map(|(s, a, _)| a.instrument(&inst.role).map(|i| (*s, i)))
+                .filter_map(|(s, a)| a.instrument(&inst.role).map(|i| (*s, i)))
                 .filter(|(_, i)| i.error.is_none())
                 .collect();
             let mut metrics: Vec<MetricView> = inst
@@ -530,19 +601,11 @@ pub fn build_report(
                     view_of(&m.name, m.value, Reference::of(values))
                 })
                 .collect();
-            let expert_traces: Vec<(&StoredAssessment, InstrumentTraces)> = parsed
+            let expert = comparison
+                .by_role
                 .iter()
-                .filter_map(|(s, a, traces)| {
-                    let id = a.instrument(&inst.role)?.device_id;
-                    let t = traces.iter().find(|(d, _)| *d == id)?;
-                    Some((*s, t.1.clone()))
-                })
-                .take(MAX_EXPERTS_ALIGNED)
-                .collect();
-            let expert = inst
-                .traces
-                .as_ref()
-                .and_then(|mine| closest_expert(mine, &expert_traces, viewer));
+                .find(|(role, _)| *role == inst.role)
+                .map(|(_, o)| o.clone().for_viewer(viewer));
             if inst.error.is_none() {
                 let dtw = expert.as_ref().map(|o| o.dtw_distance_m);
                 let mut v = view_of("dtw_distance_m", dtw, None);
@@ -574,7 +637,7 @@ pub fn build_report(
         .map(|m| {
             let values = parsed
                 .iter()
-                .filter_map(|(_, a, _)| a.pair.iter().find(|p| p.name == m.name)?.value)
+                .filter_map(|(_, a)| a.pair.iter().find(|p| p.name == m.name)?.value)
                 .collect();
             view_of(&m.name, m.value, Reference::of(values))
         })

@@ -5,19 +5,32 @@
 //!
 //! Jobs come in order: each session closed ([`Assessor::schedule`]), the closed sessions
 //! lacking a current assessment once at start-up, and a report that wants one now
-//! ([`Assessor::ensure`], which waits for its answer). A session already assessed at the
+//! ([`Assessor::ensure`], which waits for its answer). After its metrics, a session is
+//! compared with its task's closest expert, and the result stored with the expert set it
+//! was computed against; a report whose expert set has changed since asks for it again
+//! ([`Assessor::ensure_comparison`]), so however many reports are opened at once, the
+//! alignments run here, one at a time, once per expert set. A session already assessed at the
 //! current version is skipped, so a job queued twice costs one database read. A panic in
 //! the computation is caught and stored as that session's error, never the thread's end.
+//!
+//! What a panic cannot catch (the process killed, out of memory, a power cut) is caught by
+//! a mark: each computation is marked in the library before it begins and the mark goes
+//! with its result. A mark left at start-up is stored as that session's failure, with a
+//! sentence, and not tried again: a recording that kills the bridge must not kill it at
+//! every start (a crash loop under systemd's `Restart=on-failure`).
 
 use std::panic::AssertUnwindSafe;
 use std::path::PathBuf;
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
 
-use super::{assess, Assessment, ASSESSMENT_VERSION};
+use super::{
+    assess, compare_with_experts, experts_key, Assessment, Comparison, StoredTraces,
+    ASSESSMENT_VERSION,
+};
 use crate::store::ids::SessionId;
 use crate::store::recorder::now_us;
-use crate::store::{raw_path, Library, LibraryError};
+use crate::store::{raw_path, Library, LibraryError, StoredAssessment};
 use crate::tracking::TrackingConfig;
 
 /// Why a session has no assessment to show.
@@ -41,6 +54,9 @@ type Reply = tokio::sync::oneshot::Sender<Result<(), AssessError>>;
 
 enum Job {
     One(SessionId, Option<Reply>),
+    /// The session's comparison with its task's experts, unless one is stored for the
+    /// current expert set.
+    Compare(SessionId, Option<Reply>),
     Backlog,
 }
 
@@ -54,6 +70,7 @@ impl std::fmt::Debug for Job {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Job::One(id, _) => write!(f, "One({id})"),
+            Job::Compare(id, _) => write!(f, "Compare({id})"),
             Job::Backlog => f.write_str("Backlog"),
         }
     }
@@ -102,6 +119,16 @@ impl Assessor {
         }
         rx.await.map_err(|_| AssessError::Stopped)?
     }
+
+    /// Waits until `id` has a comparison stored for its task's current expert set
+    /// (computing it on this thread if needed: reports never align on their own).
+    pub async fn ensure_comparison(&self, id: &SessionId) -> Result<(), AssessError> {
+        let (tx, rx) = tokio::sync::oneshot::channel();
+        if !self.send(Job::Compare(id.clone(), Some(tx))) {
+            return Err(AssessError::Stopped);
+        }
+        rx.await.map_err(|_| AssessError::Stopped)?
+    }
 }
 
 fn run(
@@ -113,8 +140,18 @@ fn run(
     let lock = || library.lock().unwrap_or_else(|e| e.into_inner());
     while let Ok(job) = jobs.recv() {
         match job {
+            Job::Compare(id, reply) => {
+                let result = compare_one(library, &id);
+                if let Err(e) = &result {
+                    tracing::error!("comparing session {id} with its experts: {e}");
+                }
+                if let Some(reply) = reply {
+                    let _ = reply.send(result);
+                }
+            }
             Job::One(id, reply) => {
-                let result = assess_one(library, data_dir, instruments, &id);
+                let result = assess_one(library, data_dir, instruments, &id)
+                    .and_then(|()| compare_one(library, &id));
                 if let Err(e) = &result {
                     if reply.is_none() && *e != AssessError::NotFound {
                         tracing::error!("assessing session {id}: {e}");
@@ -125,6 +162,10 @@ fn run(
                 }
             }
             Job::Backlog => {
+                if let Err(e) = fail_interrupted(&lock()) {
+                    tracing::error!("reading the assessments left unfinished: {e}");
+                    continue;
+                }
                 let ids = match lock().unassessed(ASSESSMENT_VERSION) {
                     Ok(ids) => ids,
                     Err(e) => {
@@ -143,6 +184,96 @@ fn run(
             }
         }
     }
+}
+
+/// Computes and stores `id`'s comparison with its task's experts unless one is stored for
+/// the current expert set. The library is locked only to read and to store.
+fn compare_one(library: &Mutex<Library>, id: &SessionId) -> Result<(), AssessError> {
+    let lock = || library.lock().unwrap_or_else(|e| e.into_inner());
+    let loaded = {
+        let lib = lock();
+        let Some(stored) = lib.assessment(id).map_err(library_error)? else {
+            return Ok(()); // not assessed (yet): nothing to compare
+        };
+        let experts = lib
+            .expert_assessments(&stored.session.task, id, ASSESSMENT_VERSION)
+            .map_err(library_error)?;
+        let key = experts_key(&experts);
+        let current = lib.comparison(id).map_err(library_error)?;
+        if current.is_some_and(|(k, _)| k == key) {
+            return Ok(());
+        }
+        let traces = lib.assessment_traces(id).map_err(library_error)?;
+        let mut with_traces = Vec::new();
+        for e in experts.into_iter().take(super::view::MAX_EXPERTS_ALIGNED) {
+            let t = lib
+                .assessment_traces(&e.session.id)
+                .map_err(library_error)?;
+            with_traces.push((e, t));
+        }
+        (stored, traces, with_traces)
+    };
+    let (stored, traces, experts) = loaded;
+    let started = std::time::Instant::now();
+    let parse_traces = |t: Option<String>| -> StoredTraces {
+        t.and_then(|t| serde_json::from_str(&t).ok())
+            .unwrap_or_default()
+    };
+    let comparison = match serde_json::from_str::<Assessment>(&stored.metrics_json) {
+        Ok(assessment) => {
+            let assessment = assessment.join(parse_traces(traces));
+            let experts: Vec<(StoredAssessment, StoredTraces)> = experts
+                .into_iter()
+                .map(|(e, t)| (e, parse_traces(t)))
+                .collect();
+            compare_with_experts(&assessment, &experts)
+        }
+        Err(_) => Comparison::default(),
+    };
+    let json = serde_json::to_string(&comparison).unwrap_or_else(|_| "{}".into());
+    lock()
+        .store_comparison(id, &comparison.experts_key, now_us() as i64, &json)
+        .map_err(library_error)?;
+    if !comparison.by_role.is_empty() {
+        tracing::info!(
+            "session {id}: compared with the closest of its task's experts in {:.1} s",
+            started.elapsed().as_secs_f64()
+        );
+    }
+    Ok(())
+}
+
+/// What an assessment the bridge died computing is stored as.
+pub const INTERRUPTED: &str = "computing the metrics did not finish: the bridge stopped during it (killed, out of memory, or a power cut), so it is not tried again at each start; the recording is kept, and `laptrace process --instrument` on it shows whether it tracks";
+
+/// Stores every assessment left marked as begun as a failure ([`INTERRUPTED`]).
+fn fail_interrupted(library: &Library) -> Result<(), LibraryError> {
+    for id in library.interrupted_assessments()? {
+        let now = now_us() as i64;
+        store(
+            library,
+            &id,
+            Assessment::failed(INTERRUPTED.to_owned(), now),
+            now,
+        )?;
+        tracing::error!("session {id}: {INTERRUPTED}");
+    }
+    Ok(())
+}
+
+/// Stores `assessment` as `id`'s, computed at `now`; returns its metrics.
+fn store(
+    library: &Library,
+    id: &SessionId,
+    assessment: Assessment,
+    now: i64,
+) -> Result<Assessment, LibraryError> {
+    let (metrics, traces) = assessment.split();
+    // Serialising plain structs of numbers and strings cannot fail.
+    let metrics_json = serde_json::to_string(&metrics).unwrap_or_else(|_| "{}".into());
+    let traces_json = serde_json::to_string(&traces).unwrap_or_else(|_| "[]".into());
+    library.store_assessment(id, metrics.version, now, &metrics_json, &traces_json)?;
+    Ok(metrics)
 }
 
 fn library_error(e: LibraryError) -> AssessError {
@@ -173,6 +304,7 @@ fn assess_one(
     let started = std::time::Instant::now();
     let path = raw_path(data_dir, id);
     let now = now_us() as i64;
+    lock().mark_assessing(id, now).map_err(library_error)?;
     let assessment = match std::fs::read(&path) {
         Ok(raw) => {
             let devices = session.devices.clone();
@@ -194,14 +326,7 @@ fn assess_one(
             now,
         ),
     };
-    let (metrics, traces) = assessment.split();
-    let metrics_json =
-        serde_json::to_string(&metrics).map_err(|e| AssessError::Library(e.to_string()))?;
-    let traces_json =
-        serde_json::to_string(&traces).map_err(|e| AssessError::Library(e.to_string()))?;
-    lock()
-        .store_assessment(id, metrics.version, now, &metrics_json, &traces_json)
-        .map_err(library_error)?;
+    let metrics = store(&lock(), id, assessment, now).map_err(library_error)?;
     let errors: Vec<String> = metrics
         .error
         .iter()

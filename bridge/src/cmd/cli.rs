@@ -112,6 +112,22 @@ pub struct ServeArgs {
     /// Mark the sign-in cookie `Secure`: for a bridge behind a TLS proxy.
     #[arg(long)]
     pub secure_cookie: bool,
+
+    /// Stop a recording that has run this many minutes (a session forgotten overnight)
+    /// [default: 120]; 0: never.
+    #[arg(long, value_name = "MIN")]
+    pub longest_session_min: Option<u64>,
+
+    /// Keep this much free space in DIR/sessions: a recording does not start below it, and
+    /// one that runs is stopped, with the reason in the session [default: 256]; 0: only a
+    /// failed write stops it.
+    #[arg(long, value_name = "MB")]
+    pub min_free_disk_mb: Option<u64>,
+
+    /// Keep a deleted session this many days in the trash, restorable, before it is
+    /// deleted for good [default: 30]; 0: deleting is for good at once.
+    #[arg(long, value_name = "DAYS")]
+    pub trash_days: Option<u64>,
 }
 
 /// Options of `laptrace export`.

@@ -27,12 +27,15 @@
 use std::collections::BTreeMap;
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 use anyhow::{bail, Context as _};
 use laptrace_core::instrument::ShaftAxis;
 use serde::Deserialize;
 
 use crate::cmd::cli::{ExportArgs, ServeArgs};
+use crate::store::sessions::DEFAULT_TRASH_KEEP;
+use crate::store::RecordingLimits;
 use crate::tracking::{InstrumentConfig, TrackingConfig};
 
 /// Name of the configuration file looked for by default.
@@ -76,6 +79,12 @@ struct FileConfig {
     allow_host: Option<OneOrMany>,
     #[serde(rename = "secure-cookie")]
     secure_cookie: Option<bool>,
+    #[serde(rename = "longest-session-min")]
+    longest_session_min: Option<u64>,
+    #[serde(rename = "min-free-disk-mb")]
+    min_free_disk_mb: Option<u64>,
+    #[serde(rename = "trash-days")]
+    trash_days: Option<u64>,
 }
 
 /// An `[instrument.ID]` table.
@@ -134,6 +143,10 @@ pub struct ServeConfig {
     pub allow_hosts: Vec<String>,
     /// Mark the sign-in cookie `Secure` (the bridge is behind a TLS proxy).
     pub secure_cookie: bool,
+    /// When a recording may not start, and when one is stopped.
+    pub limits: RecordingLimits,
+    /// How long a deleted session stays in the trash.
+    pub trash_keep: Duration,
 }
 
 impl Default for ServeConfig {
@@ -150,6 +163,8 @@ impl Default for ServeConfig {
             tracking: TrackingConfig::default(),
             allow_hosts: Vec::new(),
             secure_cookie: false,
+            limits: RecordingLimits::default(),
+            trash_keep: DEFAULT_TRASH_KEEP,
         }
     }
 }
@@ -180,7 +195,7 @@ fn load(path: &Path) -> anyhow::Result<FileConfig> {
         .with_context(|| format!("cannot read config file {}", path.display()))?;
     toml::from_str(&text).map_err(|e| {
         anyhow::anyhow!(
-            "config file {}: {}\nIts keys are those of `laptrace serve --help`: simulate, port, baud, listen, data-dir, igtl-port, igtl-listen, igtl-rate-hz, track, shaft-axis, sensor-to-tip-m, allow-host, secure-cookie, and [instrument.ID] tables (name, shaft-axis, sensor-to-tip-m)",
+            "config file {}: {}\nIts keys are those of `laptrace serve --help`: simulate, port, baud, listen, data-dir, igtl-port, igtl-listen, igtl-rate-hz, track, shaft-axis, sensor-to-tip-m, allow-host, secure-cookie, longest-session-min, min-free-disk-mb, trash-days, and [instrument.ID] tables (name, shaft-axis, sensor-to-tip-m)",
             path.display(),
             e.to_string().trim_end()
         )
@@ -224,6 +239,13 @@ pub fn serve_config(args: ServeArgs) -> anyhow::Result<ServeConfig> {
         .display()
         .to_string();
     let tracking = tracking_config(&args, &file, &file_name)?;
+    let limits = recording_limits(&args, &file);
+    let trash_keep = args
+        .trash_days
+        .or(file.trash_days)
+        .map_or(DEFAULT_TRASH_KEEP, |days| {
+            Duration::from_secs(days.saturating_mul(86_400))
+        });
     let ports = if args.ports.is_empty() {
         match file.port {
             None => Vec::new(),
@@ -276,7 +298,28 @@ pub fn serve_config(args: ServeArgs) -> anyhow::Result<ServeConfig> {
         tracking,
         allow_hosts,
         secure_cookie: args.secure_cookie || file.secure_cookie.unwrap_or(false),
+        limits,
+        trash_keep,
     })
+}
+
+/// `--longest-session-min` and `--min-free-disk-mb` over the file over the defaults; 0 turns
+/// a limit off.
+fn recording_limits(args: &ServeArgs, file: &FileConfig) -> RecordingLimits {
+    let defaults = RecordingLimits::default();
+    let longest_session = match args.longest_session_min.or(file.longest_session_min) {
+        None => defaults.longest_session,
+        Some(0) => None,
+        Some(min) => Some(Duration::from_secs(min.saturating_mul(60))),
+    };
+    let min_free_bytes = args
+        .min_free_disk_mb
+        .or(file.min_free_disk_mb)
+        .map_or(defaults.min_free_bytes, |mb| mb.saturating_mul(1_000_000));
+    RecordingLimits {
+        longest_session,
+        min_free_bytes,
+    }
 }
 
 /// Longest instrument name: `<name>ShaftToPivot` must fit OpenIGTLink's 20-byte names.

@@ -18,6 +18,7 @@ use crate::http::{app, AppState};
 use crate::relay::Relay;
 use crate::source;
 use crate::store::sessions::Sessions;
+use crate::store::RecordingLimits;
 use crate::tracking::igtl;
 use crate::tracking::Tracking;
 
@@ -33,7 +34,14 @@ pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
     let relay = Relay::new();
     let sessions = match &config.data_dir {
         None => None,
-        Some(dir) => Some(Arc::new(open_sessions(dir, &relay, &config.tracking)?)),
+        Some(dir) => {
+            let sessions = Arc::new(
+                open_sessions(dir, &relay, &config.tracking, &config.limits)?
+                    .with_trash_keep(config.trash_keep),
+            );
+            tokio::spawn(sessions.clone().watch());
+            Some(sessions)
+        }
     };
     // Before the sources start, so the tracker sees their first Info.
     let tracking = if config.track {
@@ -167,13 +175,15 @@ pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
 }
 
 /// Opens the library in `dir` and prints what start-up recovery found; sessions' metrics
-/// fall back on `instruments` for geometry.
+/// fall back on `instruments` for geometry, and recordings run under `limits`.
 fn open_sessions(
     dir: &Path,
     relay: &Relay,
     instruments: &crate::tracking::TrackingConfig,
+    limits: &RecordingLimits,
 ) -> anyhow::Result<Sessions> {
     let (sessions, recovered) = Sessions::open_with(dir, relay, instruments.clone())?;
+    let sessions = sessions.with_limits(*limits);
     tracing::info!("recording into {}", dir.display());
     if !recovered.is_empty() {
         println!(

@@ -398,6 +398,8 @@ mod tests {
             raw_bytes: 0,
             summary: None,
             recovered: false,
+            stop: None,
+            deleted_at_us: None,
         }
     }
 

@@ -33,6 +33,7 @@ impl From<SessionError> for AppError {
             SessionError::AlreadyOpen(_) | SessionError::StillOpen(_) => {
                 Self::Conflict(e.to_string())
             }
+            SessionError::DiskLow { .. } => Self::InsufficientStorage(e.to_string()),
             SessionError::Library(_)
             | SessionError::Io { .. }
             | SessionError::Rng(_)
@@ -246,6 +247,61 @@ pub(crate) async fn delete_one(
     let sessions = sessions(&state)?;
     sessions.delete(&session_id(&id)?).await?;
     Ok(StatusCode::NO_CONTENT)
+}
+
+/// `GET /api/trash`: the sessions in the trash and how long it keeps them.
+pub(crate) async fn trash(State(state): State<AppState>) -> Result<Json<TrashView>, AppError> {
+    let sessions = sessions(&state)?;
+    let now = now_us();
+    let keep_us = sessions.trash_keep().as_micros() as i64;
+    let trashed = sessions.trashed().await?;
+    Ok(Json(TrashView {
+        keep_days: sessions.trash_keep().as_secs_f64() / 86_400.0,
+        sessions: trashed
+            .iter()
+            .map(|s| TrashedView {
+                purge_at_us: s.deleted_at_us.unwrap_or_default() + keep_us,
+                session: s.view(now, true),
+            })
+            .collect(),
+    }))
+}
+
+/// `POST /api/trash/{id}/restore`
+pub(crate) async fn restore(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<SessionView>, AppError> {
+    let sessions = sessions(&state)?;
+    Ok(session_json(&sessions.restore(&session_id(&id)?).await?))
+}
+
+/// `DELETE /api/trash/{id}`: for good, now.
+pub(crate) async fn purge(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<StatusCode, AppError> {
+    let sessions = sessions(&state)?;
+    sessions.purge(&session_id(&id)?).await?;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+/// The answer of `GET /api/trash`.
+#[derive(Debug, Serialize)]
+pub(crate) struct TrashView {
+    /// Days a deleted session stays restorable.
+    keep_days: f64,
+    /// The sessions in the trash, the most recently deleted first.
+    sessions: Vec<TrashedView>,
+}
+
+/// A session in the trash: the session (with `deleted_at_us`) and when it goes for good.
+#[derive(Debug, Serialize)]
+pub(crate) struct TrashedView {
+    #[serde(flatten)]
+    session: SessionView,
+    /// Host time it will be deleted for good, µs since the Unix epoch.
+    purge_at_us: i64,
 }
 
 fn download(bytes: impl Into<Body>, session: &Session, format: Format) -> Response {

@@ -185,6 +185,9 @@ pub fn app(state: AppState) -> Router {
             post(api::create_share).get(api::list_shares),
         )
         .route("/api/shares/{share}", delete(api::revoke))
+        .route("/api/trash", get(api::trash))
+        .route("/api/trash/{id}/restore", post(api::restore))
+        .route("/api/trash/{id}", delete(api::purge))
         // Skill assessment: the handlers are in crate::assessment::http. Each read route
         // serves the lab (`{id}`) and a share link (`{token}`) through one handler
         // (crate::http::visible).
@@ -465,6 +468,8 @@ pub enum AppError {
     Unavailable(String),
     /// At a limit for now (503 with `Retry-After`); the sentence says which.
     Busy(String),
+    /// The disk is too full to record (507); the sentence says how full.
+    InsufficientStorage(String),
     /// Our fault, or the disk's; logged where it is answered.
     Internal(String),
 }
@@ -493,6 +498,7 @@ impl IntoResponse for AppError {
                 "recording is off: start the bridge with --data-dir to record".to_owned(),
             ),
             Self::Unavailable(why) => (StatusCode::SERVICE_UNAVAILABLE, why),
+            Self::InsufficientStorage(why) => (StatusCode::INSUFFICIENT_STORAGE, why),
             Self::Busy(why) => {
                 let mut response =
                     (StatusCode::SERVICE_UNAVAILABLE, Json(json!({ "error": why }))).into_response();

@@ -1,9 +1,10 @@
-//! The assessments in the library: stored, read back, and which sessions still lack one.
+//! The assessments in the library: stored, read back, and which sessions still lack one;
+//! the marks of those begun; the stored comparisons with the closest expert.
 
 use rusqlite::{params, OptionalExtension as _, Row};
 
 use super::library::{Library, LibraryError};
-use super::queries::{session_from_row, COLUMNS};
+use super::queries::{session_from_row, COLUMNS, COLUMN_COUNT};
 use super::rows::Session;
 use crate::store::ids::SessionId;
 
@@ -30,8 +31,8 @@ fn session_columns() -> String {
 fn stored_from_row(row: &Row<'_>) -> rusqlite::Result<StoredAssessment> {
     Ok(StoredAssessment {
         session: session_from_row(row)?,
-        version: row.get(12)?,
-        metrics_json: row.get(13)?,
+        version: row.get(COLUMN_COUNT)?,
+        metrics_json: row.get(COLUMN_COUNT + 1)?,
     })
 }
 
@@ -46,14 +47,77 @@ impl Library {
         metrics_json: &str,
         traces_json: &str,
     ) -> Result<(), LibraryError> {
+        // With its "computing" mark cleared, in one transaction: a mark never outlives the
+        // result, and a result never lacks the mark's removal.
+        let tx = self
+            .conn
+            .unchecked_transaction()
+            .map_err(|e| self.sqlite(e))?;
+        tx.execute(
+            "INSERT OR REPLACE INTO assessments (session_id, version, computed_at_us, metrics_json, traces_json)
+             VALUES (?1, ?2, ?3, ?4, ?5)",
+            params![id.as_str(), version, computed_at_us, metrics_json, traces_json],
+        )
+        .map_err(|e| self.sqlite(e))?;
+        tx.execute("DELETE FROM assessing WHERE session_id = ?1", [id.as_str()])
+            .map_err(|e| self.sqlite(e))?;
+        tx.commit().map_err(|e| self.sqlite(e))
+    }
+
+    /// Marks `id`'s assessment as begun at `started_at_us` ([`Self::store_assessment`] clears
+    /// the mark): a mark found at start-up is a computation the bridge died in.
+    pub fn mark_assessing(&self, id: &SessionId, started_at_us: i64) -> Result<(), LibraryError> {
         self.conn
             .execute(
-                "INSERT OR REPLACE INTO assessments (session_id, version, computed_at_us, metrics_json, traces_json)
-                 VALUES (?1, ?2, ?3, ?4, ?5)",
-                params![id.as_str(), version, computed_at_us, metrics_json, traces_json],
+                "INSERT OR REPLACE INTO assessing (session_id, started_at_us) VALUES (?1, ?2)",
+                params![id.as_str(), started_at_us],
             )
             .map_err(|e| self.sqlite(e))?;
         Ok(())
+    }
+
+    /// Sessions whose assessment was begun and never stored, oldest first.
+    pub fn interrupted_assessments(&self) -> Result<Vec<SessionId>, LibraryError> {
+        let mut statement = self
+            .conn
+            .prepare("SELECT session_id FROM assessing ORDER BY started_at_us, session_id")
+            .map_err(|e| self.sqlite(e))?;
+        let rows = statement
+            .query_map([], |row| row.get::<_, String>(0))
+            .map_err(|e| self.sqlite(e))?;
+        let ids: Vec<String> = rows.collect::<Result<_, _>>().map_err(|e| self.sqlite(e))?;
+        Ok(ids.iter().filter_map(|id| SessionId::parse(id)).collect())
+    }
+
+    /// Stores (or replaces) `id`'s comparison with its task's experts, computed against
+    /// the expert set `experts_key` names.
+    pub fn store_comparison(
+        &self,
+        id: &SessionId,
+        experts_key: &str,
+        computed_at_us: i64,
+        overlays_json: &str,
+    ) -> Result<(), LibraryError> {
+        self.conn
+            .execute(
+                "INSERT OR REPLACE INTO comparisons (session_id, experts_key, computed_at_us, overlays_json)
+                 VALUES (?1, ?2, ?3, ?4)",
+                params![id.as_str(), experts_key, computed_at_us, overlays_json],
+            )
+            .map_err(|e| self.sqlite(e))?;
+        Ok(())
+    }
+
+    /// `id`'s stored comparison: its expert set's key and its JSON.
+    pub fn comparison(&self, id: &SessionId) -> Result<Option<(String, String)>, LibraryError> {
+        self.conn
+            .query_row(
+                "SELECT experts_key, overlays_json FROM comparisons WHERE session_id = ?1",
+                [id.as_str()],
+                |row| Ok((row.get(0)?, row.get(1)?)),
+            )
+            .optional()
+            .map_err(|e| self.sqlite(e))
     }
 
     /// The stored assessment of `id` (any version), if any.
@@ -90,7 +154,7 @@ impl Library {
             .conn
             .prepare(
                 "SELECT sessions.id FROM sessions LEFT JOIN assessments ON assessments.session_id = sessions.id
-                 WHERE sessions.ended_at_us IS NOT NULL
+                 WHERE sessions.ended_at_us IS NOT NULL AND sessions.deleted_at_us IS NULL
                    AND (assessments.version IS NULL OR assessments.version != ?1)
                  ORDER BY sessions.started_at_us",
             )
@@ -140,7 +204,8 @@ impl Library {
         let sql = format!(
             "SELECT {}, assessments.version, assessments.metrics_json FROM sessions
              JOIN assessments ON assessments.session_id = sessions.id
-             WHERE sessions.ended_at_us IS NOT NULL AND {condition}",
+             WHERE sessions.ended_at_us IS NOT NULL AND sessions.deleted_at_us IS NULL
+               AND {condition}",
             session_columns()
         );
         let mut statement = self.conn.prepare(&sql).map_err(|e| self.sqlite(e))?;

@@ -73,6 +73,26 @@ const MIGRATIONS: &[Step] = &[
     // 3: share tokens kept only as their SHA-256 and first characters; the links made
     // before keep working.
     Step::Rust(hash_share_tokens),
+    // 4: why each session stopped (NULL for older rows: a stop the lab asked for, or a
+    // recovery, which `recovered` says); when it was moved to the trash (NULL: it is not);
+    // the assessments begun and not yet stored (a mark left over at start-up means the
+    // bridge died computing it, and it is not retried); and the stored comparisons with
+    // the closest expert, with the expert set they were computed against.
+    Step::Sql(
+        "ALTER TABLE sessions ADD COLUMN stop_json TEXT;
+    ALTER TABLE sessions ADD COLUMN deleted_at_us INTEGER;
+    CREATE TABLE assessing (
+        session_id TEXT PRIMARY KEY NOT NULL REFERENCES sessions (id) ON DELETE CASCADE,
+        started_at_us INTEGER NOT NULL
+    );
+    -- The closest-expert alignment of each instrument, computed once per expert set.
+    CREATE TABLE comparisons (
+        session_id TEXT PRIMARY KEY NOT NULL REFERENCES sessions (id) ON DELETE CASCADE,
+        experts_key TEXT NOT NULL,
+        computed_at_us INTEGER NOT NULL,
+        overlays_json TEXT NOT NULL
+    );",
+    ),
 ];
 
 /// Migration 3: `shares.token` (the token itself) becomes `share_links.token_sha256`, with
@@ -323,6 +343,7 @@ mod tests {
     use super::*;
     use crate::store::ids::Token;
     use crate::store::queries::ShareRef;
+    use crate::store::stop::StopReason;
     use crate::store::{ListFilter, NewSession, SortKey};
     use laptrace_core::summary::SessionSummary;
 
@@ -409,7 +430,7 @@ mod tests {
             tx.commit().unwrap();
         }
         let lib = Library::open(&dir).unwrap();
-        assert_eq!(lib.schema_version().unwrap(), 3);
+        assert_eq!(lib.schema_version().unwrap(), MIGRATIONS.len() as i64);
         assert_eq!(lib.shared(&live).unwrap().unwrap().id, id);
         assert!(lib.shared(&revoked).unwrap().is_none());
         let listed = lib.shares(&id).unwrap();
@@ -436,11 +457,13 @@ mod tests {
         let mut expert = new("Ann", "Peg transfer");
         expert.expert = true;
         lib.insert(&a, &expert, 1_000).unwrap();
-        lib.close(&a, 2_000, 0, None, false).unwrap();
+        lib.close(&a, 2_000, 0, None, &StopReason::Requested)
+            .unwrap();
         lib.insert(&b, &new("ann", "peg transfer"), 3_000).unwrap();
         // Only closed sessions wait for an assessment.
         assert_eq!(lib.unassessed(1).unwrap(), vec![a.clone()]);
-        lib.close(&b, 4_000, 0, None, false).unwrap();
+        lib.close(&b, 4_000, 0, None, &StopReason::Requested)
+            .unwrap();
         lib.store_assessment(&a, 1, 5, "{\"m\":1}", "[]").unwrap();
         lib.store_assessment(&b, 0, 5, "{}", "[]").unwrap();
         // An older version counts as missing.
@@ -488,8 +511,14 @@ mod tests {
             matches!(&err, LibraryError::AlreadyOpen(id) if *id == a),
             "{err}"
         );
-        lib.close(&a, 61_000_000, 10, Some(&SessionSummary::default()), false)
-            .unwrap();
+        lib.close(
+            &a,
+            61_000_000,
+            10,
+            Some(&SessionSummary::default()),
+            &StopReason::Requested,
+        )
+        .unwrap();
         lib.insert(&b, &new("bob_100%", "Suturing"), 2_000).unwrap();
         assert_eq!(lib.current().unwrap().unwrap().id, b);
 

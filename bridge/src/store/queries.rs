@@ -6,9 +6,13 @@ use rusqlite::{params, OptionalExtension as _, Row};
 use super::library::{Library, LibraryError, RAW_EXTENSION, SESSIONS_DIR};
 use super::rows::{devices_from_json, ListFilter, NewSession, Session, Share, SortKey};
 use crate::store::ids::{SessionId, Token};
+use crate::store::stop::StopReason;
 use laptrace_core::summary::SessionSummary;
 
-pub(super) const COLUMNS: &str = "id, started_at_us, ended_at_us, trainee, task, notes, expert, devices_json, raw_file, raw_bytes, summary_json, recovered";
+pub(super) const COLUMNS: &str = "id, started_at_us, ended_at_us, trainee, task, notes, expert, devices_json, raw_file, raw_bytes, summary_json, recovered, stop_json, deleted_at_us";
+
+/// How many [`COLUMNS`] there are (a join's own columns come after them).
+pub(super) const COLUMN_COUNT: usize = 14;
 
 pub(super) fn session_from_row(row: &Row<'_>) -> rusqlite::Result<Session> {
     let id: String = row.get(0)?;
@@ -30,6 +34,11 @@ pub(super) fn session_from_row(row: &Row<'_>) -> rusqlite::Result<Session> {
         raw_bytes: row.get::<_, i64>(9)?.max(0) as u64,
         summary: summary_json.and_then(|s| serde_json::from_str(&s).ok()),
         recovered: row.get(11)?,
+        // Written only by `close`; an unknown reason (a newer bridge's) reads as none.
+        stop: row
+            .get::<_, Option<String>>(12)?
+            .and_then(|json| serde_json::from_str(&json).ok()),
+        deleted_at_us: row.get(13)?,
     })
 }
 
@@ -76,27 +85,35 @@ impl Library {
             .ok_or_else(|| self.sqlite(rusqlite::Error::QueryReturnedNoRows))
     }
 
-    /// Closes an open session.
+    /// Closes an open session; `stop` says why (recovered when it is
+    /// [`StopReason::Recovered`] or [`StopReason::Adopted`]).
     pub fn close(
         &self,
         id: &SessionId,
         ended_at_us: i64,
         raw_bytes: u64,
         summary: Option<&SessionSummary>,
-        recovered: bool,
+        stop: &StopReason,
     ) -> Result<(), LibraryError> {
         let summary = summary.and_then(|s| serde_json::to_string(s).ok());
+        let recovered = matches!(stop, StopReason::Recovered | StopReason::Adopted);
+        let stop = serde_json::to_string(stop).ok();
         self.conn
             .execute(
-                "UPDATE sessions SET ended_at_us = ?2, raw_bytes = ?3, summary_json = ?4, recovered = ?5 WHERE id = ?1",
-                params![id.as_str(), ended_at_us, raw_bytes as i64, summary, recovered],
+                "UPDATE sessions SET ended_at_us = ?2, raw_bytes = ?3, summary_json = ?4, recovered = ?5, stop_json = ?6 WHERE id = ?1",
+                params![id.as_str(), ended_at_us, raw_bytes as i64, summary, recovered, stop],
             )
             .map_err(|e| self.sqlite(e))?;
         Ok(())
     }
 
-    /// One session.
+    /// One session, unless it is in the trash.
     pub fn get(&self, id: &SessionId) -> Result<Option<Session>, LibraryError> {
+        Ok(self.get_any(id)?.filter(|s| s.deleted_at_us.is_none()))
+    }
+
+    /// One session, in the trash or not.
+    pub fn get_any(&self, id: &SessionId) -> Result<Option<Session>, LibraryError> {
         self.conn
             .query_row(
                 &format!("SELECT {COLUMNS} FROM sessions WHERE id = ?1"),
@@ -130,7 +147,8 @@ impl Library {
         let direction = if filter.ascending { "ASC" } else { "DESC" };
         let sql = format!(
             "SELECT {COLUMNS} FROM sessions
-             WHERE (?1 IS NULL OR trainee LIKE ?1 ESCAPE '\\')
+             WHERE deleted_at_us IS NULL
+               AND (?1 IS NULL OR trainee LIKE ?1 ESCAPE '\\')
                AND (?2 IS NULL OR task = ?2 COLLATE NOCASE)
                AND (?3 IS NULL OR started_at_us >= ?3)
                AND (?4 IS NULL OR started_at_us < ?4)
@@ -167,7 +185,7 @@ impl Library {
         }
         let mut statement = self
             .conn
-            .prepare("SELECT id FROM sessions WHERE substr(id, 1, ?2) = ?1 ORDER BY id")
+            .prepare("SELECT id FROM sessions WHERE substr(id, 1, ?2) = ?1 AND deleted_at_us IS NULL ORDER BY id")
             .map_err(|e| self.sqlite(e))?;
         let rows = statement
             .query_map(
@@ -179,7 +197,49 @@ impl Library {
         Ok(ids.iter().filter_map(|id| SessionId::parse(id)).collect())
     }
 
-    /// Removes a session and its shares; false if there was none.
+    /// Moves a closed session to the trash at `at_us`: it leaves every list, link and
+    /// reference until it is restored; false if there was no such closed session outside it.
+    pub fn trash(&self, id: &SessionId, at_us: i64) -> Result<bool, LibraryError> {
+        let n = self
+            .conn
+            .execute(
+                "UPDATE sessions SET deleted_at_us = ?2
+                 WHERE id = ?1 AND ended_at_us IS NOT NULL AND deleted_at_us IS NULL",
+                params![id.as_str(), at_us],
+            )
+            .map_err(|e| self.sqlite(e))?;
+        Ok(n > 0)
+    }
+
+    /// Takes a session out of the trash, as it was (its share links work again); false if
+    /// it was not in the trash.
+    pub fn restore(&self, id: &SessionId) -> Result<bool, LibraryError> {
+        let n = self
+            .conn
+            .execute(
+                "UPDATE sessions SET deleted_at_us = NULL WHERE id = ?1 AND deleted_at_us IS NOT NULL",
+                [id.as_str()],
+            )
+            .map_err(|e| self.sqlite(e))?;
+        Ok(n > 0)
+    }
+
+    /// The sessions in the trash, the most recently deleted first.
+    pub fn trashed(&self) -> Result<Vec<Session>, LibraryError> {
+        let mut statement = self
+            .conn
+            .prepare(&format!(
+                "SELECT {COLUMNS} FROM sessions WHERE deleted_at_us IS NOT NULL
+                 ORDER BY deleted_at_us DESC, id"
+            ))
+            .map_err(|e| self.sqlite(e))?;
+        let rows = statement
+            .query_map([], session_from_row)
+            .map_err(|e| self.sqlite(e))?;
+        rows.collect::<Result<_, _>>().map_err(|e| self.sqlite(e))
+    }
+
+    /// Removes a session and its shares for good; false if there was none.
     pub fn delete(&self, id: &SessionId) -> Result<bool, LibraryError> {
         let n = self
             .conn
@@ -255,7 +315,8 @@ impl Library {
             .query_row(
                 &format!(
                     "SELECT {} FROM sessions JOIN share_links ON share_links.session_id = sessions.id
-                     WHERE share_links.token_sha256 = ?1 AND share_links.revoked_at_us IS NULL",
+                     WHERE share_links.token_sha256 = ?1 AND share_links.revoked_at_us IS NULL
+                       AND sessions.deleted_at_us IS NULL",
                     COLUMNS
                         .split(", ")
                         .map(|c| format!("sessions.{c}"))

@@ -12,13 +12,18 @@
 //! loses only what was still queued (milliseconds); a power cut loses at most what came
 //! after the last `fdatasync`. A torn last frame fails its CRC/COBS check in any decoder, and
 //! start-up recovery cuts it off (`crate::store::sessions`).
+//!
+//! A write that fails (a full disk takes what fits and refuses the rest) is cut back to the
+//! last whole frame, and nothing more is written but the closing mark: the file then holds
+//! everything up to the fault and ends cleanly, and [`Recorder::failure`] tells the
+//! sessions' watch to stop the session with the OS's words as the reason.
 
 use std::fs::File;
 use std::io::{self, Write as _};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{self, RecvTimeoutError};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use bytes::Bytes;
@@ -58,6 +63,9 @@ pub struct RecorderStats {
     pub dropped_bytes: AtomicU64,
     /// Writes or syncs that failed (disk full, file system gone), since start-up.
     pub write_errors: AtomicU64,
+    /// The open recording's first failed write or sync, in the OS's words (reset at each
+    /// start): the session's watch stops it with this as the reason.
+    failure: Mutex<Option<String>>,
 }
 
 /// A snapshot of [`RecorderStats`].
@@ -92,6 +100,17 @@ impl RecorderStats {
             dropped_bytes: get(&self.dropped_bytes),
             write_errors: get(&self.write_errors),
         }
+    }
+
+    fn failure(&self) -> Option<String> {
+        self.failure
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone()
+    }
+
+    fn set_failure(&self, failure: Option<String>) {
+        *self.failure.lock().unwrap_or_else(|e| e.into_inner()) = failure;
     }
 }
 
@@ -212,6 +231,11 @@ impl Recorder {
         self.stats.counts()
     }
 
+    /// Why the open recording can no longer be written, if it cannot (the OS's words).
+    pub fn failure(&self) -> Option<String> {
+        self.stats.failure()
+    }
+
     /// Creates `path` (which must not exist) and records into it from now on: a
     /// RecordingStarted mark at `at_us`, the latest Info of every known device, then every
     /// chunk published.
@@ -277,12 +301,20 @@ struct Open {
     bytes: u64,
     dirty: bool,
     last_sync: Instant,
-    /// A write error was logged already (one line per failing recording, not per chunk).
+    /// A write or sync failed: nothing more is written but the RecordingStopped mark, so the
+    /// file is what was recorded up to the failure, whole frames only.
     failed: bool,
 }
 
 impl Open {
+    /// Appends whole frames, unless an earlier write failed.
     fn write(&mut self, bytes: &[u8], stats: &RecorderStats) {
+        if !self.failed {
+            self.append(bytes, stats);
+        }
+    }
+
+    fn append(&mut self, bytes: &[u8], stats: &RecorderStats) {
         match self.file.write_all(bytes) {
             Ok(()) => {
                 self.bytes += bytes.len() as u64;
@@ -291,7 +323,17 @@ impl Open {
                     .bytes_written
                     .fetch_add(bytes.len() as u64, Ordering::Relaxed);
             }
-            Err(e) => self.failed(&e, "write to", stats),
+            Err(e) => {
+                // A short write (a full disk takes what fits) would leave a torn frame in
+                // the middle of the file: cut back to the last whole frame.
+                if let Err(cut) = self.file.set_len(self.bytes) {
+                    tracing::error!(
+                        "cannot cut the recording {} back to its last whole frame: {cut}",
+                        self.path.display()
+                    );
+                }
+                self.failed(&e, "write to", stats);
+            }
         }
     }
 
@@ -314,8 +356,9 @@ impl Open {
         stats.write_errors.fetch_add(1, Ordering::Relaxed);
         if !self.failed {
             self.failed = true;
+            stats.set_failure(Some(format!("cannot {what} the file: {e}")));
             tracing::error!(
-                "cannot {what} the recording {}: {e}; is the disk full or gone? Recording goes on trying",
+                "cannot {what} the recording {}: {e}; is the disk full or gone? The session is stopped at its last whole frame",
                 self.path.display()
             );
         }
@@ -408,6 +451,7 @@ fn handle(input: Input, open: &mut Option<Open>, stats: &RecorderStats) {
             }
             let result = create(&path).map(|file| {
                 stats.bytes_written.store(0, Ordering::Relaxed);
+                stats.set_failure(None);
                 let mut o = Open {
                     file,
                     path,
@@ -425,7 +469,9 @@ fn handle(input: Input, open: &mut Option<Open>, stats: &RecorderStats) {
         Input::Stop { at_us, reply } => {
             let result = match open.take() {
                 Some(mut o) => {
-                    o.write(
+                    // Tried even after a failure: a disk that was full may have room for
+                    // one frame now that the torn one is cut off.
+                    o.append(
                         &mark_frame(ALL_DEVICES, MarkKind::RecordingStopped, at_us),
                         stats,
                     );

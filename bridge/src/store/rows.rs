@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
 use crate::store::ids::SessionId;
+use crate::store::stop::{StopReason, StopView};
 
 /// The body of `POST /api/sessions`; every field may be left out.
 #[derive(Debug, Clone, Default, PartialEq, Deserialize)]
@@ -112,6 +113,10 @@ pub struct Session {
     pub summary: Option<SessionSummary>,
     /// Closed by start-up recovery after a crash.
     pub recovered: bool,
+    /// Why it stopped; `None` while it records, and for rows older than the reason.
+    pub stop: Option<StopReason>,
+    /// When it was moved to the trash; `None` while it is not.
+    pub deleted_at_us: Option<i64>,
 }
 
 impl Session {
@@ -130,6 +135,8 @@ impl Session {
             devices: self.devices.clone(),
             raw_bytes: self.raw_bytes,
             recovered: self.recovered,
+            stop: self.stop.as_ref().map(StopView::from),
+            deleted_at_us: self.deleted_at_us,
             summary: self.summary,
             notes: with_notes.then(|| self.notes.clone()),
         }
@@ -161,6 +168,11 @@ pub struct SessionView {
     pub raw_bytes: u64,
     /// Closed by start-up recovery after a crash.
     pub recovered: bool,
+    /// Why it stopped (`null` while it records, and for sessions older than the reason).
+    pub stop: Option<StopView>,
+    /// When it was moved to the trash; left out while it is not.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub deleted_at_us: Option<i64>,
     /// Headline numbers, once it closed.
     pub summary: Option<SessionSummary>,
     /// Free notes; left out for share links.

@@ -1,5 +1,7 @@
 //! Sessions: the library, the recorder and the files, kept in step. Start, stop, share,
-//! delete; and at start-up, the recovery of a session a crash left open.
+//! delete; the watch that stops a recording at its limits ([`crate::store::stop`]); and at
+//! start-up, the recovery of a session a crash left open and the adoption of recordings
+//! without a library row.
 //!
 //! Every SQLite call and every file read runs on tokio's blocking pool, never on a runtime
 //! thread; starts and stops are serialised so that the library's open session and the
@@ -18,8 +20,18 @@ use crate::relay::{Relay, ALL_DEVICES};
 use crate::store::ids::{RngError, SessionId, Token};
 use crate::store::queries::ShareRef;
 use crate::store::recorder::{now_us, Recorder, RecorderCounts};
-use crate::store::{raw_path, Library, LibraryError, ListFilter, NewSession, Session, Share};
+use crate::store::stop::{self, free_bytes, RecordingLimits, StopReason, WATCH_PERIOD};
+use crate::store::{
+    raw_path, Library, LibraryError, ListFilter, NewSession, Session, Share, RAW_EXTENSION,
+    SESSIONS_DIR,
+};
 use crate::tracking::TrackingConfig;
+
+/// Default [`Sessions::trash_keep`]: a month, long enough to notice a mistaken delete.
+pub const DEFAULT_TRASH_KEEP: std::time::Duration = std::time::Duration::from_secs(30 * 86_400);
+
+/// How often the watch empties the trash of what has been there long enough.
+const PURGE_PERIOD: std::time::Duration = std::time::Duration::from_secs(3600);
 
 /// What a session operation can fail with; the HTTP layer maps each to a status.
 #[derive(Debug, thiserror::Error)]
@@ -36,6 +48,16 @@ pub enum SessionError {
     /// The recording file is gone.
     #[error("the recording {0} is missing from the data dir")]
     RawMissing(String),
+    /// A start with less free space than the limits keep.
+    #[error("cannot start recording: {} MB free in {}, below the {} MB the bridge keeps free (--min-free-disk-mb); free some space first", free_bytes / 1_000_000, folder.display(), min_free_bytes / 1_000_000)]
+    DiskLow {
+        /// The recordings' folder.
+        folder: PathBuf,
+        /// Its free bytes.
+        free_bytes: u64,
+        /// The threshold.
+        min_free_bytes: u64,
+    },
     /// The library failed.
     #[error(transparent)]
     Library(LibraryError),
@@ -97,8 +119,13 @@ impl Recovered {
         } else {
             String::new()
         };
+        let what = if s.stop == Some(StopReason::Adopted) {
+            "a recording without a library row, listed again"
+        } else {
+            "closed at its last intact frame"
+        };
         format!(
-            "  {}{who}: closed at its last intact frame, {:.1} s, {} samples, {} bytes kept{torn}",
+            "  {}{who}: {what}, {:.1} s, {} samples, {} bytes kept{torn}",
             s.id, summary.duration_s, summary.samples, s.raw_bytes
         )
     }
@@ -114,11 +141,16 @@ pub struct Sessions {
     control: tokio::sync::Mutex<()>,
     /// Computes each closed session's metrics on its own thread.
     assessor: Assessor,
+    /// When a recording may not start, and when the watch stops one.
+    limits: RecordingLimits,
+    /// How long a deleted session stays in the trash.
+    trash_keep: std::time::Duration,
 }
 
 impl Sessions {
     /// Opens the library in `data_dir` (creating it), closes any session a crash left open,
-    /// and attaches a recorder to `relay`. Returns what recovery did.
+    /// lists again the recordings without a library row, and attaches a recorder to `relay`.
+    /// Returns what recovery did. Recordings run under the default [`RecordingLimits`].
     pub fn open(data_dir: &Path, relay: &Relay) -> Result<(Self, Vec<Recovered>), SessionError> {
         Self::open_with(data_dir, relay, TrackingConfig::default())
     }
@@ -131,7 +163,8 @@ impl Sessions {
         instruments: TrackingConfig,
     ) -> Result<(Self, Vec<Recovered>), SessionError> {
         let library = Library::open(data_dir)?;
-        let recovered = recover(&library)?;
+        let mut recovered = recover(&library)?;
+        recovered.extend(adopt_orphans(&library)?);
         let recorder = Recorder::spawn(relay).map_err(|source| SessionError::Io {
             what: "cannot start the recorder thread for",
             path: data_dir.to_path_buf(),
@@ -151,9 +184,23 @@ impl Sessions {
                 recorder,
                 control: tokio::sync::Mutex::new(()),
                 assessor,
+                limits: RecordingLimits::default(),
+                trash_keep: DEFAULT_TRASH_KEEP,
             },
             recovered,
         ))
+    }
+
+    /// The same sessions, recorded under `limits`.
+    #[must_use]
+    pub fn with_limits(mut self, limits: RecordingLimits) -> Self {
+        self.limits = limits;
+        self
+    }
+
+    /// The recordings' folder.
+    fn recordings_dir(&self) -> PathBuf {
+        self.data_dir.join(SESSIONS_DIR)
     }
 
     /// The data dir.
@@ -185,9 +232,19 @@ impl Sessions {
         .map_err(SessionError::from)
     }
 
-    /// Starts recording a new session.
+    /// Starts recording a new session, if the disk has the room the limits keep.
     pub async fn start(&self, new: NewSession) -> Result<Session, SessionError> {
         let _one_at_a_time = self.control.lock().await;
+        let folder = self.recordings_dir();
+        if let Ok(free_bytes) = free_bytes(&folder) {
+            if free_bytes < self.limits.min_free_bytes {
+                return Err(SessionError::DiskLow {
+                    folder,
+                    free_bytes,
+                    min_free_bytes: self.limits.min_free_bytes,
+                });
+            }
+        }
         let id = SessionId::random()?;
         let started_at_us = now_us();
         let insert_id = id.clone();
@@ -210,8 +267,17 @@ impl Sessions {
         Ok(session)
     }
 
-    /// Stops the session `id` (a stopped one is returned as it is).
+    /// Stops the session `id` at the lab's request (a stopped one is returned as it is).
     pub async fn stop(&self, id: &SessionId) -> Result<Session, SessionError> {
+        self.stop_because(id, StopReason::Requested).await
+    }
+
+    /// Stops the session `id`, storing `reason` (a stopped one is returned as it is).
+    pub async fn stop_because(
+        &self,
+        id: &SessionId,
+        reason: StopReason,
+    ) -> Result<Session, SessionError> {
         let _one_at_a_time = self.control.lock().await;
         let get_id = id.clone();
         let session = self
@@ -239,6 +305,7 @@ impl Sessions {
             source,
         })?;
         let close_id = id.clone();
+        let stored_reason = reason.clone();
         let session = self
             .db(move |lib| {
                 lib.close(
@@ -246,7 +313,7 @@ impl Sessions {
                     ended_at_us as i64,
                     raw_bytes,
                     Some(&summary),
-                    false,
+                    &stored_reason,
                 )?;
                 lib.get(&close_id)
             })
@@ -254,20 +321,75 @@ impl Sessions {
             .ok_or(SessionError::NotFound)?;
         // Its metrics, on the assessor's thread: the answer does not wait for them.
         self.assessor.schedule(id);
-        tracing::info!(
+        let line = format!(
             "session {id} stopped: {:.1} s, {} samples, {} frames dropped",
-            summary.duration_s,
-            summary.samples,
-            summary.frames_dropped
+            summary.duration_s, summary.samples, summary.frames_dropped
         );
+        if reason.is_unexpected() {
+            tracing::warn!("{line}; {}", reason.sentence());
+        } else {
+            tracing::info!("{line}");
+        }
         Ok(session)
     }
 
     /// Stops whatever records (at shutdown).
     pub async fn stop_current(&self) -> Result<Option<Session>, SessionError> {
         match self.current().await? {
-            Some(open) => self.stop(&open.id).await.map(Some),
+            Some(open) => self
+                .stop_because(&open.id, StopReason::Shutdown)
+                .await
+                .map(Some),
             None => Ok(None),
+        }
+    }
+
+    /// Why the open session must stop now, if it must: a failed write, its length, the
+    /// free space left.
+    fn must_stop(&self, open: &Session) -> Option<StopReason> {
+        if let Some(error) = self.recorder.failure() {
+            return Some(StopReason::WriteFailed { error });
+        }
+        let elapsed_us = (now_us() as i64 - open.started_at_us).max(0) as u64;
+        let free = free_bytes(&self.recordings_dir()).ok();
+        stop::check(
+            &self.limits,
+            std::time::Duration::from_micros(elapsed_us),
+            free,
+        )
+    }
+
+    /// Checks the open recording every [`WATCH_PERIOD`] and stops it, with its reason, when
+    /// a limit is reached or its file can no longer be written; empties the trash of what
+    /// has been there long enough, at start and hourly. Runs until the process ends.
+    pub async fn watch(self: Arc<Self>) {
+        let mut tick = tokio::time::interval(WATCH_PERIOD);
+        tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        let mut last_purge: Option<std::time::Instant> = None;
+        loop {
+            tick.tick().await;
+            if last_purge.is_none_or(|at| at.elapsed() >= PURGE_PERIOD) {
+                last_purge = Some(std::time::Instant::now());
+                match self.purge_expired().await {
+                    Ok(0) => {}
+                    Ok(n) => tracing::info!("emptied {n} sessions from the trash"),
+                    Err(e) => tracing::error!("emptying the trash: {e}"),
+                }
+            }
+            let open = match self.current().await {
+                Ok(Some(open)) => open,
+                Ok(None) => continue,
+                Err(e) => {
+                    tracing::error!("watching the open recording: {e}");
+                    continue;
+                }
+            };
+            let Some(reason) = self.must_stop(&open) else {
+                continue;
+            };
+            if let Err(e) = self.stop_because(&open.id, reason).await {
+                tracing::error!("stopping session {} at its limit: {e}", open.id);
+            }
         }
     }
 
@@ -301,28 +423,120 @@ impl Sessions {
         Ok(list.into_iter().map(|s| self.live(s)).collect())
     }
 
-    /// Deletes a stopped session, its file and its shares.
+    /// Moves a stopped session to the trash: it leaves the list, its share links and the
+    /// expert references at once, and is deleted for good [`Self::trash_keep`] later
+    /// (at once when that is zero).
     pub async fn delete(&self, id: &SessionId) -> Result<(), SessionError> {
         let _one_at_a_time = self.control.lock().await;
         let session = self.get(id).await?;
         if session.ended_at_us.is_none() {
             return Err(SessionError::StillOpen(id.clone()));
         }
-        let delete_id = id.clone();
-        self.db(move |lib| lib.delete(&delete_id)).await?;
+        if self.trash_keep.is_zero() {
+            return self.purge_locked(id).await;
+        }
+        let trash_id = id.clone();
+        let at = now_us() as i64;
+        if !self.db(move |lib| lib.trash(&trash_id, at)).await? {
+            return Err(SessionError::NotFound);
+        }
+        tracing::info!(
+            "session {id} moved to the trash (deleted for good after {} days)",
+            self.trash_keep.as_secs() / 86_400
+        );
+        Ok(())
+    }
+
+    /// How long a deleted session stays in the trash.
+    pub fn trash_keep(&self) -> std::time::Duration {
+        self.trash_keep
+    }
+
+    /// The same sessions, keeping deleted ones in the trash for `keep` (zero: deleting is
+    /// for good at once).
+    #[must_use]
+    pub fn with_trash_keep(mut self, keep: std::time::Duration) -> Self {
+        self.trash_keep = keep;
+        self
+    }
+
+    /// The sessions in the trash, the most recently deleted first.
+    pub async fn trashed(&self) -> Result<Vec<Session>, SessionError> {
+        self.db(Library::trashed).await
+    }
+
+    /// Takes a session out of the trash, as it was.
+    pub async fn restore(&self, id: &SessionId) -> Result<Session, SessionError> {
+        let _one_at_a_time = self.control.lock().await;
+        let restore_id = id.clone();
+        let restored = self
+            .db(move |lib| {
+                Ok(if lib.restore(&restore_id)? {
+                    lib.get(&restore_id)?
+                } else {
+                    None
+                })
+            })
+            .await?
+            .ok_or(SessionError::NotFound)?;
+        tracing::info!("session {id} restored from the trash");
+        Ok(restored)
+    }
+
+    /// Deletes a session in the trash for good: its file, its row, its shares.
+    pub async fn purge(&self, id: &SessionId) -> Result<(), SessionError> {
+        let _one_at_a_time = self.control.lock().await;
+        let get_id = id.clone();
+        let trashed = self.db(move |lib| lib.get_any(&get_id)).await?;
+        if trashed.is_none_or(|s| s.deleted_at_us.is_none()) {
+            return Err(SessionError::NotFound);
+        }
+        self.purge_locked(id).await
+    }
+
+    /// Deletes for good what has been in the trash longer than [`Self::trash_keep`];
+    /// returns how many.
+    pub async fn purge_expired(&self) -> Result<usize, SessionError> {
+        let cutoff = now_us() as i64 - self.trash_keep.as_micros() as i64;
+        let expired: Vec<SessionId> = self
+            .trashed()
+            .await?
+            .into_iter()
+            .filter(|s| s.deleted_at_us.is_some_and(|at| at <= cutoff))
+            .map(|s| s.id)
+            .collect();
+        let _one_at_a_time = self.control.lock().await;
+        let mut purged = 0;
+        for id in expired {
+            // Restored meanwhile? Then it stays.
+            let get_id = id.clone();
+            let still = self.db(move |lib| lib.get_any(&get_id)).await?;
+            if still.is_some_and(|s| s.deleted_at_us.is_some_and(|at| at <= cutoff)) {
+                self.purge_locked(&id).await?;
+                purged += 1;
+            }
+        }
+        Ok(purged)
+    }
+
+    /// The file first, then the row: a crash between the two leaves a row whose recording
+    /// is missing, never a recording that start-up would list again.
+    async fn purge_locked(&self, id: &SessionId) -> Result<(), SessionError> {
         let path = raw_path(&self.data_dir, id);
         match tokio::fs::remove_file(&path).await {
             Ok(()) => {}
             Err(e) if e.kind() == io::ErrorKind::NotFound => {}
             Err(source) => {
                 return Err(SessionError::Io {
-                    what: "the session is deleted but its recording could not be removed:",
+                    what: "cannot remove the recording, so the session is kept:",
                     path,
                     source,
                 })
             }
         }
-        tracing::info!("session {id} deleted");
+        let delete_id = id.clone();
+        self.db(move |lib| lib.delete(&delete_id)).await?;
+        tracing::info!("session {id} deleted for good");
         Ok(())
     }
 
@@ -385,13 +599,17 @@ impl Sessions {
     }
 }
 
-/// What a recording's bytes say about where it ends.
+/// What a recording's bytes say about where it starts and ends.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 struct Tail {
     /// Offset just past the last intact frame.
     intact_end: usize,
+    /// Host time of the first mark, if any (the RecordingStarted the recorder writes first).
+    first_mark_us: Option<u64>,
     /// Host time of the last mark, if any.
     last_mark_us: Option<u64>,
+    /// The last intact frame is a RecordingStopped mark: the recording was closed.
+    ends_stopped: bool,
 }
 
 fn scan_tail(bytes: &[u8]) -> Tail {
@@ -403,13 +621,20 @@ fn scan_tail(bytes: &[u8]) -> Tail {
             continue;
         }
         let before = decoder.stats().frames_ok;
+        let mut stopped = false;
         decoder.push(&bytes[block_start..=i], |event| {
-            if let Event::Message(Message::Mark(mark)) = event {
-                tail.last_mark_us = Some(mark.host_time_us);
+            if let Event::Message(message) = event {
+                if let Message::Mark(mark) = message {
+                    tail.first_mark_us.get_or_insert(mark.host_time_us);
+                    tail.last_mark_us = Some(mark.host_time_us);
+                }
+                stopped =
+                    matches!(message, Message::Mark(m) if m.kind == MarkKind::RecordingStopped);
             }
         });
         if decoder.stats().frames_ok > before {
             tail.intact_end = i + 1;
+            tail.ends_stopped = stopped;
         }
         block_start = i + 1;
     }
@@ -424,34 +649,112 @@ pub fn recover(library: &Library) -> Result<Vec<Recovered>, SessionError> {
     // The library holds at most one open session; the loop ends when none is left.
     while let Some(open) = library.current()? {
         let path = library.raw_path(&open.id);
-        let (raw_bytes, ended_at_us, summary, torn_bytes, missing) =
-            match recover_file(&path, open.started_at_us) {
-                Ok(Some(r)) => (r.0, r.1, Some(r.2), r.3, false),
-                Ok(None) => (0, open.started_at_us, None, 0, true),
-                Err(source) => {
-                    return Err(SessionError::Io {
-                        what: "cannot recover the recording",
-                        path,
-                        source,
-                    })
-                }
-            };
-        library.close(&open.id, ended_at_us, raw_bytes, summary.as_ref(), true)?;
+        let closed =
+            close_file(&path, Some(open.started_at_us)).map_err(|source| SessionError::Io {
+                what: "cannot recover the recording",
+                path,
+                source,
+            })?;
+        let (raw_bytes, ended_at_us, summary, torn_bytes) = match &closed {
+            Some(c) => (c.raw_bytes, c.ended_at_us, Some(c.summary), c.torn_bytes),
+            None => (0, open.started_at_us, None, 0),
+        };
+        library.close(
+            &open.id,
+            ended_at_us,
+            raw_bytes,
+            summary.as_ref(),
+            &StopReason::Recovered,
+        )?;
         let session = library.get(&open.id)?.ok_or(SessionError::NotFound)?;
         recovered.push(Recovered {
             session,
             torn_bytes,
-            missing,
+            missing: closed.is_none(),
         });
     }
     Ok(recovered)
 }
 
-/// (bytes kept, end time, summary, torn bytes cut), or `None` if the file is missing.
-fn recover_file(
-    path: &Path,
+/// Lists again every recording in the data dir that has no library row (a library restored
+/// from an older backup, a row lost with a damaged file): a closed session, `recovered = 1`,
+/// named by its file, started at its RecordingStarted mark. Its names and notes are gone with
+/// the row; its data is not. A file that is not named like a recording is left alone.
+pub fn adopt_orphans(library: &Library) -> Result<Vec<Recovered>, SessionError> {
+    let folder = library.data_dir().join(SESSIONS_DIR);
+    let io_error = |what, path: &Path| {
+        let path = path.to_path_buf();
+        move |source| SessionError::Io { what, path, source }
+    };
+    let mut orphans = Vec::new();
+    for entry in std::fs::read_dir(&folder).map_err(io_error("cannot list", &folder))? {
+        let path = entry.map_err(io_error("cannot list", &folder))?.path();
+        if path.extension().and_then(|e| e.to_str()) != Some(RAW_EXTENSION) {
+            continue;
+        }
+        let Some(id) = path
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .and_then(SessionId::parse)
+        else {
+            continue;
+        };
+        // A session in the trash keeps its row (and its file) until it is emptied.
+        if library.get_any(&id)?.is_none() {
+            orphans.push((id, path));
+        }
+    }
+    orphans.sort_by(|a, b| a.1.cmp(&b.1));
+    let mut adopted = Vec::new();
+    for (id, path) in orphans {
+        let Some(closed) = close_file(&path, None).map_err(io_error(
+            "cannot read the recording without a library row",
+            &path,
+        ))?
+        else {
+            continue;
+        };
+        let new = NewSession {
+            notes: "Listed again at start-up: the library had no row for this recording (its trainee, task and notes were in that row).".into(),
+            ..NewSession::default()
+        };
+        library.insert(&id, &new, closed.started_at_us)?;
+        library.close(
+            &id,
+            closed.ended_at_us,
+            closed.raw_bytes,
+            Some(&closed.summary),
+            &StopReason::Adopted,
+        )?;
+        let session = library.get(&id)?.ok_or(SessionError::NotFound)?;
+        adopted.push(Recovered {
+            session,
+            torn_bytes: closed.torn_bytes,
+            missing: false,
+        });
+    }
+    Ok(adopted)
+}
+
+/// A recording file made whole: what [`close_file`] did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct ClosedFile {
+    /// Its length now.
+    raw_bytes: u64,
+    /// When it started: the row's start, else its first mark, else its end.
     started_at_us: i64,
-) -> io::Result<Option<(u64, i64, SessionSummary, u64)>> {
+    /// When it ended: its RecordingStopped mark, else its last write.
+    ended_at_us: i64,
+    /// Its headline numbers.
+    summary: SessionSummary,
+    /// Bytes of a torn last frame cut off.
+    torn_bytes: u64,
+}
+
+/// Cuts a torn last frame off the recording at `path` and, unless it already ends with
+/// one, appends a RecordingStopped mark at the time of its last write; `None` if the file
+/// is missing. `started_at_us`: the library's start, when it has a row.
+fn close_file(path: &Path, started_at_us: Option<i64>) -> io::Result<Option<ClosedFile>> {
     let mut bytes = match std::fs::read(path) {
         Ok(bytes) => bytes,
         Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(None),
@@ -463,38 +766,52 @@ fn recover_file(
         .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
         .map(|d| d.as_micros() as i64);
     let tail = scan_tail(&bytes);
-    let ended_at_us = last_write_us
-        .into_iter()
-        .chain(tail.last_mark_us.map(|us| us as i64))
-        .chain([started_at_us])
-        .max()
-        .unwrap_or(started_at_us)
-        .min(now_us() as i64)
-        .max(started_at_us);
+    let mark_us = |us: Option<u64>| us.map(|us| us as i64);
+    let now = now_us() as i64;
+    let started_at_us = started_at_us
+        .or(mark_us(tail.first_mark_us))
+        .or(last_write_us)
+        .unwrap_or(now);
+    let ended_at_us = if tail.ends_stopped {
+        mark_us(tail.last_mark_us).unwrap_or(started_at_us)
+    } else {
+        last_write_us
+            .into_iter()
+            .chain(mark_us(tail.last_mark_us))
+            .max()
+            .unwrap_or(started_at_us)
+            .min(now)
+    }
+    .max(started_at_us);
     let torn_bytes = (bytes.len() - tail.intact_end) as u64;
-    bytes.truncate(tail.intact_end);
-    let mut stop = Vec::new();
-    encode(
-        &Message::Mark(Mark {
-            device_id: ALL_DEVICES,
-            kind: MarkKind::RecordingStopped,
-            host_time_us: ended_at_us as u64,
-        }),
-        &mut stop,
-    );
-    let file = File::options().write(true).open(path)?;
-    file.set_len(tail.intact_end as u64)?;
-    file.sync_all()?;
-    let mut file = File::options().append(true).open(path)?;
-    file.write_all(&stop)?;
-    file.sync_all()?;
-    bytes.extend_from_slice(&stop);
-    Ok(Some((
-        bytes.len() as u64,
+    if torn_bytes > 0 {
+        bytes.truncate(tail.intact_end);
+        let file = File::options().write(true).open(path)?;
+        file.set_len(tail.intact_end as u64)?;
+        file.sync_all()?;
+    }
+    if !tail.ends_stopped {
+        let mut stop = Vec::new();
+        encode(
+            &Message::Mark(Mark {
+                device_id: ALL_DEVICES,
+                kind: MarkKind::RecordingStopped,
+                host_time_us: ended_at_us as u64,
+            }),
+            &mut stop,
+        );
+        let mut file = File::options().append(true).open(path)?;
+        file.write_all(&stop)?;
+        file.sync_all()?;
+        bytes.extend_from_slice(&stop);
+    }
+    Ok(Some(ClosedFile {
+        raw_bytes: bytes.len() as u64,
+        started_at_us,
         ended_at_us,
-        summarize(&bytes),
+        summary: summarize(&bytes),
         torn_bytes,
-    )))
+    }))
 }
 
 /// What reading `session`'s recording at `path` failing means.
@@ -542,7 +859,9 @@ mod tests {
             scan_tail(&bytes),
             Tail {
                 intact_end: whole,
-                last_mark_us: Some(42)
+                first_mark_us: Some(42),
+                last_mark_us: Some(42),
+                ends_stopped: false,
             }
         );
         // A torn frame with its delimiter (bytes of a later write), then one without.

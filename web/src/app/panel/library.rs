@@ -148,11 +148,11 @@ async fn act(shared: Shared, action: &str, id: String, token: Option<String>) {
                     return;
                 };
                 format!(
-                    "Delete the session of {} ({}, {})?\n\nIts recording and share links are \
-                     removed for good.",
+                    "Delete the session of {} ({}, {})?\n\n{}",
                     s.trainee_label(),
                     task_label(&s.task),
-                    format_start(s.started_at_us, dom::utc_offset_min())
+                    format_start(s.started_at_us, dom::utc_offset_min()),
+                    p.trash_words()
                 )
             };
             let confirmed = web_sys::window()
@@ -168,6 +168,9 @@ async fn act(shared: Shared, action: &str, id: String, token: Option<String>) {
                 p.sessions.retain(|s| s.id != id);
                 set_message(&p.library.message, "session deleted", false);
                 p.render_list();
+            }
+            if result.is_ok() {
+                super::trash::load(&shared).await;
             }
             result.map(|_| ())
         }
@@ -324,10 +327,17 @@ impl Library {
                 dom::create(d, "span", "badge expert", Some("expert"))?,
             )?;
         }
-        if s.recovered {
-            let badge = dom::create(d, "span", "badge", Some("recovered"))?;
-            badge
-                .set_title("closed at its last intact frame after the bridge stopped unexpectedly");
+        let stopped = match &s.stop {
+            Some(stop) => stop.badge().map(|text| (text, stop.message.as_str())),
+            None if s.recovered => Some((
+                "recovered",
+                "closed at its last intact frame after the bridge stopped unexpectedly",
+            )),
+            None => None,
+        };
+        if let Some((text, why)) = stopped {
+            let badge = dom::create(d, "span", "badge", Some(text))?;
+            badge.set_title(why);
             top.append_child(&badge)?;
         }
         let duration = format_clock(s.duration_s(now_us));

@@ -5,6 +5,7 @@
 
 mod library;
 mod record;
+mod trash;
 
 use std::cell::RefCell;
 use std::rc::Rc;
@@ -14,6 +15,7 @@ use web_sys::{Document, Element, Event, HtmlElement, HtmlSelectElement};
 
 use self::library::Library;
 use self::record::RecordForm;
+use self::trash::TrashList;
 use super::api;
 use super::dom;
 use crate::instrument::DeviceSettings;
@@ -44,6 +46,7 @@ pub struct Panel {
     ticks: u32,
     record: RecordForm,
     library: Library,
+    trash: TrashList,
 }
 
 impl std::fmt::Debug for Panel {
@@ -108,6 +111,12 @@ pub fn attach(
             search: search.to_owned(),
             shares: Default::default(),
             share_notes: Default::default(),
+        },
+        trash: TrashList {
+            section: get("trash")?,
+            count: get("trash-count")?,
+            list: get("trash-list")?,
+            trash: Default::default(),
         },
     };
     for task in TASKS {
@@ -174,7 +183,8 @@ fn wire(shared: &Shared) -> Result<(), JsValue> {
         }
     })?;
     record::wire(shared)?;
-    library::wire(shared)
+    library::wire(shared)?;
+    trash::wire(shared)
 }
 
 /// Once a second: the elapsed time of a recording, the device rows, and now and then the
@@ -208,8 +218,18 @@ async fn refresh(shared: &Shared) {
         match result {
             Ok(sessions) => {
                 p.api_off = None;
+                let was_recording = p.current().map(|s| s.id.clone());
                 p.sessions = sessions;
                 set_message(&p.library.message, "", false);
+                // A recording that stopped on its own (time limit, full disk) says why.
+                let stopped = was_recording
+                    .and_then(|id| p.sessions.iter().find(|s| s.id == id && !s.is_open()))
+                    .and_then(|s| s.stop.as_ref())
+                    .filter(|stop| stop.badge().is_some() && stop.kind != "shutdown");
+                if let Some(stop) = stopped {
+                    let text = format!("The recording {}.", stop.message);
+                    set_message(&p.record.message, &text, true);
+                }
             }
             Err(error) if error.status == 503 => p.api_off = Some(error.message),
             Err(error) if error.status == 404 || error.status == 405 => {
@@ -220,6 +240,7 @@ async fn refresh(shared: &Shared) {
         p.render();
     }
     library::load_shares(shared).await;
+    trash::load(shared).await;
 }
 
 impl Panel {
