@@ -7,7 +7,8 @@
 // Asserts that the replay loads and names the session on the status line, that the path is
 // drawn (the canvas differs from the empty scene under one fixed camera), that playback,
 // stepping, seeking and speed work from the keyboard and the controls, that a revoked link
-// says so (the API's 404), that the sessions panel records, lists and shares, and that the
+// says so (the API's 404), that the sessions panel records, lists, shares, deletes to the
+// trash and restores from it, and that the
 // page signs in with the lab token (an HttpOnly cookie, the token gone from the address bar
 // and from storage) and records with it when the bridge listens beyond loopback.
 //
@@ -263,6 +264,39 @@ try {
     assert(/^replay · Panel Trainee · suturing · t = /.test(s.text), `status: ${s.text}`);
     assert(await page.locator('#live-link').isVisible(), 'a link back to the live view');
     await page.screenshot({ path: join(SCREENSHOT_DIR, 'replay-from-list.png') });
+    await context.close();
+    context = undefined;
+  });
+
+  await check('a session deleted from the panel goes to the trash and is restored from it', async () => {
+    context = await launch('webgl2');
+    const page = await context.newPage();
+    await page.setViewportSize({ width: 1400, height: 860 });
+    await page.goto(`${base}/?backend=webgl2`);
+    await waitForStatus(page, (s) => s.connected === 'true', 'live view connected');
+    if (await page.locator('#panel').isHidden()) await page.locator('#panel-toggle').click();
+    const rows = page.locator('#lib-list li.session');
+    await page.waitForFunction(() => document.querySelectorAll('#lib-list li.session').length === 2, null, { timeout: 10000 });
+    assert(await page.locator('#trash').isHidden(), 'no trash while nothing is deleted');
+    let question = '';
+    page.once('dialog', (d) => { question = d.message(); d.accept(); });
+    const row = rows.filter({ hasText: 'Panel Trainee' });
+    const id = await row.getAttribute('data-id');
+    await row.getByRole('button', { name: 'Delete' }).click();
+    await page.waitForFunction(() => document.querySelectorAll('#lib-list li.session').length === 1, null, { timeout: 5000 });
+    assert(/restored for 30 days/.test(question), `the question: ${question}`);
+    const trashed = page.locator('#trash-list li');
+    await trashed.first().waitFor({ state: 'attached', timeout: 5000 });
+    assert(await page.locator('#trash').isVisible(), 'the trash is shown');
+    const text = await trashed.first().textContent();
+    assert(/Panel Trainee/.test(text) && /for good/.test(text), `trash row: ${text}`);
+    assert((await api(base, 'GET', `/api/sessions/${id}`)).status === 404, 'gone from the API');
+    await page.locator('#trash summary').click();
+    await trashed.first().getByRole('button', { name: 'Restore' }).click();
+    await page.waitForFunction(() => document.querySelectorAll('#lib-list li.session').length === 2, null, { timeout: 5000 });
+    await page.locator('#trash').waitFor({ state: 'hidden', timeout: 5000 });
+    const back = await api(base, 'GET', `/api/sessions/${id}`);
+    assert(back.status === 200 && back.json.trainee === 'Panel Trainee', `restored: ${back.status}`);
     await context.close();
     context = undefined;
   });
