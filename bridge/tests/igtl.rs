@@ -8,7 +8,7 @@ mod py;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use common::{http_get, temp_dir, Bridge};
+use common::{http_get, igtl_port, temp_dir, Bridge};
 use futures_util::StreamExt;
 use glam::{DMat3, DQuat};
 use serde_json::Value;
@@ -16,17 +16,6 @@ use tokio::net::TcpStream;
 use tokio_tungstenite::tungstenite::Message;
 
 const RATE_HZ: f64 = 60.0;
-
-/// The port of the `OpenIGTLink on ADDR` line.
-fn igtl_port(bridge: &Bridge) -> u16 {
-    let stdout = bridge.stdout_with("OpenIGTLink on ");
-    let line = stdout
-        .lines()
-        .find_map(|l| l.strip_prefix("OpenIGTLink on "))
-        .unwrap_or_else(|| panic!("no OpenIGTLink line: {stdout}"));
-    let addr = line.split_whitespace().next().unwrap();
-    addr.rsplit_once(':').unwrap().1.parse().unwrap()
-}
 
 /// Collects `/ws/poses` until `stop` resolves.
 async fn collect_poses(url: String, stop: tokio::sync::oneshot::Receiver<()>) -> Vec<Value> {

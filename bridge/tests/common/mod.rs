@@ -448,6 +448,17 @@ impl Bridge {
     }
 }
 
+/// The port of the bridge's `OpenIGTLink on ADDR` line.
+pub fn igtl_port(bridge: &Bridge) -> u16 {
+    let stdout = bridge.stdout_with("OpenIGTLink on ");
+    let line = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("OpenIGTLink on "))
+        .unwrap_or_else(|| panic!("no OpenIGTLink line: {stdout}"));
+    let addr = line.split_whitespace().next().unwrap();
+    addr.rsplit_once(':').unwrap().1.parse().unwrap()
+}
+
 impl Drop for Bridge {
     fn drop(&mut self) {
         let _ = self.child.kill();
