@@ -1,6 +1,7 @@
 //! Faults a lab PC meets, on the real binary or real sessions: a disk that fills up (a
 //! size-limited tmpfs the test mounts over the recordings' folder), a session forgotten
-//! running, a library lost with its recordings kept, and an assessment the bridge died in.
+//! running, a library lost with its recordings kept, an assessment the bridge died in (a
+//! left mark, and a real `kill -9` mid-computation), and the trash's expiry.
 
 mod common;
 
@@ -381,4 +382,54 @@ async fn the_trash_is_emptied_after_its_time_and_at_once_without_one() {
     assert!(!file(&c).exists());
     assert!(sessions.trashed().await.unwrap().iter().all(|s| s.id != c));
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_assessor_killed_mid_computation_fails_once_not_at_every_start() {
+    let dir = temp_dir("assessor-kill");
+    let data = dir.join("data");
+    std::fs::create_dir_all(data.join(SESSIONS_DIR)).unwrap();
+    // A 5-minute task of the simulator, left in the data dir without a row: adopted at
+    // start-up, then assessed by the backlog (seconds of CPU, long enough to be killed in).
+    let (bytes, _, _) = common::simulated_recording(SimConfig::default());
+    let id = "0123456789abcdef0123456789abcdef";
+    std::fs::write(data.join(SESSIONS_DIR).join(format!("{id}.ltraw")), &bytes).unwrap();
+    let args = ["--data-dir", data.to_str().unwrap()];
+    let bridge = Bridge::serve(&args);
+    let marked = |data: &Path| {
+        rusqlite::Connection::open(data.join("laptrace.sqlite"))
+            .and_then(|db| {
+                db.query_row("SELECT count(*) FROM assessing", [], |row| {
+                    row.get::<_, i64>(0)
+                })
+            })
+            .unwrap_or(0)
+    };
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while marked(&data) == 0 {
+        assert!(Instant::now() < deadline, "the assessment never began");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    bridge.kill9();
+
+    for start in 0..2 {
+        let bridge = Bridge::serve(&args);
+        let assessment = http(
+            &bridge.url,
+            "GET",
+            &format!("/api/sessions/{id}/assessment"),
+            &[],
+            &[],
+        )
+        .await;
+        let text = assessment.text();
+        assert!(text.contains("did not finish"), "start {start}: {text}");
+        assert_eq!(marked(&data), 0, "no mark left");
+        let log = bridge.stderr();
+        assert!(
+            !log.contains("metrics of"),
+            "start {start}: computed again:\n{log}"
+        );
+        assert!(bridge.terminate());
+    }
 }

@@ -577,6 +577,12 @@ async fn kill_9_mid_session_then_restart_recovers_it() {
     );
     let (_, current) = http_get(&bridge.url, "/api/sessions/current").await;
     assert_eq!(current, "null");
+    // The library came through the kill whole.
+    let check: String = rusqlite::Connection::open(data.join("laptrace.sqlite"))
+        .unwrap()
+        .query_row("PRAGMA integrity_check", [], |row| row.get(0))
+        .unwrap();
+    assert_eq!(check, "ok");
     // On loopback, a request for another host name (DNS rebinding) is refused.
     let rebound = http(
         &bridge.url,

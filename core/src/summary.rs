@@ -44,36 +44,61 @@ struct DevicePath {
 /// Summarises a recording (or any stream of PROTOCOL.md frames). Bad bytes are counted, never
 /// fatal; an empty or garbage input gives a summary of zeros with its losses counted.
 pub fn summarize(raw: &[u8]) -> SessionSummary {
-    let mut tracker = StreamTracker::new();
-    let mut paths: BTreeMap<u8, DevicePath> = BTreeMap::new();
-    tracker.push_bytes(raw, |pose| {
-        let path = paths.entry(pose.device_id).or_default();
-        path.last_t_s = pose.t_s;
-        if pose.position_m.is_finite() {
-            if let Some(last) = path.last_position_m {
-                path.length_m += (pose.position_m - last).length();
-            }
-            path.last_position_m = Some(pose.position_m);
-        }
-    });
+    let mut summarizer = Summarizer::new();
+    summarizer.push(raw);
+    summarizer.finish()
+}
 
-    let mut marks_gone = 0u64;
-    Decoder::new().push(raw, |event| {
-        if let Event::Message(Message::Mark(mark)) = event {
-            if mark.kind == MarkKind::DeviceGone {
-                marks_gone += 1;
-            }
-        }
-    });
+/// [`summarize`] a piece at a time, for a recording read from disk in chunks (an hour of two
+/// instruments is ~180 MB): any split of the bytes gives the same summary.
+#[derive(Debug, Default)]
+pub struct Summarizer {
+    tracker: StreamTracker,
+    paths: BTreeMap<u8, DevicePath>,
+    marks: Decoder,
+    marks_gone: u64,
+}
 
-    let stats = tracker.stats();
-    SessionSummary {
-        samples: stats.samples,
-        devices: paths.len() as u32,
-        frames_dropped: stats.frames_dropped,
-        gaps: stats.decoder.gaps + marks_gone,
-        duration_s: paths.values().map(|p| p.last_t_s).fold(0.0, f64::max),
-        path_length_m: paths.values().map(|p| p.length_m).sum(),
+impl Summarizer {
+    /// Nothing seen yet.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The next bytes of the stream.
+    pub fn push(&mut self, bytes: &[u8]) {
+        let paths = &mut self.paths;
+        self.tracker.push_bytes(bytes, |pose| {
+            let path = paths.entry(pose.device_id).or_default();
+            path.last_t_s = pose.t_s;
+            if pose.position_m.is_finite() {
+                if let Some(last) = path.last_position_m {
+                    path.length_m += (pose.position_m - last).length();
+                }
+                path.last_position_m = Some(pose.position_m);
+            }
+        });
+        let marks_gone = &mut self.marks_gone;
+        self.marks.push(bytes, |event| {
+            if let Event::Message(Message::Mark(mark)) = event {
+                if mark.kind == MarkKind::DeviceGone {
+                    *marks_gone += 1;
+                }
+            }
+        });
+    }
+
+    /// The summary of everything pushed.
+    pub fn finish(self) -> SessionSummary {
+        let stats = self.tracker.stats();
+        SessionSummary {
+            samples: stats.samples,
+            devices: self.paths.len() as u32,
+            frames_dropped: stats.frames_dropped,
+            gaps: stats.decoder.gaps + self.marks_gone,
+            duration_s: self.paths.values().map(|p| p.last_t_s).fold(0.0, f64::max),
+            path_length_m: self.paths.values().map(|p| p.length_m).sum(),
+        }
     }
 }
 
@@ -127,6 +152,19 @@ mod tests {
         assert_eq!(torn.samples, whole.samples - 1);
         // A torn frame without its delimiter is still pending in the decoder: not counted.
         assert_eq!(torn.frames_dropped, 0);
+    }
+
+    #[test]
+    fn any_split_of_the_bytes_gives_the_same_summary() {
+        let bytes = recording(3000, Some(1000), Some(2000));
+        let whole = summarize(&bytes);
+        for chunk in [1, 7, 64, 4096] {
+            let mut s = Summarizer::new();
+            for piece in bytes.chunks(chunk) {
+                s.push(piece);
+            }
+            assert_eq!(s.finish(), whole, "chunks of {chunk}");
+        }
     }
 
     #[test]

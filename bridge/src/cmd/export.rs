@@ -66,7 +66,8 @@ pub fn run(args: &ExportArgs) -> anyhow::Result<()> {
         }
         Format::Json => {
             let summing = progress::spinner("summarising the recording");
-            let mut text = serde_json::to_vec_pretty(&export::json(&session, &raw, now_us()))?;
+            let mut text =
+                serde_json::to_vec_pretty(&export::json(&session, raw.as_slice(), now_us())?)?;
             summing.finish_and_clear();
             text.push(b'\n');
             text

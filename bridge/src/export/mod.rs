@@ -6,14 +6,14 @@
 pub mod mcap;
 
 use std::collections::BTreeMap;
-use std::io::{self, Write};
+use std::io::{self, BufRead as _, BufReader, Read, Write};
 
 use laptrace_core::profile::SensorProfile;
 use laptrace_core::protocol::{
     Decoder, DecoderStats, Event, Info, Message, ProfileId, Sample, DELIMITER,
 };
 use laptrace_core::stream::{DevicePose, StreamTracker};
-use laptrace_core::summary::{summarize, SessionSummary};
+use laptrace_core::summary::{SessionSummary, Summarizer};
 use serde::Serialize;
 
 use crate::store::{Session, SessionView};
@@ -53,15 +53,23 @@ impl Format {
 /// converted with the profile the tracker uses (the device's latest Info, or the default).
 /// `on_bytes` hears how far into `raw` it is, every [`PROGRESS_BYTES`] and at the end.
 fn for_each_tracked(
-    raw: &[u8],
+    raw: impl Read,
     on_bytes: &mut dyn FnMut(usize),
     mut visit: impl FnMut(&Sample, &SensorProfile, &DevicePose),
-) {
+) -> io::Result<()> {
     let mut tracker = StreamTracker::new();
     let mut decoder = Decoder::new();
     let mut profiles: BTreeMap<u8, SensorProfile> = BTreeMap::new();
     let mut ticker = Ticker::new(on_bytes);
-    for frame in raw.split_inclusive(|&b| b == DELIMITER) {
+    // Frame by frame from a buffered reader: a recording of any length in bounded memory.
+    let mut reader = BufReader::with_capacity(1 << 16, raw);
+    let mut frame = Vec::new();
+    loop {
+        frame.clear();
+        if reader.read_until(DELIMITER, &mut frame)? == 0 {
+            return Ok(());
+        }
+        let frame = frame.as_slice();
         ticker.add(frame.len());
         let mut sample = None;
         decoder.push(frame, |event| match event {
@@ -122,15 +130,16 @@ impl std::fmt::Debug for Ticker<'_> {
     }
 }
 
-/// Writes the CSV of `raw` to `out`: `.` decimals, no BOM, `\n` line ends, one row per
-/// sample; `time_s` is the device's own clock from its first sample.
-pub fn write_csv(raw: &[u8], out: &mut impl Write) -> io::Result<()> {
+/// Writes the CSV of the recording `raw` (a file, a slice) to `out`: `.` decimals, no BOM,
+/// `\n` line ends, one row per sample; `time_s` is the device's own clock from its first
+/// sample. Reads as it writes: memory does not grow with the recording.
+pub fn write_csv(raw: impl Read, out: &mut impl Write) -> io::Result<()> {
     write_csv_with_progress(raw, out, &mut |_| {})
 }
 
 /// [`write_csv`], telling `on_bytes` how many bytes of `raw` are done as it goes.
 pub fn write_csv_with_progress(
-    raw: &[u8],
+    raw: impl Read,
     out: &mut impl Write,
     on_bytes: &mut dyn FnMut(usize),
 ) -> io::Result<()> {
@@ -162,7 +171,7 @@ pub fn write_csv_with_progress(
             p.y,
             p.z,
         );
-    });
+    })?;
     result?;
     out.flush()
 }
@@ -252,35 +261,48 @@ pub struct JsonExport {
     pub settings: ExportSettings,
 }
 
-/// The JSON export of `session` recorded as `raw`.
-pub fn json(session: &Session, raw: &[u8], now_us: u64) -> JsonExport {
+/// The JSON export of `session` recorded as `raw` (read in chunks, never held whole).
+pub fn json(session: &Session, mut raw: impl Read, now_us: u64) -> io::Result<JsonExport> {
     let mut infos: BTreeMap<u8, Info> = BTreeMap::new();
     let mut marks = Vec::new();
     let mut decoder = Decoder::new();
-    decoder.push(raw, |event| match event {
-        Event::Message(Message::Info(info)) => {
-            infos.insert(info.device_id, info);
-        }
-        Event::Message(Message::Mark(mark)) => marks.push(MarkView {
-            device_id: mark.device_id,
-            kind: format!("{:?}", mark.kind),
-            host_time_us: mark.host_time_us,
-        }),
-        _ => {}
-    });
-    JsonExport {
+    let mut summarizer = Summarizer::new();
+    let mut raw_bytes = 0;
+    let mut chunk = vec![0u8; 1 << 16];
+    loop {
+        let n = match raw.read(&mut chunk) {
+            Ok(0) => break,
+            Ok(n) => n,
+            Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
+            Err(e) => return Err(e),
+        };
+        raw_bytes += n;
+        summarizer.push(&chunk[..n]);
+        decoder.push(&chunk[..n], |event| match event {
+            Event::Message(Message::Info(info)) => {
+                infos.insert(info.device_id, info);
+            }
+            Event::Message(Message::Mark(mark)) => marks.push(MarkView {
+                device_id: mark.device_id,
+                kind: format!("{:?}", mark.kind),
+                host_time_us: mark.host_time_us,
+            }),
+            _ => {}
+        });
+    }
+    Ok(JsonExport {
         session: session.view(now_us, true),
         device_info: infos.values().map(InfoView::from).collect(),
         marks,
         decoder: decoder.stats(),
-        summary: summarize(raw),
+        summary: summarizer.finish(),
         settings: ExportSettings {
             tracker: "laptrace_core::stream::StreamTracker (live tracker, default settings)",
             core_version: env!("CARGO_PKG_VERSION"),
             csv_columns: CSV_HEADER,
-            raw_bytes: raw.len(),
+            raw_bytes,
         },
-    }
+    })
 }
 
 #[cfg(test)]

@@ -5,7 +5,7 @@
 //! ([`SessionId::parse`], [`Token::parse`]): anything else is a 404, and no path or query is
 //! ever built from unchecked input.
 
-use std::io::{self, Write};
+use std::io::{self, Read as _, Write};
 use std::sync::Arc;
 
 use axum::body::{Body, Bytes};
@@ -395,7 +395,10 @@ impl Write for BodyWriter {
 }
 
 /// The CSV of `raw`, streamed as it is computed (a 10-minute session is tens of MB).
-fn csv_body(raw: Vec<u8>) -> Body {
+/// The CSV of the recording `raw` (its first `len` bytes: an open session's file grows),
+/// tracked on the blocking pool as the client reads it: a frame at a time from the file,
+/// a chunk at a time to the socket, so memory does not grow with the recording.
+fn csv_body(raw: std::fs::File, len: u64) -> Body {
     let (tx, rx) = tokio::sync::mpsc::channel(4);
     tokio::task::spawn_blocking(move || {
         let mut out = BodyWriter {
@@ -403,7 +406,7 @@ fn csv_body(raw: Vec<u8>) -> Body {
             buf: Vec::with_capacity(BODY_CHUNK_BYTES),
         };
         // A client that went away ends the export; nothing to report.
-        let _ = export::write_csv(&raw, &mut out);
+        let _ = export::write_csv(raw.take(len), &mut out);
     });
     Body::from_stream(futures_util::stream::unfold(rx, |mut rx| async move {
         rx.recv().await.map(|item| (item, rx))
@@ -412,8 +415,9 @@ fn csv_body(raw: Vec<u8>) -> Body {
 
 /// `GET /api/sessions/{id}/export.csv`, `GET /api/shared/{token}/export.csv`
 pub(crate) async fn export_csv(visible: Visible) -> Result<Response, AppError> {
-    let raw = visible.sessions.raw(&visible.session).await?;
-    Ok(download(csv_body(raw), &visible.session, Format::Csv))
+    let (file, len) = visible.sessions.open_raw(&visible.session).await?;
+    let file = file.into_std().await;
+    Ok(download(csv_body(file, len), &visible.session, Format::Csv))
 }
 
 /// `GET /api/sessions/{id}/export.json` (the lab's only: it carries the notes)
@@ -421,14 +425,18 @@ pub(crate) async fn export_json(visible: Visible) -> Result<Response, AppError> 
     let Visible {
         sessions, session, ..
     } = visible;
-    let raw = sessions.raw(&session).await?;
+    let (file, len) = sessions.open_raw(&session).await?;
+    let file = file.into_std().await;
     let now = now_us();
     let for_json = session.clone();
-    let value = tokio::task::spawn_blocking(move || export::json(&for_json, &raw, now))
+    let failed = |e: &dyn std::fmt::Display| {
+        AppError::Internal(format!("exporting session {}: {e}", session.id))
+    };
+    let value = tokio::task::spawn_blocking(move || export::json(&for_json, file.take(len), now))
         .await
-        .map_err(|e| AppError::Internal(format!("exporting session {}: {e}", session.id)))?;
-    let text = serde_json::to_vec_pretty(&value)
-        .map_err(|e| AppError::Internal(format!("exporting session {}: {e}", session.id)))?;
+        .map_err(|e| failed(&e))?
+        .map_err(|e| failed(&e))?;
+    let text = serde_json::to_vec_pretty(&value).map_err(|e| failed(&e))?;
     Ok(download(text, &session, Format::Json))
 }
 

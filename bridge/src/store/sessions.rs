@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
 use laptrace_core::protocol::{encode, Decoder, Event, Mark, MarkKind, Message};
-use laptrace_core::summary::{summarize, SessionSummary};
+use laptrace_core::summary::{summarize, SessionSummary, Summarizer};
 
 use crate::assessment::Assessor;
 use crate::relay::{Relay, ALL_DEVICES};
@@ -294,16 +294,14 @@ impl Sessions {
             tracing::error!("stopping session {id}: {e}");
         }
         let read_path = path.clone();
-        let (raw_bytes, summary) = tokio::task::spawn_blocking(move || {
-            std::fs::read(&read_path).map(|raw| (raw.len() as u64, summarize(&raw)))
-        })
-        .await
-        .map_err(|e| SessionError::Internal(e.to_string()))?
-        .map_err(|source| SessionError::Io {
-            what: "cannot read the recording",
-            path,
-            source,
-        })?;
+        let (raw_bytes, summary) = tokio::task::spawn_blocking(move || summarize_file(&read_path))
+            .await
+            .map_err(|e| SessionError::Internal(e.to_string()))?
+            .map_err(|source| SessionError::Io {
+                what: "cannot read the recording",
+                path,
+                source,
+            })?;
         let close_id = id.clone();
         let stored_reason = reason.clone();
         let session = self
@@ -538,14 +536,6 @@ impl Sessions {
         self.db(move |lib| lib.delete(&delete_id)).await?;
         tracing::info!("session {id} deleted for good");
         Ok(())
-    }
-
-    /// The raw recording (of an open session: what is written so far).
-    pub async fn raw(&self, session: &Session) -> Result<Vec<u8>, SessionError> {
-        let path = raw_path(&self.data_dir, &session.id);
-        tokio::fs::read(&path)
-            .await
-            .map_err(|e| raw_error(e, session, path))
     }
 
     /// The recording's file opened for reading, and its length now (it grows while the
@@ -812,6 +802,26 @@ fn close_file(path: &Path, started_at_us: Option<i64>) -> io::Result<Option<Clos
         summary: summarize(&bytes),
         torn_bytes,
     }))
+}
+
+/// The length and summary of the recording at `path`, read a chunk at a time (an hour of
+/// two instruments is ~180 MB, never held whole).
+fn summarize_file(path: &Path) -> io::Result<(u64, SessionSummary)> {
+    use std::io::Read as _;
+    let mut file = File::open(path)?;
+    let mut summarizer = Summarizer::new();
+    let (mut len, mut chunk) = (0u64, vec![0u8; 1 << 16]);
+    loop {
+        match file.read(&mut chunk) {
+            Ok(0) => return Ok((len, summarizer.finish())),
+            Ok(n) => {
+                len += n as u64;
+                summarizer.push(&chunk[..n]);
+            }
+            Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
 }
 
 /// What reading `session`'s recording at `path` failing means.
