@@ -1,5 +1,5 @@
 //! The project's commands (cargo xtask pattern): `cargo xtask run`, `cargo xtask test`,
-//! `cargo xtask bench`.
+//! `cargo xtask bench`, `cargo xtask soak`.
 //!
 //! Each one first installs what it needs and can install here (the wasm32 target, the
 //! pinned wasm-bindgen-cli, Debian packages when running as root, npm packages for the
@@ -30,6 +30,9 @@ commands:
                         Mahony) in one table; instrument mode on simulated tasks; the
                         live tracker natively and as wasm in headless Chromium; what
                         recording costs the bridge; then the tracker's per-sample cost
+  soak [MINUTES]        the long versions of the hardening suite (default 10 minutes):
+                        hostile clients while recording, and the proptest campaign over
+                        every parser of outside bytes at 100 000 cases per property
 ";
 
 fn main() -> std::process::ExitCode {
@@ -55,6 +58,7 @@ fn dispatch() -> Result<()> {
         "run" => run(rest),
         "test" => test(),
         "bench" => bench::run(rest),
+        "soak" => soak(rest),
         "build-web" => {
             setup::ensure_web_toolchain()?;
             wasm::build_web()
@@ -84,6 +88,42 @@ fn run(args: &[String]) -> Result<()> {
         cmd.args(&serve_args);
     }
     sh::exec(cmd)
+}
+
+/// `cargo xtask soak [MINUTES]`: the hardening suite's long runs, each printing its figures
+/// (bridge/README.md, Tests): `tests/hostile.rs` for MINUTES, then `tests/untrusted.rs` at
+/// 100 000 cases per property. Release builds: what a lab runs.
+fn soak(args: &[String]) -> Result<()> {
+    let minutes: f64 = match args.first() {
+        None => 10.0,
+        Some(m) => m
+            .parse()
+            .ok()
+            .filter(|m: &f64| *m > 0.0)
+            .ok_or_else(|| anyhow::anyhow!("soak MINUTES: {m:?} is not a positive number"))?,
+    };
+    setup::ensure_system_packages()?;
+    let run = |test: &str, var: &str, value: String| {
+        let mut cmd = sh::cargo_command();
+        cmd.args([
+            "test",
+            "--locked",
+            "--release",
+            "-p",
+            "laptrace-bridge",
+            "--test",
+            test,
+        ])
+        .args(["--", "--nocapture"])
+        .env(var, value);
+        sh::exec(cmd)
+    };
+    sh::step("hostile clients while recording", || {
+        run("hostile", "HOSTILE_SECONDS", format!("{}", minutes * 60.0))
+    })?;
+    sh::step("untrusted input, 100 000 cases per property", || {
+        run("untrusted", "PROPTEST_CASES", "100000".to_owned())
+    })
 }
 
 /// `cargo xtask test`: the whole suite, as CI runs it.
