@@ -87,6 +87,32 @@ fn check_whole(path: &Path) -> (Option<Message>, u64) {
     (last, samples)
 }
 
+/// `laptrace serve --simulate` recording into `data` with `--min-free-disk-mb MB`.
+fn serve_keeping(data: &Path, mb: &str) -> Bridge {
+    Bridge::serve(&[
+        "--simulate",
+        "--data-dir",
+        data.to_str().unwrap(),
+        "--min-free-disk-mb",
+        mb,
+    ])
+}
+
+/// Starts a session and waits for the bridge to stop it on its own: its id, its JSON, and
+/// what its file holds (which must decode whole).
+async fn recorded_until_stopped(bridge: &Bridge, recordings: &Path) -> (String, Value, u64) {
+    let id = start(&bridge.url).await.unwrap();
+    let session = wait_stopped(&bridge.url, &id, Duration::from_secs(30)).await;
+    let (_, samples) = check_whole(&recordings.join(format!("{id}.ltraw")));
+    assert!(samples > 2000, "{samples} samples before the stop");
+    assert_eq!(
+        session["summary"]["samples"].as_u64(),
+        Some(samples),
+        "the summary counts what the file holds"
+    );
+    (id, session, samples)
+}
+
 async fn start(url: &str) -> Result<String, (u16, String)> {
     let created = post_json(url, "/api/sessions", &[], &json!({"trainee": "disk test"})).await;
     if created.status == 201 {
@@ -107,13 +133,7 @@ async fn a_full_disk_stops_the_recording_cleanly_with_its_reason() {
         let Some(_disk) = Tmpfs::mount(&recordings, "900k") else {
             return;
         };
-        let bridge = Bridge::serve(&[
-            "--simulate",
-            "--data-dir",
-            data.to_str().unwrap(),
-            "--min-free-disk-mb",
-            "1",
-        ]);
+        let bridge = serve_keeping(&data, "1");
         let (status, text) = start(&bridge.url).await.unwrap_err();
         assert_eq!(status, 507, "{text}");
         assert!(
@@ -127,26 +147,17 @@ async fn a_full_disk_stops_the_recording_cleanly_with_its_reason() {
     //    with the reason, the file whole and closed.
     {
         let _disk = Tmpfs::mount(&recordings, "1200k").unwrap();
-        let bridge = Bridge::serve(&[
-            "--simulate",
-            "--data-dir",
-            data.to_str().unwrap(),
-            "--min-free-disk-mb",
-            "1",
-        ]);
-        let id = start(&bridge.url).await.unwrap();
-        let session = wait_stopped(&bridge.url, &id, Duration::from_secs(30)).await;
+        let bridge = serve_keeping(&data, "1");
+        let (id, session, _) = recorded_until_stopped(&bridge, &recordings).await;
         assert_eq!(session["stop"]["kind"], "disk_low", "{session}");
         assert!(session["stop"]["free_bytes"].as_u64().unwrap() < 1_000_000);
         let message = session["stop"]["message"].as_str().unwrap();
         assert!(message.contains("nearly full"), "{message}");
-        let (last, samples) = check_whole(&recordings.join(format!("{id}.ltraw")));
+        let (last, _) = check_whole(&recordings.join(format!("{id}.ltraw")));
         assert!(
             matches!(last, Some(Message::Mark(m)) if m.kind == MarkKind::RecordingStopped),
             "{last:?}"
         );
-        assert!(samples > 2000, "{samples} samples before the stop");
-        assert_eq!(session["summary"]["samples"].as_u64(), Some(samples));
         assert!(
             bridge.stderr().contains("nearly full"),
             "the log says why too"
@@ -159,26 +170,12 @@ async fn a_full_disk_stops_the_recording_cleanly_with_its_reason() {
     //    fault is all there.
     {
         let _disk = Tmpfs::mount(&recordings, "200k").unwrap();
-        let bridge = Bridge::serve(&[
-            "--simulate",
-            "--data-dir",
-            data.to_str().unwrap(),
-            "--min-free-disk-mb",
-            "0",
-        ]);
-        let id = start(&bridge.url).await.unwrap();
-        let session = wait_stopped(&bridge.url, &id, Duration::from_secs(30)).await;
+        let bridge = serve_keeping(&data, "0");
+        let (id, session, _) = recorded_until_stopped(&bridge, &recordings).await;
         assert_eq!(session["stop"]["kind"], "write_failed", "{session}");
         let error = session["stop"]["error"].as_str().unwrap();
         assert!(error.contains("No space left"), "{error}");
         let path = recordings.join(format!("{id}.ltraw"));
-        let (_, samples) = check_whole(&path);
-        assert!(samples > 2000, "{samples} samples kept");
-        assert_eq!(
-            session["summary"]["samples"].as_u64(),
-            Some(samples),
-            "the summary counts what the file holds"
-        );
         assert_eq!(
             session["raw_bytes"].as_u64(),
             Some(std::fs::metadata(&path).unwrap().len())

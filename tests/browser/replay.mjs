@@ -201,13 +201,19 @@ try {
     context = undefined;
   });
 
-  await check('the sessions panel records, lists, opens the replay and shares', async () => {
+  // The live page with the sessions panel open (in `context`, closed by the caller).
+  const openPanel = async () => {
     context = await launch('webgl2');
     const page = await context.newPage();
     await page.setViewportSize({ width: 1400, height: 860 });
     await page.goto(`${base}/?backend=webgl2`);
     await waitForStatus(page, (s) => s.connected === 'true', 'live view connected');
     if (await page.locator('#panel').isHidden()) await page.locator('#panel-toggle').click();
+    return page;
+  };
+
+  await check('the sessions panel records, lists, opens the replay and shares', async () => {
+    const page = await openPanel();
     await page.locator('#lib-list li.session').first().waitFor({ timeout: 10000 });
     await page.locator('#rec-trainee').fill('Panel Trainee');
     await page.locator('#rec-task').selectOption('suturing');
@@ -269,12 +275,7 @@ try {
   });
 
   await check('a session deleted from the panel goes to the trash and is restored from it', async () => {
-    context = await launch('webgl2');
-    const page = await context.newPage();
-    await page.setViewportSize({ width: 1400, height: 860 });
-    await page.goto(`${base}/?backend=webgl2`);
-    await waitForStatus(page, (s) => s.connected === 'true', 'live view connected');
-    if (await page.locator('#panel').isHidden()) await page.locator('#panel-toggle').click();
+    const page = await openPanel();
     const rows = page.locator('#lib-list li.session');
     await page.waitForFunction(() => document.querySelectorAll('#lib-list li.session').length === 2, null, { timeout: 10000 });
     assert(await page.locator('#trash').isHidden(), 'no trash while nothing is deleted');
