@@ -8,6 +8,7 @@ pub mod ids;
 pub mod library;
 pub mod queries;
 pub mod recorder;
+pub mod recovery;
 pub mod rows;
 pub mod sessions;
 pub mod stop;
