@@ -220,6 +220,7 @@ struct mpu {
 	int in_burst;
 	uint64_t silent_from_cycle; /* 0: always answers */
 	uint64_t ignored_starts;    /* addressed while silent */
+	uint8_t who_am_i;           /* what WHO_AM_I reads: 0x68, or a clone's (--mpu-who-am-i) */
 };
 static struct mpu mpus[MPU_MAX];
 static unsigned mpu_count;
@@ -228,7 +229,7 @@ static avr_irq_t *twi_input;
 static void mpu_reset_registers(struct mpu *m) {
 	memset(m->regs, 0, sizeof m->regs);
 	m->regs[MPU_PWR_MGMT_1] = MPU_PWR_SLEEP;
-	m->regs[MPU_WHO_AM_I] = 0x68;
+	m->regs[MPU_WHO_AM_I] = m->who_am_i;
 }
 
 static void mpu_put16(struct mpu *m, uint8_t reg, int16_t v) {
@@ -351,6 +352,7 @@ static int add_mpu(const char *spec) {
 	struct mpu *m = &mpus[mpu_count++];
 	memset(m, 0, sizeof *m);
 	m->addr7 = (uint8_t)addr;
+	m->who_am_i = 0x68;
 	mpu_reset_registers(m);
 	if (*end != '=')
 		return *end ? -1 : 0;
@@ -517,7 +519,8 @@ static void sleep_not(struct avr_t *a, avr_cycle_count_t how_long) {
 
 static void usage(void) {
 	fprintf(stderr, "usage: harness FIRMWARE.elf [--voltages FILE] [--mpu ADDR[=FILE]]... "
-			"[--mpu-silent-from ADDR:S] [--seconds S] [--aref-mv MV] [--wait] [--verbose]\n");
+			"[--mpu-silent-from ADDR:S] [--mpu-who-am-i ADDR:VALUE] [--seconds S] [--aref-mv MV] "
+			"[--wait] [--verbose]\n");
 	exit(64);
 }
 
@@ -542,6 +545,25 @@ int main(int argc, char **argv) {
 			}
 			if (!found) {
 				fprintf(stderr, "harness: --mpu-silent-from %s: no --mpu at that address "
+						"before it\n", argv[i]);
+				return 2;
+			}
+		} else if (!strcmp(argv[i], "--mpu-who-am-i") && i + 1 < argc) {
+			/* ADDR:VALUE: the part at ADDR answers VALUE (MPU-6500 0x70, MPU-9250 0x71,
+			 * ICM-20689 0x98, ...), as register-compatible parts and clones do. */
+			unsigned addr = 0, value = 0;
+			if (sscanf(argv[++i], "%i:%i", &addr, &value) != 2 || value > 0xff)
+				usage();
+			int found = 0;
+			for (unsigned k = 0; k < mpu_count; k++) {
+				if (mpus[k].addr7 == addr) {
+					mpus[k].who_am_i = (uint8_t)value;
+					mpu_reset_registers(&mpus[k]);
+					found = 1;
+				}
+			}
+			if (!found) {
+				fprintf(stderr, "harness: --mpu-who-am-i %s: no --mpu at that address "
 						"before it\n", argv[i]);
 				return 2;
 			}

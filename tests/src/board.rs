@@ -44,6 +44,9 @@ pub struct MpuOptions {
     pub counts: Option<PathBuf>,
     /// From this simulated second on it answers nothing, as if unplugged; `None`: never.
     pub silent_from_s: Option<f64>,
+    /// What its WHO_AM_I reads (a register-compatible part or a clone); `None`: the
+    /// MPU-6050's 0x68.
+    pub who_am_i: Option<u8>,
 }
 
 /// What the harness said when its simulated time was over.
@@ -144,6 +147,10 @@ impl Harness {
             if let Some(s) = mpu.silent_from_s {
                 cmd.arg("--mpu-silent-from")
                     .arg(format!("{:#04x}:{s}", mpu.address));
+            }
+            if let Some(id) = mpu.who_am_i {
+                cmd.arg("--mpu-who-am-i")
+                    .arg(format!("{:#04x}:{id:#04x}", mpu.address));
             }
         }
         let mut child = cmd

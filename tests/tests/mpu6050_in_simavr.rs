@@ -129,6 +129,7 @@ async fn stream_case(case: &Case, report: &mut String) {
                 address: ADDRESSES[d],
                 counts: Some(path),
                 silent_from_s: None,
+                who_am_i: None,
             }
         })
         .collect();
@@ -346,6 +347,7 @@ fn run_on_pty(addresses: &[u8], seconds: f64) -> (PtyLink, Done) {
             address,
             counts: None,
             silent_from_s: None,
+            who_am_i: None,
         })
         .collect();
     run_mpus_on_pty(mpus, seconds)
@@ -418,6 +420,51 @@ fn mpu6050_sketch_without_an_imu_at_boot() {
     );
 }
 
+/// Parts that answer another WHO_AM_I: a register-compatible MPU-6500 (0x70) is taken and
+/// streams like an MPU-6050; an ICM-20689 (0x98), whose register map differs, is left out as
+/// if absent, and the board streams the other IMU. What the sketch does not do yet: say in
+/// a message why it left one out; the PC sees only the Info of the IMU it took.
+#[test]
+fn mpu6050_sketch_with_other_who_am_i_answers() {
+    let mpus = vec![
+        MpuOptions {
+            address: 0x68,
+            counts: None,
+            silent_from_s: None,
+            who_am_i: Some(0x98),
+        },
+        MpuOptions {
+            address: 0x69,
+            counts: None,
+            silent_from_s: None,
+            who_am_i: Some(0x70),
+        },
+    ];
+    let (link, done) = run_mpus_on_pty(mpus, 1.5);
+    let stats = link.stats();
+    assert_eq!(
+        (stats.crc_errors, stats.malformed, stats.gaps),
+        (0, 0, 0),
+        "{stats:?}"
+    );
+    let infos = wire::infos(&link.events);
+    assert_eq!(
+        infos.iter().map(|i| i.device_id).collect::<Vec<_>>(),
+        [1],
+        "the MPU-6500 at 0x69 is taken, the ICM-20689 at 0x68 is not: {infos:?}"
+    );
+    let samples = wire::samples(&link.events);
+    assert!(samples.len() > 1000, "{} samples", samples.len());
+    assert!(samples
+        .iter()
+        .all(|s| s.device_id == 1 && s.raw == [0, 0, 8192, 0, 0, 0]));
+    check_configured(&done, 0x69);
+    eprintln!(
+        "WHO_AM_I 0x98 at 0x68 left out, 0x70 at 0x69 streams: {} samples from device 1",
+        samples.len()
+    );
+}
+
 /// An IMU that stops answering mid-stream (unplugged: no ACK). The board does not hang and
 /// the other IMU streams on without a gap or an overrun. What the sketch does not do yet
 /// (issue 18, part 2): say so. The lost IMU's Status goes on reading "streaming, 0
@@ -432,6 +479,7 @@ fn mpu6050_sketch_when_an_imu_stops_answering() {
             address,
             counts: None,
             silent_from_s: (address == 0x69).then_some(silent_from_s),
+            who_am_i: None,
         })
         .collect();
     let (link, done) = run_mpus_on_pty(mpus, 2.5);
