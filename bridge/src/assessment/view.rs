@@ -527,12 +527,13 @@ pub struct Comparison {
 /// (the newest `MAX_EXPERTS_ALIGNED` (20) of the task, newest first). A session closed,
 /// deleted or restored as an expert of the task changes it.
 pub fn experts_key(experts: &[StoredAssessment]) -> String {
-    experts
-        .iter()
-        .take(MAX_EXPERTS_ALIGNED)
-        .map(|e| e.session.id.as_str())
-        .collect::<Vec<_>>()
-        .join(",")
+    key_of_ids(experts.iter().map(|e| e.session.id.as_str()))
+}
+
+/// [`experts_key`] from the experts' session ids, newest first: the first
+/// `MAX_EXPERTS_ALIGNED` of them, comma-joined.
+fn key_of_ids<'a>(ids: impl Iterator<Item = &'a str>) -> String {
+    ids.take(MAX_EXPERTS_ALIGNED).collect::<Vec<_>>().join(",")
 }
 
 /// Aligns each instrument of `assessment` (with its traces) with the closest of `experts`
@@ -562,9 +563,8 @@ pub fn compare_with_experts(
             Some((inst.role.clone(), overlay))
         })
         .collect();
-    let metrics_only: Vec<StoredAssessment> = experts.iter().map(|(s, _)| s.clone()).collect();
     Comparison {
-        experts_key: experts_key(&metrics_only),
+        experts_key: key_of_ids(experts.iter().map(|(s, _)| s.session.id.as_str())),
         by_role,
     }
 }
@@ -754,6 +754,21 @@ mod tests {
         let (_, verdict, text) = sentence("path_length_m", Some(1.0), None);
         assert_eq!(verdict, None);
         assert!(text.contains("No expert sessions"), "{text}");
+    }
+
+    #[test]
+    fn the_experts_key_is_the_newest_ids_comma_joined() {
+        let ids: Vec<String> = (0..MAX_EXPERTS_ALIGNED + 5)
+            .map(|i| format!("s{i}"))
+            .collect();
+        let key = key_of_ids(ids.iter().map(String::as_str));
+        assert_eq!(key.split(',').count(), MAX_EXPERTS_ALIGNED);
+        assert!(key.starts_with("s0,s1,"), "{key}");
+        assert!(
+            key.ends_with(&format!(",s{}", MAX_EXPERTS_ALIGNED - 1)),
+            "{key}"
+        );
+        assert_eq!(key_of_ids(std::iter::empty()), "");
     }
 
     #[test]
