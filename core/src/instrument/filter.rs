@@ -332,6 +332,24 @@ pub struct Step {
     pub duration_s: f64,
     /// ∫ |lateral ω| dt over it, radians.
     pub lateral_rotation_rad: f64,
+    /// How far the depth's prediction went below the least depth before the depth range
+    /// was applied, metres (0 when it did not, or the range was not enforced).
+    pub below_min_depth_m: f64,
+}
+
+/// A measurement of the strapdown's drift, taken at the next step: the error of the
+/// nominal position and velocity (estimate − truth) and their standard deviations. How the
+/// filter finds its port again after the instrument was out (see `port.rs`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Anchor {
+    /// Error of the position, world frame, metres.
+    pub position_error_m: DVec3,
+    /// Its standard deviation, metres.
+    pub position_sigma_m: f64,
+    /// Error of the velocity, world frame, m/s.
+    pub velocity_error_m_s: DVec3,
+    /// Its standard deviation, m/s.
+    pub velocity_sigma_m_s: f64,
 }
 
 /// Noise levels of one sample as measured at the initial rest.
@@ -356,6 +374,11 @@ pub struct Filter {
     pub gravity_m_s2: f64,
     /// Whether the depth range is enforced (off during calibration, so a wrong axis shows).
     pub enforce_depth_range: bool,
+    /// Whether the shaft is in its port: off, the pivot rows and the depth range are left
+    /// out and the filter is a strapdown with zero-velocity updates.
+    pub in_port: bool,
+    /// A drift measurement for the next step.
+    pub anchor: Option<Anchor>,
     /// Σ of normalised innovations squared of the pivot constraints, and their count.
     pub pivot_nis: (f64, u64),
     /// Whether steps return what the smoother needs (off for a pass whose records are
@@ -480,6 +503,8 @@ impl Filter {
             cov,
             gravity_m_s2,
             enforce_depth_range: false,
+            in_port: true,
+            anchor: None,
             pivot_nis: (0.0, 0),
             smoothing: true,
             settings: *settings,
@@ -697,8 +722,9 @@ impl Filter {
         self.cov = prior;
 
         let mut dx = [0.0; N];
+        let mut below_min_depth_m = 0.0;
         if it.samples > 0 {
-            self.measure(&it, gyr_around_rad_s, &mut dx);
+            below_min_depth_m = self.measure(&it, gyr_around_rad_s, &mut dx);
         }
         self.nominal.inject(&dx);
         linalg::symmetrize(&mut self.cov);
@@ -709,10 +735,13 @@ impl Filter {
             samples: it.samples,
             duration_s: it.duration_s,
             lateral_rotation_rad: it.lateral_rotation_rad,
+            below_min_depth_m,
         }
     }
 
-    fn measure(&mut self, it: &Interval, gyr_around_rad_s: Option<DVec3>, dx: &mut ErrVec) {
+    /// The interval's measurements; returns how far the depth's prediction went below the
+    /// least depth (0 if it did not).
+    fn measure(&mut self, it: &Interval, gyr_around_rad_s: Option<DVec3>, dx: &mut ErrVec) -> f64 {
         let n = self.nominal;
         let r = DMat3::from_quat(n.world_from_sensor);
         let rt = r.transpose();
@@ -730,7 +759,23 @@ impl Filter {
         let s = self.settings;
         let line = n.shaft;
         let e = line.dir;
-        for (i, l) in line.lateral.iter().enumerate() {
+        if let Some(a) = self.anchor.take() {
+            for k in 0..3 {
+                let mut h = [0.0; N];
+                h[P + k] = 1.0;
+                self.update(&h, -a.position_error_m[k], a.position_sigma_m.powi(2), dx);
+                let mut h = [0.0; N];
+                h[V + k] = 1.0;
+                self.update(
+                    &h,
+                    -a.velocity_error_m_s[k],
+                    a.velocity_sigma_m_s.powi(2),
+                    dx,
+                );
+            }
+        }
+        let lateral: &[DVec3] = if self.in_port { &line.lateral } else { &[] };
+        for (i, l) in lateral.iter().enumerate() {
             let rl = r * *l;
             // Position: residual −(l·Rᵀp + o_i); turning e towards l_i by δα_i turns l_i
             // by −δα_i·e.
@@ -776,7 +821,8 @@ impl Filter {
                 self.update(&h, residual, gyr_var_mean, dx);
             }
         }
-        if self.enforce_depth_range {
+        let mut below_min_depth_m = 0.0;
+        if self.enforce_depth_range && self.in_port {
             let re = r * e;
             let mut h = [0.0; N];
             put3(&mut h, TH, re.cross(p));
@@ -787,6 +833,7 @@ impl Filter {
                 self.shaft.sensor_to_tip_m + e.dot(p_s) + (0..N).map(|i| h[i] * dx[i]).sum::<f64>();
             let (lo, hi) = self.shaft.depth_range_m;
             let bound = if predicted < lo {
+                below_min_depth_m = lo - predicted;
                 Some(lo)
             } else if predicted > hi {
                 Some(hi)
@@ -798,6 +845,7 @@ impl Filter {
                 self.update(&h, residual, 1e-10, dx);
             }
         }
+        below_min_depth_m
     }
 
     /// Sensor-to-pivot distance along the shaft, metres, and its standard deviation.

@@ -10,6 +10,7 @@
 //! | `filter.rs` | the error-state Kalman filter: strapdown + pivot constraint + zero-velocity updates |
 //! | `smoother.rs` | Rauch-Tung-Striebel smoothing: fixed-lag (live) and fixed-interval (offline); the output's last smoothing (rests, the port crossing, orientation noise) |
 //! | `tracker.rs` | [`InstrumentTracker`]: the live pipeline, one sample at a time, state saved and restored |
+//! | `port.rs` | whether the shaft is in its port: withdrawals, and the fit that finds a port again |
 //! | `pivot_calibration.rs` | the pivot calibration's result and its failures (the IMU's own calibration is [`crate::calibration`]) |
 //! | `batch.rs` | [`process_batch`]: a whole recording, live or offline (what `laptrace process --instrument` calls) |
 //! | [`bench`](mod@bench) | simulated recordings ([`bench::SimRecording`]), scoring against the simulator's truth and the bench behind `examples/instrument_bench.rs` |
@@ -57,6 +58,7 @@ mod batch;
 pub mod bench;
 mod filter;
 mod pivot_calibration;
+mod port;
 mod rest;
 mod smoother;
 mod tracker;
@@ -73,6 +75,7 @@ pub use batch::{
 pub use pivot_calibration::{
     Calibration, CalibrationError, CalibrationErrorKind, CalibrationStatus,
 };
+pub use port::{fit_pivot, NoPivot, PivotFit, PortSettings, StepPose};
 pub use rest::RestSettings;
 pub use tracker::{Estimates, InstrumentPose, InstrumentState, InstrumentTracker};
 
@@ -498,6 +501,8 @@ pub struct InstrumentSettings {
     pub rest: RestSettings,
     /// Pivot calibration.
     pub calibration: CalibrationSettings,
+    /// Withdrawals from the port and reinsertions.
+    pub port: PortSettings,
     /// Delay of the live output, seconds: the live pose is smoothed over this much of the
     /// future (a fixed-lag smoother), which removes the jumps of a causal filter at each
     /// correction. 0: the filter's own estimate (still delayed by half the rest
@@ -524,6 +529,7 @@ impl Default for InstrumentSettings {
             filter: FilterSettings::default(),
             rest: RestSettings::default(),
             calibration: CalibrationSettings::default(),
+            port: PortSettings::default(),
             live_lag_s: 1.0,
             depth_smoothing_s: 0.3,
             orientation_smoothing_s: 0.04,

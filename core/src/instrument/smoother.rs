@@ -64,6 +64,10 @@ pub struct StepRecord {
     pub tracking: bool,
     /// The interval's length, seconds.
     pub duration_s: f64,
+    /// Whether the shaft was in its port.
+    pub in_port: bool,
+    /// The port's position relative to the first port, world frame, metres.
+    pub port_m: DVec3,
 }
 
 /// `Gₖ₋₁` of a step, in the form at hand.
@@ -147,11 +151,13 @@ impl StepRecord {
             out(InstrumentPose {
                 index: s.index,
                 world_from_sensor: q,
-                tip_m: shaft.tip_m(q, p, &line),
+                tip_m: self.port_m + shaft.tip_m(q, p, &line),
                 depth_m: shaft.depth_m(q, p, &line),
-                sensor_position_m: p,
+                sensor_position_m: self.port_m + p,
                 at_rest: s.at_rest,
                 tracking: self.tracking,
+                in_port: self.in_port,
+                port_m: self.port_m,
             });
         }
     }
@@ -289,7 +295,7 @@ fn window<'a>(
     weights[half - (i - first)..]
         .iter()
         .zip(buffer.range(first..end))
-        .filter(move |(_, b)| b.pose.tracking && (!rest_only || b.pose.at_rest))
+        .filter(move |(_, b)| b.pose.tracking && b.pose.in_port && (!rest_only || b.pose.at_rest))
         .map(|(&w, b)| (w, b))
 }
 
@@ -312,7 +318,8 @@ impl OutputSmoother {
 
     fn smoothed(&self, i: usize) -> InstrumentPose {
         let c = self.buffer[i].pose;
-        if !c.tracking {
+        // Out of the port there is no pivot to smooth about: the strapdown's pose as it is.
+        if !c.tracking || !c.in_port {
             return c;
         }
         let buffer = &self.buffer;

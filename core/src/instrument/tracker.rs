@@ -15,8 +15,9 @@
 
 use glam::{DQuat, DVec3};
 
-use super::filter::{Filter, SampleNoise, Shaft, ShaftLine, N};
+use super::filter::{Anchor, Filter, SampleNoise, Shaft, ShaftLine, Step, N};
 use super::pivot_calibration::{Calibration, CalibrationErrorKind, CalibrationStatus};
+use super::port::{PortState, StepPose};
 use super::rest::{Moments, RestDetector};
 use super::smoother::{FixedLag, Gain, OutputSmoother, SampleRecord, StepRecord};
 use super::{CalibrationError, InstrumentSettings};
@@ -40,6 +41,12 @@ pub struct InstrumentPose {
     pub at_rest: bool,
     /// False for samples before the initial rest was found (their pose is meaningless).
     pub tracking: bool,
+    /// False while the instrument is out of its port (withdrawn): the pose is a free
+    /// strapdown's, metres off within seconds; metrics leave these samples out.
+    pub in_port: bool,
+    /// The port the instrument is in (or last was), relative to the first one, world
+    /// frame, metres: zero until it is put back into another port.
+    pub port_m: DVec3,
 }
 
 /// The filter's estimates of what it calibrates while it tracks.
@@ -95,6 +102,10 @@ struct Running {
     next_out: u64,
     /// Time of the last sample out of the delay line, seconds since the first input.
     filter_time_s: f64,
+    /// Whether the shaft is in its port.
+    port: PortState,
+    /// The port it is in, relative to the first one, world frame, metres.
+    port_m: DVec3,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -227,6 +238,8 @@ impl Core {
                 shaft: ShaftLine::of_axis(settings.geometry.shaft_axis),
                 tracking: false,
                 duration_s: 0.0,
+                in_port: true,
+                port_m: DVec3::ZERO,
             });
             return;
         };
@@ -360,6 +373,8 @@ impl Core {
             shaft: filter.nominal.shaft,
             tracking: true,
             duration_s,
+            in_port: true,
+            port_m: DVec3::ZERO,
         };
         out(record);
         self.stage = Stage::Running(Box::new(Running {
@@ -370,6 +385,8 @@ impl Core {
             samples_per_update,
             next_out: first_index + samples.len() as u64,
             filter_time_s: self.elapsed_s,
+            port: PortState::In,
+            port_m: DVec3::ZERO,
         }));
     }
 }
@@ -393,6 +410,8 @@ fn emit_untracked(block: Vec<(ImuSample, f64)>, first: u64, out: &mut impl FnMut
         shaft: ShaftLine::of_axis(crate::instrument::ShaftAxis::PosX),
         tracking: false,
         duration_s,
+        in_port: true,
+        port_m: DVec3::ZERO,
     });
 }
 
@@ -431,6 +450,8 @@ impl Running {
         // the interval rather than in it (see `Filter::step`).
         let n = self.interval.len();
         let gyr_around = self.rest.gyr_around(n, n.max(2));
+        let in_port = self.filter.in_port;
+        let port_m = self.port_m;
         let step = self.filter.step(gyr_around);
         match &mut self.phase {
             Phase::InitialRest => {
@@ -459,7 +480,7 @@ impl Running {
                     self.judge(settings, status);
                 }
             }
-            Phase::Tracking => {}
+            Phase::Tracking => self.watch_port(settings, &step),
         }
         out(StepRecord {
             samples: std::mem::take(&mut self.interval),
@@ -468,7 +489,57 @@ impl Running {
             shaft: line,
             tracking: true,
             duration_s: step.duration_s,
+            in_port,
+            port_m,
         });
+    }
+
+    /// Withdrawals and reinsertions (see `port.rs`), after each step while tracking.
+    fn watch_port(&mut self, settings: &InstrumentSettings, step: &Step) {
+        let f = &mut self.filter;
+        let n = f.nominal;
+        if self.port.is_in() {
+            let depth_rate_m_s = n
+                .shaft
+                .dir
+                .dot(n.world_from_sensor.inverse() * n.velocity_m_s);
+            if PortState::withdrawn(step.below_min_depth_m, depth_rate_m_s, &settings.port) {
+                f.in_port = false;
+                self.port = PortState::Out {
+                    since_s: self.filter_time_s,
+                    last_search_s: self.filter_time_s,
+                    steps: Vec::new(),
+                };
+            }
+            return;
+        }
+        let pose = StepPose {
+            t_s: self.filter_time_s,
+            world_from_sensor: n.world_from_sensor,
+            position_m: n.position_m,
+            shaft: n.shaft,
+            lateral_rotation_rad: step.lateral_rotation_rad,
+        };
+        let sensor_to_tip_m = f.shaft().sensor_to_tip_m;
+        let Some(fit) = self.port.push_out(pose, sensor_to_tip_m, &settings.port) else {
+            return;
+        };
+        if fit.pivot_m.length() <= settings.port.same_port_radius_m {
+            // The same port: what the fit calls the pivot is the strapdown's drift.
+            f.anchor = Some(Anchor {
+                position_error_m: fit.pivot_m,
+                position_sigma_m: fit.pivot_sigma_m,
+                velocity_error_m_s: fit.velocity_error_m_s,
+                velocity_sigma_m_s: fit.velocity_sigma_m_s,
+            });
+        } else {
+            // Another port: the world frame's origin moves to it.
+            self.port_m += fit.pivot_m;
+            f.nominal.position_m -= fit.pivot_m;
+            f.nominal.velocity_m_s -= fit.velocity_error_m_s;
+        }
+        f.in_port = true;
+        self.port = PortState::In;
     }
 
     /// Ends the calibration: judges the filter's estimate, then tracks with the depth
