@@ -13,9 +13,10 @@ use laptrace_core::protocol::{
     Decoder, DecoderStats, Event, Info, Message, ProfileId, Sample, DELIMITER,
 };
 use laptrace_core::stream::{DevicePose, StreamTracker};
-use laptrace_core::summary::{SessionSummary, Summarizer};
+use laptrace_core::summary::SessionSummary;
 use serde::Serialize;
 
+use crate::store::chunks::summarize_chunks;
 use crate::store::{Session, SessionView};
 
 /// The CSV header (docs/SESSIONS-API.md).
@@ -262,23 +263,12 @@ pub struct JsonExport {
 }
 
 /// The JSON export of `session` recorded as `raw` (read in chunks, never held whole).
-pub fn json(session: &Session, mut raw: impl Read, now_us: u64) -> io::Result<JsonExport> {
+pub fn json(session: &Session, raw: impl Read, now_us: u64) -> io::Result<JsonExport> {
     let mut infos: BTreeMap<u8, Info> = BTreeMap::new();
     let mut marks = Vec::new();
     let mut decoder = Decoder::new();
-    let mut summarizer = Summarizer::new();
-    let mut raw_bytes = 0;
-    let mut chunk = vec![0u8; 1 << 16];
-    loop {
-        let n = match raw.read(&mut chunk) {
-            Ok(0) => break,
-            Ok(n) => n,
-            Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
-            Err(e) => return Err(e),
-        };
-        raw_bytes += n;
-        summarizer.push(&chunk[..n]);
-        decoder.push(&chunk[..n], |event| match event {
+    let (raw_bytes, summary) = summarize_chunks(raw, |chunk| {
+        decoder.push(chunk, |event| match event {
             Event::Message(Message::Info(info)) => {
                 infos.insert(info.device_id, info);
             }
@@ -289,18 +279,18 @@ pub fn json(session: &Session, mut raw: impl Read, now_us: u64) -> io::Result<Js
             }),
             _ => {}
         });
-    }
+    })?;
     Ok(JsonExport {
         session: session.view(now_us, true),
         device_info: infos.values().map(InfoView::from).collect(),
         marks,
         decoder: decoder.stats(),
-        summary: summarizer.finish(),
+        summary,
         settings: ExportSettings {
             tracker: "laptrace_core::stream::StreamTracker (live tracker, default settings)",
             core_version: env!("CARGO_PKG_VERSION"),
             csv_columns: CSV_HEADER,
-            raw_bytes,
+            raw_bytes: raw_bytes as usize,
         },
     })
 }

@@ -4,6 +4,7 @@
 //! whichever file holds it.
 
 pub mod assessments;
+pub mod chunks;
 pub mod ids;
 pub mod library;
 pub mod queries;

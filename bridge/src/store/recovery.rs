@@ -7,9 +7,10 @@ use std::io::{self, Write as _};
 use std::path::Path;
 
 use laptrace_core::protocol::{encode, Decoder, Event, Mark, MarkKind, Message};
-use laptrace_core::summary::{summarize, SessionSummary};
+use laptrace_core::summary::SessionSummary;
 
 use crate::relay::ALL_DEVICES;
+use crate::store::chunks::{for_each_chunk, summarize_chunks};
 use crate::store::ids::SessionId;
 use crate::store::recorder::now_us;
 use crate::store::sessions::SessionError;
@@ -63,7 +64,7 @@ impl Recovered {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 struct Tail {
     /// Offset just past the last intact frame.
-    intact_end: usize,
+    intact_end: u64,
     /// Host time of the first mark, if any (the RecordingStarted the recorder writes first).
     first_mark_us: Option<u64>,
     /// Host time of the last mark, if any.
@@ -72,33 +73,46 @@ struct Tail {
     ends_stopped: bool,
 }
 
-fn scan_tail(bytes: &[u8]) -> Tail {
-    let mut decoder = Decoder::new();
-    let mut tail = Tail::default();
-    let mut block_start = 0;
-    for (i, &byte) in bytes.iter().enumerate() {
-        if byte != 0 {
-            continue;
-        }
-        let before = decoder.stats().frames_ok;
-        let mut stopped = false;
-        decoder.push(&bytes[block_start..=i], |event| {
-            if let Event::Message(message) = event {
-                if let Message::Mark(mark) = message {
-                    tail.first_mark_us.get_or_insert(mark.host_time_us);
-                    tail.last_mark_us = Some(mark.host_time_us);
-                }
-                stopped =
-                    matches!(message, Message::Mark(m) if m.kind == MarkKind::RecordingStopped);
+/// Finds a recording's [`Tail`] from its bytes pushed in order, split anywhere (frames
+/// straddle chunks; the decoder keeps the part of a block it has seen).
+#[derive(Debug, Default)]
+struct TailScan {
+    decoder: Decoder,
+    tail: Tail,
+    /// Bytes pushed so far.
+    offset: u64,
+}
+
+impl TailScan {
+    fn push(&mut self, bytes: &[u8]) {
+        let mut block_start = 0;
+        for (i, &byte) in bytes.iter().enumerate() {
+            if byte != 0 {
+                continue;
             }
-        });
-        if decoder.stats().frames_ok > before {
-            tail.intact_end = i + 1;
-            tail.ends_stopped = stopped;
+            let before = self.decoder.stats().frames_ok;
+            let mut stopped = false;
+            let tail = &mut self.tail;
+            self.decoder.push(&bytes[block_start..=i], |event| {
+                if let Event::Message(message) = event {
+                    if let Message::Mark(mark) = message {
+                        tail.first_mark_us.get_or_insert(mark.host_time_us);
+                        tail.last_mark_us = Some(mark.host_time_us);
+                    }
+                    stopped =
+                        matches!(message, Message::Mark(m) if m.kind == MarkKind::RecordingStopped);
+                }
+            });
+            if self.decoder.stats().frames_ok > before {
+                tail.intact_end = self.offset + i as u64 + 1;
+                tail.ends_stopped = stopped;
+            }
+            block_start = i + 1;
         }
-        block_start = i + 1;
+        // No delimiter in the rest: the decoder keeps it for the next push, with no event.
+        self.decoder.push(&bytes[block_start..], |_| {});
+        self.offset += bytes.len() as u64;
     }
-    tail
 }
 
 /// Closes every session a crash left open at its last intact frame: cuts a torn tail off
@@ -215,17 +229,20 @@ struct ClosedFile {
 /// one, appends a RecordingStopped mark at the time of its last write; `None` if the file
 /// is missing. `started_at_us`: the library's start, when it has a row.
 fn close_file(path: &Path, started_at_us: Option<i64>) -> io::Result<Option<ClosedFile>> {
-    let mut bytes = match std::fs::read(path) {
-        Ok(bytes) => bytes,
+    let file = match File::open(path) {
+        Ok(file) => file,
         Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(None),
         Err(e) => return Err(e),
     };
-    let last_write_us = std::fs::metadata(path)?
+    let last_write_us = file
+        .metadata()?
         .modified()
         .ok()
         .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
         .map(|d| d.as_micros() as i64);
-    let tail = scan_tail(&bytes);
+    let mut scan = TailScan::default();
+    let len = for_each_chunk(file, |chunk| scan.push(chunk))?;
+    let tail = scan.tail;
     let mark_us = |us: Option<u64>| us.map(|us| us as i64);
     let now = now_us() as i64;
     let started_at_us = started_at_us
@@ -243,11 +260,10 @@ fn close_file(path: &Path, started_at_us: Option<i64>) -> io::Result<Option<Clos
             .min(now)
     }
     .max(started_at_us);
-    let torn_bytes = (bytes.len() - tail.intact_end) as u64;
+    let torn_bytes = len - tail.intact_end;
     if torn_bytes > 0 {
-        bytes.truncate(tail.intact_end);
         let file = File::options().write(true).open(path)?;
-        file.set_len(tail.intact_end as u64)?;
+        file.set_len(tail.intact_end)?;
         file.sync_all()?;
     }
     if !tail.ends_stopped {
@@ -263,13 +279,14 @@ fn close_file(path: &Path, started_at_us: Option<i64>) -> io::Result<Option<Clos
         let mut file = File::options().append(true).open(path)?;
         file.write_all(&stop)?;
         file.sync_all()?;
-        bytes.extend_from_slice(&stop);
     }
+    // The file as it is now, read again: its tail was only known at its end.
+    let (raw_bytes, summary) = summarize_chunks(File::open(path)?, |_| {})?;
     Ok(Some(ClosedFile {
-        raw_bytes: bytes.len() as u64,
+        raw_bytes,
         started_at_us,
         ended_at_us,
-        summary: summarize(&bytes),
+        summary,
         torn_bytes,
     }))
 }
@@ -278,6 +295,20 @@ fn close_file(path: &Path, started_at_us: Option<i64>) -> io::Result<Option<Clos
 mod tests {
     use super::*;
     use laptrace_core::protocol::Sample;
+
+    /// The [`Tail`] of `bytes` pushed whole, checked to be the same pushed a byte at a time
+    /// and in pieces of 7 (frames straddling the pieces).
+    fn scan_tail(bytes: &[u8]) -> Tail {
+        let scan = |piece: usize| {
+            let mut scan = TailScan::default();
+            bytes.chunks(piece).for_each(|c| scan.push(c));
+            scan.tail
+        };
+        let whole = scan(bytes.len().max(1));
+        assert_eq!(scan(1), whole);
+        assert_eq!(scan(7), whole);
+        whole
+    }
 
     #[test]
     fn the_tail_ends_at_the_last_intact_frame() {
@@ -305,7 +336,7 @@ mod tests {
         assert_eq!(
             scan_tail(&bytes),
             Tail {
-                intact_end: whole,
+                intact_end: whole as u64,
                 first_mark_us: Some(42),
                 last_mark_us: Some(42),
                 ends_stopped: false,
@@ -316,7 +347,7 @@ mod tests {
         torn.extend_from_slice(&bytes[whole - 25..whole - 10]);
         torn.push(0);
         torn.extend_from_slice(&bytes[whole - 25..whole - 5]);
-        assert_eq!(scan_tail(&torn).intact_end, whole);
+        assert_eq!(scan_tail(&torn).intact_end, whole as u64);
         assert_eq!(scan_tail(&[]).intact_end, 0);
     }
 }

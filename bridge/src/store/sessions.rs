@@ -12,10 +12,11 @@ use std::io;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
-use laptrace_core::summary::{SessionSummary, Summarizer};
+use laptrace_core::summary::SessionSummary;
 
 use crate::assessment::Assessor;
 use crate::relay::Relay;
+use crate::store::chunks::summarize_chunks;
 use crate::store::ids::{RngError, SessionId, Token};
 use crate::store::queries::ShareRef;
 use crate::store::recorder::{now_us, Recorder, RecorderCounts};
@@ -546,24 +547,9 @@ impl Sessions {
     }
 }
 
-/// The length and summary of the recording at `path`, read a chunk at a time (an hour of
-/// two instruments is ~180 MB, never held whole).
+/// The length and summary of the recording at `path`, read a chunk at a time.
 fn summarize_file(path: &Path) -> io::Result<(u64, SessionSummary)> {
-    use std::io::Read as _;
-    let mut file = File::open(path)?;
-    let mut summarizer = Summarizer::new();
-    let (mut len, mut chunk) = (0u64, vec![0u8; 1 << 16]);
-    loop {
-        match file.read(&mut chunk) {
-            Ok(0) => return Ok((len, summarizer.finish())),
-            Ok(n) => {
-                len += n as u64;
-                summarizer.push(&chunk[..n]);
-            }
-            Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
-            Err(e) => return Err(e),
-        }
-    }
+    summarize_chunks(File::open(path)?, |_| {})
 }
 
 /// What reading `session`'s recording at `path` failing means.
