@@ -12,7 +12,7 @@ mod common;
 use std::process::Command;
 use std::time::Duration;
 
-use common::{parse_response, temp_dir, Bridge, HttpResponse};
+use common::{addr_of, parse_response, temp_dir, Bridge, HttpResponse};
 use futures_util::{SinkExt, StreamExt};
 use serde_json::{json, Value};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
@@ -533,11 +533,7 @@ async fn route_matrix_on_loopback() {
     let dir = temp_dir("access-loopback");
     let data = dir.join("data");
     let bridge = Bridge::serve(&["--simulate", "--data-dir", data.to_str().unwrap()]);
-    let addr = bridge
-        .url
-        .trim_start_matches("http://")
-        .trim_end_matches('/')
-        .to_owned();
+    let addr = addr_of(&bridge.url);
     let world = World::new(addr, false, &data).await;
     let (checked, wrong) = walk(&world, &table("### Bound to loopback")).await;
     report("bound to loopback", checked, &wrong);
@@ -586,11 +582,7 @@ async fn route_matrix_beyond_loopback() {
             )
         }
     };
-    let addr = bridge
-        .url
-        .trim_start_matches("http://")
-        .trim_end_matches('/')
-        .to_owned();
+    let addr = addr_of(&bridge.url);
     assert!(!addr.starts_with("127."), "{addr}");
     let world = World::new(addr.clone(), true, &data).await;
     let (checked, wrong) = walk(&world, &table("### Bound beyond loopback")).await;

@@ -11,7 +11,7 @@ mod common;
 
 use std::time::{Duration, Instant};
 
-use common::{connect_ws, http, igtl_port, post_json, temp_dir, Bridge};
+use common::{addr_of, connect_ws, http, igtl_port, post_json, temp_dir, Bridge};
 use futures_util::{SinkExt as _, StreamExt as _};
 use serde_json::json;
 use tokio::io::{AsyncReadExt as _, AsyncWriteExt as _};
@@ -30,12 +30,6 @@ fn peak_rss_mb(pid: u32) -> f64 {
         .and_then(|v| v.split_whitespace().next()?.parse().ok())
         .unwrap();
     kb / 1024.0
-}
-
-fn addr_of(url: &str) -> String {
-    url.trim_start_matches("http://")
-        .trim_end_matches('/')
-        .to_owned()
 }
 
 /// A viewer: reads `/ws` for `seconds`; the number of messages and the gaps between them.

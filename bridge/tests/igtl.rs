@@ -8,7 +8,7 @@ mod py;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use common::{http_get, igtl_port, temp_dir, Bridge};
+use common::{addr_of, http_get, igtl_port, temp_dir, Bridge};
 use futures_util::StreamExt;
 use glam::{DMat3, DQuat};
 use serde_json::Value;
@@ -19,10 +19,7 @@ const RATE_HZ: f64 = 60.0;
 
 /// Collects `/ws/poses` until `stop` resolves.
 async fn collect_poses(url: String, stop: tokio::sync::oneshot::Receiver<()>) -> Vec<Value> {
-    let addr = url
-        .trim_start_matches("http://")
-        .trim_end_matches('/')
-        .to_owned();
+    let addr = addr_of(&url);
     let stream = TcpStream::connect(&addr).await.unwrap();
     let (mut ws, _) = tokio_tungstenite::client_async(format!("ws://{addr}/ws/poses"), stream)
         .await

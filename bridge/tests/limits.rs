@@ -8,17 +8,11 @@ mod common;
 
 use std::time::{Duration, Instant};
 
-use common::{connect_ws, http, parse_response, Bridge};
+use common::{addr_of, connect_ws, http, parse_response, Bridge};
 use laptrace_bridge::http::server::Limits;
 use laptrace_bridge::http::MAX_VIEWERS;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
-
-fn addr_of(url: &str) -> String {
-    url.trim_start_matches("http://")
-        .trim_end_matches('/')
-        .to_owned()
-}
 
 /// Reads until the server closes; how long that took.
 async fn time_to_close(stream: &mut TcpStream, limit: Duration) -> Duration {

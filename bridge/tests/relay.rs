@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use axum::body::Body;
 use axum::http::{header, Request, StatusCode};
-use common::{connect_ws, read_until, sample_frames, wait_for_health, Received};
+use common::{addr_of, connect_ws, read_until, sample_frames, wait_for_health, Received};
 use futures_util::StreamExt as _;
 use laptrace_bridge::http::assets;
 use laptrace_bridge::{app, AppState, Relay};
@@ -82,11 +82,7 @@ async fn a_client_that_never_reads_does_not_hold_up_another() {
     listening.set_send_buffer_size(16 * 1024).unwrap();
     listening.bind("127.0.0.1:0".parse().unwrap()).unwrap();
     let url = serve_on(listening.listen(16).unwrap(), relay.clone());
-    let addr = url
-        .trim_start_matches("http://")
-        .trim_end_matches('/')
-        .parse()
-        .unwrap();
+    let addr = addr_of(&url).parse().unwrap();
 
     // The stuck client: a tiny receive buffer, and it never reads.
     let socket = TcpSocket::new_v4().unwrap();

@@ -133,12 +133,16 @@ impl Received {
     }
 }
 
+/// `host:port` of a bridge's `http://host:port/` URL.
+pub fn addr_of(url: &str) -> String {
+    url.trim_start_matches("http://")
+        .trim_end_matches('/')
+        .to_owned()
+}
+
 /// Connects a WebSocket client to `base_url` (`http://host:port/`) + `ws`.
 pub async fn connect_ws(base_url: &str) -> WsClient {
-    let addr = base_url
-        .trim_start_matches("http://")
-        .trim_end_matches('/')
-        .to_owned();
+    let addr = addr_of(base_url);
     let stream = TcpStream::connect(&addr).await.unwrap();
     let (ws, _response) = tokio_tungstenite::client_async(format!("ws://{addr}/ws"), stream)
         .await
@@ -204,8 +208,8 @@ pub async fn http(
     headers: &[(&str, &str)],
     body: &[u8],
 ) -> HttpResponse {
-    let addr = base_url.trim_start_matches("http://").trim_end_matches('/');
-    let mut stream = TcpStream::connect(addr).await.unwrap();
+    let addr = addr_of(base_url);
+    let mut stream = TcpStream::connect(&addr).await.unwrap();
     let mut request = format!("{method} {path} HTTP/1.1\r\nConnection: close\r\n");
     if !headers
         .iter()
