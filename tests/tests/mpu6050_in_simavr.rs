@@ -373,32 +373,46 @@ fn run_mpus_on_pty(mpus: Vec<MpuOptions>, seconds: f64) -> (PtyLink, Done) {
     (link, done)
 }
 
-#[test]
-fn mpu6050_sketch_without_an_imu_at_boot() {
-    // Only the second IMU (AD0 high): it is device 1, alone, at the one-IMU rate.
-    let (link, done) = run_on_pty(&[0x69], 1.5);
+/// The board took the IMU at 0x69 alone (`case` says why the other is not there): a clean
+/// link, an Info for device 1 only, at the one-IMU rate (1 kHz), more than 1000 samples from
+/// it with the model's still counts, and the sketch's set-up in its registers. Returns how
+/// many samples it sent.
+fn streams_device_1_alone(link: &PtyLink, done: &Done, case: &str) -> usize {
     let stats = link.stats();
     assert_eq!(
         (stats.crc_errors, stats.malformed, stats.gaps),
         (0, 0, 0),
-        "{stats:?}"
+        "{case}: {stats:?}"
     );
     let infos = wire::infos(&link.events);
     assert_eq!(
-        infos.len(),
-        1,
-        "an Info for the IMU present only: {infos:?}"
+        infos
+            .iter()
+            .map(|i| (i.device_id, i.sample_rate_hz))
+            .collect::<Vec<_>>(),
+        [(1, 1000)],
+        "{case}: an Info for device 1 only, at 1 kHz: {infos:?}"
     );
-    assert_eq!((infos[0].device_id, infos[0].sample_rate_hz), (1, 1000));
     let samples = wire::samples(&link.events);
-    assert!(samples.len() > 1000, "{} samples", samples.len());
-    assert!(samples
-        .iter()
-        .all(|s| s.device_id == 1 && s.raw == [0, 0, 8192, 0, 0, 0]));
-    check_configured(&done, 0x69);
+    assert!(samples.len() > 1000, "{case}: {} samples", samples.len());
+    assert!(
+        samples
+            .iter()
+            .all(|s| s.device_id == 1 && s.raw == [0, 0, 8192, 0, 0, 0]),
+        "{case}: samples from device 1 only, with the model's counts"
+    );
+    check_configured(done, 0x69);
+    samples.len()
+}
+
+#[test]
+fn mpu6050_sketch_without_an_imu_at_boot() {
+    // Only the second IMU (AD0 high): it is device 1, alone, at the one-IMU rate.
+    let (link, done) = run_on_pty(&[0x69], 1.5);
+    let samples = streams_device_1_alone(&link, &done, "the IMU at 0x68 is absent");
     eprintln!(
         "IMU at 0x68 absent: Info for device 1 only, {} samples from device 1",
-        samples.len()
+        samples
     );
 
     // None at all: no Info, no samples, and a Status a second (device 0, not streaming)
@@ -441,27 +455,14 @@ fn mpu6050_sketch_with_other_who_am_i_answers() {
         },
     ];
     let (link, done) = run_mpus_on_pty(mpus, 1.5);
-    let stats = link.stats();
-    assert_eq!(
-        (stats.crc_errors, stats.malformed, stats.gaps),
-        (0, 0, 0),
-        "{stats:?}"
+    let samples = streams_device_1_alone(
+        &link,
+        &done,
+        "the MPU-6500 at 0x69 is taken, the ICM-20689 at 0x68 is not",
     );
-    let infos = wire::infos(&link.events);
-    assert_eq!(
-        infos.iter().map(|i| i.device_id).collect::<Vec<_>>(),
-        [1],
-        "the MPU-6500 at 0x69 is taken, the ICM-20689 at 0x68 is not: {infos:?}"
-    );
-    let samples = wire::samples(&link.events);
-    assert!(samples.len() > 1000, "{} samples", samples.len());
-    assert!(samples
-        .iter()
-        .all(|s| s.device_id == 1 && s.raw == [0, 0, 8192, 0, 0, 0]));
-    check_configured(&done, 0x69);
     eprintln!(
         "WHO_AM_I 0x98 at 0x68 left out, 0x70 at 0x69 streams: {} samples from device 1",
-        samples.len()
+        samples
     );
 }
 
