@@ -75,7 +75,7 @@ pub use batch::{
 pub use pivot_calibration::{
     Calibration, CalibrationError, CalibrationErrorKind, CalibrationStatus,
 };
-pub use port::{fit_pivot, NoPivot, PivotFit, PortSettings, StepPose};
+pub use port::{fit_pivot, DriftPrior, NoPivot, PivotFit, PortSettings, StepPose};
 pub use rest::RestSettings;
 pub use tracker::{Estimates, InstrumentPose, InstrumentState, InstrumentTracker};
 

@@ -29,11 +29,15 @@
 //!   (the pivot lies on the shaft: the filter's pivot-position row with a free pivot).
 //!   The fit is accepted when its RMS residual is small, the shaft turned enough for the
 //!   pivot to be seen, the pivot's standard deviation is small and the tip is beyond it.
-//!   A pivot within [`PortSettings::same_port_radius_m`] of the old one is the same port:
-//!   the fit's `c` is the strapdown's drift, and the filter takes it as a measurement (its
-//!   smoother carries the correction back over the time outside). One further away is
-//!   another port: the world frame moves there (`port_m` on each pose) and the filter's
-//!   position is shifted to it.
+//!   The fit's pivot, in the strapdown's coordinates, is the strapdown's drift: the filter
+//!   takes it as a measurement (its smoother carries the correction back over the time
+//!   outside).
+//! - **Which port.** The instrument is taken to be back in the port it left. A free
+//!   strapdown drifts 5-30 cm over a few seconds out (measured on the MPU-6050's
+//!   simulation, 4 s out), more than the 6-12 cm between a box trainer's ports, so the
+//!   inertial data alone cannot tell them apart; an instrument put into the other port
+//!   (a hand swap) is tracked about the old one, its tip off by the ports' spacing and its
+//!   path length and depth unharmed.
 
 use glam::{DMat3, DQuat, DVec3};
 
@@ -61,10 +65,6 @@ pub struct PortSettings {
     /// Least depth of the tip beyond a fitted pivot, metres (a shaft turned about a point
     /// behind its tip is not in a port).
     pub min_depth_m: f64,
-    /// A pivot found within this distance of the previous one is the same port, metres.
-    /// Box trainers' ports are 6-12 cm apart; a free strapdown drifts a few centimetres
-    /// over a few seconds.
-    pub same_port_radius_m: f64,
 }
 
 impl Default for PortSettings {
@@ -78,7 +78,6 @@ impl Default for PortSettings {
             min_rotation_rad: 0.08,
             max_pivot_sigma_m: 5e-3,
             min_depth_m: 0.02,
-            same_port_radius_m: 0.04,
         }
     }
 }
@@ -134,10 +133,27 @@ pub enum NoPivot {
 
 const UNKNOWNS: usize = 9;
 
+/// How large the strapdown's drift can be at the window's end: the filter's own standard
+/// deviations of its velocity and of its accelerometer bias. The fit takes them as priors
+/// on `δv` and `δa`: without them a hand that carries the instrument smoothly would read
+/// as drift, and its path as a pivot.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DriftPrior {
+    /// σ of the velocity, m/s.
+    pub velocity_sigma_m_s: f64,
+    /// σ of the acceleration error, m/s².
+    pub acceleration_sigma_m_s2: f64,
+}
+
+/// The residual a fixed pivot leaves in the fit's rows (the filter's lateral wander of the
+/// shaft at the port), metres: the scale that weighs the priors against the rows.
+const ROW_SIGMA_M: f64 = 1e-3;
+
 /// Fits a fixed pivot to `window` (oldest first); see the module's doc for the model.
 pub fn fit_pivot(
     window: &[StepPose],
     sensor_to_tip_m: f64,
+    prior: &DriftPrior,
     settings: &PortSettings,
 ) -> Result<PivotFit, NoPivot> {
     let Some(last) = window.last() else {
@@ -185,6 +201,13 @@ pub fn fit_pivot(
         }
         btb += b * b;
     });
+    // The priors as rows of their own: δvᵢ·(σ_row/σ_v) = 0, δaᵢ·(σ_row/σ_a) = 0.
+    let wv = (ROW_SIGMA_M / prior.velocity_sigma_m_s.max(1e-6)).powi(2);
+    let wa = (ROW_SIGMA_M / prior.acceleration_sigma_m_s2.max(1e-6)).powi(2);
+    for i in 0..3 {
+        ata[3 + i][3 + i] += wv;
+        ata[6 + i][6 + i] += wa;
+    }
     let l = linalg::cholesky(&ata).ok_or(NoPivot::Singular)?;
     let x = linalg::solve(&l, &atb);
     let n = (2 * window.len()) as f64;
@@ -250,6 +273,7 @@ impl PortState {
         &mut self,
         step: StepPose,
         sensor_to_tip_m: f64,
+        prior: &DriftPrior,
         settings: &PortSettings,
     ) -> Option<PivotFit> {
         let PortState::Out {
@@ -269,7 +293,7 @@ impl PortState {
             return None;
         }
         *last_search_s = step.t_s;
-        fit_pivot(steps, sensor_to_tip_m, settings).ok()
+        fit_pivot(steps, sensor_to_tip_m, prior, settings).ok()
     }
 }
 
@@ -305,12 +329,17 @@ mod tests {
             .collect()
     }
 
+    const LOOSE: DriftPrior = DriftPrior {
+        velocity_sigma_m_s: 0.1,
+        acceleration_sigma_m_s2: 0.2,
+    };
+
     #[test]
     fn finds_a_pivot_through_a_drifting_strapdown() {
         let pivot = DVec3::new(0.1, -0.05, 0.02);
         let (dv, da) = (DVec3::new(0.02, -0.01, 0.03), DVec3::new(0.05, 0.02, -0.04));
         let steps = pivoting(pivot, 0.2, |tau| dv * tau + 0.5 * da * tau * tau);
-        let fit = fit_pivot(&steps, 0.4, &PortSettings::default()).unwrap();
+        let fit = fit_pivot(&steps, 0.4, &LOOSE, &PortSettings::default()).unwrap();
         // The drift's offset at the window's end is zero by construction: c is the pivot.
         assert!((fit.pivot_m - pivot).length() < 1e-6, "{fit:?}");
         assert!((fit.velocity_error_m_s - dv).length() < 1e-6, "{fit:?}");
@@ -323,7 +352,7 @@ mod tests {
         let steps = pivoting(DVec3::ZERO, 0.2, |tau| {
             DVec3::new(0.0, 0.05 * (6.0 * tau).sin(), 0.03 * tau)
         });
-        let got = fit_pivot(&steps, 0.4, &PortSettings::default());
+        let got = fit_pivot(&steps, 0.4, &LOOSE, &PortSettings::default());
         assert!(matches!(got, Err(NoPivot::NotPivoting(_))), "{got:?}");
     }
 
@@ -334,7 +363,7 @@ mod tests {
             s.lateral_rotation_rad = 0.0;
         }
         assert_eq!(
-            fit_pivot(&steps, 0.4, &PortSettings::default()),
+            fit_pivot(&steps, 0.4, &LOOSE, &PortSettings::default()),
             Err(NoPivot::TooLittleRotation)
         );
     }
@@ -342,7 +371,7 @@ mod tests {
     #[test]
     fn a_pivot_behind_the_tip_is_not_a_port() {
         let steps = pivoting(DVec3::ZERO, 0.45, |_| DVec3::ZERO);
-        let got = fit_pivot(&steps, 0.4, &PortSettings::default());
+        let got = fit_pivot(&steps, 0.4, &LOOSE, &PortSettings::default());
         assert!(matches!(got, Err(NoPivot::NotOnShaft(_))), "{got:?}");
     }
 }

@@ -66,8 +66,6 @@ pub struct StepRecord {
     pub duration_s: f64,
     /// Whether the shaft was in its port.
     pub in_port: bool,
-    /// The port's position relative to the first port, world frame, metres.
-    pub port_m: DVec3,
 }
 
 /// `Gₖ₋₁` of a step, in the form at hand.
@@ -151,13 +149,12 @@ impl StepRecord {
             out(InstrumentPose {
                 index: s.index,
                 world_from_sensor: q,
-                tip_m: self.port_m + shaft.tip_m(q, p, &line),
+                tip_m: shaft.tip_m(q, p, &line),
                 depth_m: shaft.depth_m(q, p, &line),
-                sensor_position_m: self.port_m + p,
+                sensor_position_m: p,
                 at_rest: s.at_rest,
                 tracking: self.tracking,
                 in_port: self.in_port,
-                port_m: self.port_m,
             });
         }
     }

@@ -15,9 +15,9 @@
 
 use glam::{DQuat, DVec3};
 
-use super::filter::{Anchor, Filter, SampleNoise, Shaft, ShaftLine, Step, N};
+use super::filter::{Anchor, Filter, SampleNoise, Shaft, ShaftLine, Step, BA, N, V};
 use super::pivot_calibration::{Calibration, CalibrationErrorKind, CalibrationStatus};
-use super::port::{PortState, StepPose};
+use super::port::{DriftPrior, PortState, StepPose};
 use super::rest::{Moments, RestDetector};
 use super::smoother::{FixedLag, Gain, OutputSmoother, SampleRecord, StepRecord};
 use super::{CalibrationError, InstrumentSettings};
@@ -42,11 +42,8 @@ pub struct InstrumentPose {
     /// False for samples before the initial rest was found (their pose is meaningless).
     pub tracking: bool,
     /// False while the instrument is out of its port (withdrawn): the pose is a free
-    /// strapdown's, metres off within seconds; metrics leave these samples out.
+    /// strapdown's, centimetres off within seconds; metrics leave these samples out.
     pub in_port: bool,
-    /// The port the instrument is in (or last was), relative to the first one, world
-    /// frame, metres: zero until it is put back into another port.
-    pub port_m: DVec3,
 }
 
 /// The filter's estimates of what it calibrates while it tracks.
@@ -104,8 +101,6 @@ struct Running {
     filter_time_s: f64,
     /// Whether the shaft is in its port.
     port: PortState,
-    /// The port it is in, relative to the first one, world frame, metres.
-    port_m: DVec3,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -239,7 +234,6 @@ impl Core {
                 tracking: false,
                 duration_s: 0.0,
                 in_port: true,
-                port_m: DVec3::ZERO,
             });
             return;
         };
@@ -374,7 +368,6 @@ impl Core {
             tracking: true,
             duration_s,
             in_port: true,
-            port_m: DVec3::ZERO,
         };
         out(record);
         self.stage = Stage::Running(Box::new(Running {
@@ -386,7 +379,6 @@ impl Core {
             next_out: first_index + samples.len() as u64,
             filter_time_s: self.elapsed_s,
             port: PortState::In,
-            port_m: DVec3::ZERO,
         }));
     }
 }
@@ -411,7 +403,6 @@ fn emit_untracked(block: Vec<(ImuSample, f64)>, first: u64, out: &mut impl FnMut
         tracking: false,
         duration_s,
         in_port: true,
-        port_m: DVec3::ZERO,
     });
 }
 
@@ -451,7 +442,6 @@ impl Running {
         let n = self.interval.len();
         let gyr_around = self.rest.gyr_around(n, n.max(2));
         let in_port = self.filter.in_port;
-        let port_m = self.port_m;
         let step = self.filter.step(gyr_around);
         match &mut self.phase {
             Phase::InitialRest => {
@@ -490,7 +480,6 @@ impl Running {
             tracking: true,
             duration_s: step.duration_s,
             in_port,
-            port_m,
         });
     }
 
@@ -521,23 +510,30 @@ impl Running {
             lateral_rotation_rad: step.lateral_rotation_rad,
         };
         let sensor_to_tip_m = f.shaft().sensor_to_tip_m;
-        let Some(fit) = self.port.push_out(pose, sensor_to_tip_m, &settings.port) else {
+        let sd = |i: usize| {
+            (0..3)
+                .map(|k| f.cov[i + k][i + k])
+                .fold(0.0, f64::max)
+                .sqrt()
+        };
+        let prior = DriftPrior {
+            velocity_sigma_m_s: sd(V),
+            acceleration_sigma_m_s2: sd(BA),
+        };
+        let Some(fit) = self
+            .port
+            .push_out(pose, sensor_to_tip_m, &prior, &settings.port)
+        else {
             return;
         };
-        if fit.pivot_m.length() <= settings.port.same_port_radius_m {
-            // The same port: what the fit calls the pivot is the strapdown's drift.
-            f.anchor = Some(Anchor {
-                position_error_m: fit.pivot_m,
-                position_sigma_m: fit.pivot_sigma_m,
-                velocity_error_m_s: fit.velocity_error_m_s,
-                velocity_sigma_m_s: fit.velocity_sigma_m_s,
-            });
-        } else {
-            // Another port: the world frame's origin moves to it.
-            self.port_m += fit.pivot_m;
-            f.nominal.position_m -= fit.pivot_m;
-            f.nominal.velocity_m_s -= fit.velocity_error_m_s;
-        }
+        // What the fit calls the pivot, in the strapdown's coordinates, is its drift: the
+        // port is taken to be the one it left (see `port.rs` for why another cannot be told).
+        f.anchor = Some(Anchor {
+            position_error_m: fit.pivot_m,
+            position_sigma_m: fit.pivot_sigma_m,
+            velocity_error_m_s: fit.velocity_error_m_s,
+            velocity_sigma_m_s: fit.velocity_sigma_m_s,
+        });
         f.in_port = true;
         self.port = PortState::In;
     }
