@@ -58,6 +58,9 @@ pub struct InstrumentFix {
     /// False for samples before the initial rest was found (their pose is meaningless:
     /// the tracker needs ~1 s of rest to start).
     pub tracking: bool,
+    /// False while the instrument is out of its port (withdrawn): the tip is a free
+    /// strapdown's guess, and metrics leave the sample out.
+    pub in_port: bool,
 }
 
 /// A tracked sample of one device.
@@ -207,6 +210,7 @@ fn instrument_pose(
             depth_m: p.depth_m,
             calibration,
             tracking: p.tracking,
+            in_port: p.in_port,
         }),
     }
 }

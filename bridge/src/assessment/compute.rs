@@ -15,7 +15,7 @@
 use std::collections::BTreeSet;
 
 use glam::DVec3;
-use laptrace_core::instrument;
+use laptrace_core::instrument::{self, InstrumentPose};
 use laptrace_core::metrics::{self, Dominant, Kinematics, MetricSettings, TrajectorySample};
 use laptrace_core::protocol::{Decoder, Event, Message, ProfileId};
 use laptrace_core::setup::DeviceSetup;
@@ -169,6 +169,8 @@ fn failed(
         calibration: None,
         samples: 0,
         samples_lost: 0,
+        withdrawals: 0,
+        out_of_port_s: 0.0,
         error: Some(why),
         metrics: Vec::new(),
         traces: None,
@@ -224,19 +226,8 @@ fn assess_device(
         mean_nis: c.mean_nis,
         ended_at_s: c.ended_at_s,
     };
-    // The task: tracked poses after the calibration ended.
-    let trajectory: Vec<TrajectorySample> = rec
-        .times_s
-        .iter()
-        .zip(&out.samples)
-        .filter(|(t, p)| p.tracking && **t > c.ended_at_s)
-        .map(|(&t_s, p)| TrajectorySample {
-            t_s,
-            tip_m: p.tip_m,
-            depth_m: p.depth_m,
-            shaft_unit: p.tip_m.normalize_or_zero(),
-        })
-        .collect();
+    let (trajectory, withdrawals, out_of_port_s) =
+        task_in_port(&rec.times_s, &out.samples, c.ended_at_s, step.median_s);
     let mut result = InstrumentMetrics {
         device_id,
         role: role.to_owned(),
@@ -244,6 +235,8 @@ fn assess_device(
         calibration: Some(calibration),
         samples: rec.samples.len(),
         samples_lost: rec.samples_lost,
+        withdrawals,
+        out_of_port_s,
         error: None,
         metrics: Vec::new(),
         traces: None,
@@ -269,6 +262,52 @@ fn assess_device(
         .collect();
     result.traces = Some(traces(&kinematics));
     (result, Some(trajectory))
+}
+
+/// The task: tracked poses after the calibration ended (`ended_at_s`), in the port; with
+/// the withdrawals and the time out of the port. The time out is cut out (later samples
+/// move back by it), so neither the straight line from where the tip left to where it came
+/// back nor the time away count in any metric.
+fn task_in_port(
+    times_s: &[f64],
+    poses: &[InstrumentPose],
+    ended_at_s: f64,
+    dt_s: f64,
+) -> (Vec<TrajectorySample>, u32, f64) {
+    let task = times_s
+        .iter()
+        .zip(poses)
+        .filter(|(t, p)| p.tracking && **t > ended_at_s);
+    let (mut trajectory, mut withdrawals, mut out_of_port_s) = (Vec::new(), 0u32, 0.0);
+    let mut last_in: Option<f64> = None;
+    let mut was_in = true;
+    let mut last_t_s = None;
+    for (&t_s, p) in task {
+        last_t_s = Some(t_s);
+        if !p.in_port {
+            withdrawals += u32::from(was_in);
+            was_in = false;
+            continue;
+        }
+        if !was_in {
+            if let Some(last) = last_in {
+                out_of_port_s += t_s - last - dt_s;
+            }
+            was_in = true;
+        }
+        last_in = Some(t_s);
+        trajectory.push(TrajectorySample {
+            t_s: t_s - out_of_port_s,
+            tip_m: p.tip_m,
+            depth_m: p.depth_m,
+            shaft_unit: p.tip_m.normalize_or_zero(),
+        });
+    }
+    if let (false, Some(last), Some(end)) = (was_in, last_in, last_t_s) {
+        // Still out at the end of the recording.
+        out_of_port_s += end - last;
+    }
+    (trajectory, withdrawals, out_of_port_s)
 }
 
 /// Averages of `values` over bins of `bin` points.
@@ -345,6 +384,39 @@ mod tests {
 
     fn setups(v: serde_json::Value) -> Vec<DeviceSetup> {
         serde_json::from_value(v).unwrap()
+    }
+
+    #[test]
+    fn the_time_out_of_the_port_is_cut_out_of_the_task() {
+        // 10 ms samples along x at 1 m/s; out of the port from 1.00 to 1.49 s, and again
+        // from 2.50 s to the end. Calibrated at 0.2 s.
+        let dt = 0.01;
+        let times: Vec<f64> = (0..300).map(|i| i as f64 * dt).collect();
+        let poses: Vec<InstrumentPose> = times
+            .iter()
+            .map(|&t| InstrumentPose {
+                index: 0,
+                world_from_sensor: glam::DQuat::IDENTITY,
+                tip_m: DVec3::new(t, 0.0, -0.1),
+                depth_m: 0.1,
+                sensor_position_m: DVec3::ZERO,
+                at_rest: false,
+                tracking: true,
+                in_port: !((1.0..1.495).contains(&t) || t >= 2.495),
+            })
+            .collect();
+        let (task, withdrawals, out_s) = task_in_port(&times, &poses, 0.2, dt);
+        assert_eq!(withdrawals, 2);
+        // 50 samples out in the middle, 50 at the end (the last one in is at 2.49 s).
+        assert!((out_s - 1.0).abs() < 1e-9, "{out_s}");
+        assert_eq!(task.len(), 300 - 21 - 100);
+        // Time runs on without a hole: the sample after the first withdrawal follows the
+        // one before it by one step.
+        let gap = task
+            .windows(2)
+            .map(|w| w[1].t_s - w[0].t_s)
+            .fold(0.0, f64::max);
+        assert!((gap - dt).abs() < 1e-9, "{gap}");
     }
 
     #[test]

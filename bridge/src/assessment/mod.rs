@@ -30,8 +30,9 @@ pub use view::{
 pub use worker::{AssessError, Assessor};
 
 /// Version of the computation; stored rows of another version are recomputed. 2: path
-/// length and depth path count only motion above the recording's own noise floor.
-pub const ASSESSMENT_VERSION: i64 = 2;
+/// length and depth path count only motion above the recording's own noise floor. 3: the
+/// time out of the port is left out.
+pub const ASSESSMENT_VERSION: i64 = 3;
 
 /// Rate of the stored tip path, Hz: what [`laptrace_core::compare`] resamples to anyway.
 pub const PATH_RATE_HZ: f64 = 5.0;
@@ -123,6 +124,13 @@ pub struct InstrumentMetrics {
     pub samples: usize,
     /// Samples lost (sequence gaps).
     pub samples_lost: u64,
+    /// Times the instrument was withdrawn from its port during the task.
+    #[serde(default)]
+    pub withdrawals: u32,
+    /// Time it spent out of the port during the task, seconds: left out of every metric
+    /// (the task's time is the time in the port).
+    #[serde(default)]
+    pub out_of_port_s: f64,
     /// Why there are no metrics, in a sentence that says what to do.
     pub error: Option<String>,
     /// The metrics, in `core::metrics`' order.

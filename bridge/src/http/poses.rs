@@ -33,6 +33,7 @@ pub fn pose_json(tracking: &Tracking, p: &TrackedPose) -> Value {
         "depth_m": p.depth_m,
         "quaternion": [q.x, q.y, q.z, q.w],
         "at_rest": p.at_rest,
+        "in_port": p.in_port,
         "lag_s": p.lag_s,
         "calibration": p.calibration.as_str(),
     });

@@ -185,6 +185,8 @@ pub struct TrackedPose {
     pub pivot_from_sensor: DQuat,
     /// Whether the instrument was at rest.
     pub at_rest: bool,
+    /// False while the instrument is out of its port: the tip is a free strapdown's guess.
+    pub in_port: bool,
     /// How far behind the newest sample this pose came out (the tracker's smoothing lag),
     /// seconds of device time.
     pub lag_s: f64,
@@ -458,6 +460,7 @@ impl Worker {
                 depth_m: fix.depth_m,
                 pivot_from_sensor: p.world_from_sensor,
                 at_rest: p.at_rest,
+                in_port: fix.in_port,
                 calibration: Calibration::of(fix.calibration),
                 released_at,
             };
