@@ -12,7 +12,7 @@ use laptrace_core::instrument::{CalibrationError, CalibrationStatus};
 use laptrace_core::stream::{DevicePose, InstrumentFix, StreamStats, StreamTracker, TrackingMode};
 
 use crate::instrument::{tip_is_known, DeviceModes, DeviceSettings, SettingsBook};
-use crate::path::PathPoint;
+use crate::path::{strip_ranges, strips_length_m, PathPoint};
 
 /// A point is kept once the tip has moved this far from the last kept one (m): finer than
 /// a pixel at any sensible zoom, coarse enough that a long session stays a few 10 000
@@ -80,10 +80,17 @@ impl ReplayTracker {
     }
 }
 
-/// One device's path through a recording, decimated by distance, oldest first.
+/// One device's path through a recording, decimated by distance, oldest first. It breaks
+/// where the tip was not known for a while (an instrument out of its port): the points
+/// after such a gap start a new strip ([`Track::strip_starts`]), so the line does not join
+/// the exit to the reinsertion.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Track {
     points: Vec<PathPoint>,
+    /// Indices of the points that start a strip after a break, ascending, never 0.
+    strip_starts: Vec<usize>,
+    /// The next point pushed starts a new strip.
+    broken: bool,
     /// The newest pose, kept apart until [`Track::close`] so decimation can compare with it.
     latest: Option<PathPoint>,
     samples: u64,
@@ -102,13 +109,12 @@ impl Track {
             .collect();
         Self {
             points,
-            latest: None,
             samples,
-            step_m: 0.0,
+            ..Self::default()
         }
     }
 
-    fn push(&mut self, t_s: f64, position_m: DVec3) {
+    pub(crate) fn push(&mut self, t_s: f64, position_m: DVec3) {
         self.samples += 1;
         if !t_s.is_finite() || !position_m.is_finite() {
             return;
@@ -117,35 +123,84 @@ impl Track {
         let far_enough = self.points.last().is_none_or(|last| {
             last.position_m.distance_squared(position_m) >= REPLAY_MIN_STEP_M.powi(2)
         });
-        if far_enough {
+        if std::mem::take(&mut self.broken) {
+            // The first point after a break starts the new strip, however close it is.
+            self.strip_starts.push(self.points.len());
+            self.points.push(point);
+        } else if far_enough {
             self.points.push(point);
         }
         self.latest = Some(point);
     }
 
+    /// A sample whose tip is not known (out of the port): counted, not drawn, and the path
+    /// ends at the pose before it; the next point pushed starts a new strip. Nothing to
+    /// break before the first pose.
+    pub(crate) fn interrupt(&mut self) {
+        self.samples += 1;
+        if let Some(latest) = self.latest.take() {
+            if self.points.last() != Some(&latest) {
+                self.points.push(latest);
+            }
+            self.broken = true;
+        }
+    }
+
     /// Appends the last pose so the path ends where the recording does, and thins the path
     /// to at most `max_points` (doubling the step each round; first and last point stay).
-    fn close(&mut self, max_points: usize) {
+    pub(crate) fn close(&mut self, max_points: usize) {
         if let Some(latest) = self.latest.take() {
             if self.points.last() != Some(&latest) {
                 self.points.push(latest);
             }
         }
+        self.broken = false;
         let mut step_m = REPLAY_MIN_STEP_M;
-        while self.points.len() > max_points.max(2) {
+        // Past 10 km every strip is down to its ends: more doubling cannot thin a path of
+        // that many breaks.
+        while self.points.len() > max_points.max(2) && step_m < 1e4 {
             step_m *= 2.0;
-            let last = self.points.pop();
-            let mut kept: Option<DVec3> = None;
-            self.points.retain(|p| {
-                let keep = kept.is_none_or(|k| k.distance_squared(p.position_m) >= step_m * step_m);
-                if keep {
-                    kept = Some(p.position_m);
+            // Strip by strip: each keeps its first and last point, and no step is measured
+            // across a break.
+            let strips = strip_ranges(self.points.len(), self.strip_starts.iter().copied());
+            let mut points = Vec::with_capacity(self.points.len());
+            self.strip_starts.clear();
+            for strip in strips {
+                let (first, last) = (strip.start, strip.end - 1);
+                if first > 0 {
+                    self.strip_starts.push(points.len());
                 }
-                keep
-            });
-            self.points.extend(last);
+                let mut kept: Option<DVec3> = None;
+                for (i, p) in self.points[strip].iter().enumerate() {
+                    let i = first + i;
+                    let keep = i == last
+                        || kept.is_none_or(|k| k.distance_squared(p.position_m) >= step_m * step_m);
+                    if keep {
+                        kept = Some(p.position_m);
+                        points.push(*p);
+                    }
+                }
+            }
+            self.points = points;
         }
         self.step_m = step_m;
+    }
+
+    /// Where [`points`](Self::points) breaks: the index of each point that starts a new
+    /// strip after a gap, ascending (never 0). See [`crate::path::strip_ranges`].
+    pub fn strip_starts(&self) -> &[usize] {
+        &self.strip_starts
+    }
+
+    /// Whether the point at `index` starts a strip after a gap.
+    pub fn starts_strip(&self, index: usize) -> bool {
+        self.strip_starts.binary_search(&index).is_ok()
+    }
+
+    /// Length of the drawn path, strip by strip: the gaps (out of the port) do not count
+    /// (m).
+    pub fn length_m(&self) -> f64 {
+        strips_length_m(&self.points, self.strip_starts.iter().copied())
     }
 
     /// The distance between kept points this path was thinned to (m): at least
@@ -181,13 +236,17 @@ impl Track {
 
     /// The position at `t_s`, interpolated between the kept points (they are at most one
     /// step apart, so the error is below [`Track::step_m`]); `None` before the first
-    /// point. After the last one the tip stays where it ended.
+    /// point, and in a gap between strips (the tip was not known). After the last one the
+    /// tip stays where it ended.
     pub fn position_at(&self, t_s: f64) -> Option<DVec3> {
         let n = self.count_until(t_s);
         let before = *self.points.get(n.checked_sub(1)?)?;
         let Some(after) = self.points.get(n) else {
             return Some(before.position_m);
         };
+        if self.starts_strip(n) {
+            return (t_s <= before.t_s).then_some(before.position_m);
+        }
         let span_s = after.t_s - before.t_s;
         let f = if span_s > 0.0 {
             ((t_s - before.t_s) / span_s).clamp(0.0, 1.0)
@@ -222,6 +281,8 @@ pub struct FixPoint {
     pub depth_m: f64,
     /// False before the tracker found its initial rest.
     pub tracking: bool,
+    /// False while the instrument was out of its port (the tip a free strapdown's guess).
+    pub in_port: bool,
     /// Index into [`InstrumentTrack::statuses`].
     status: u32,
 }
@@ -236,6 +297,7 @@ impl FixPoint {
             depth_m: self.depth_m,
             calibration,
             tracking: self.tracking,
+            in_port: self.in_port,
         }
     }
 }
@@ -265,10 +327,14 @@ impl InstrumentTrack {
             outer_m,
             depth_m: fix.depth_m,
             tracking: fix.tracking,
+            in_port: fix.in_port,
             status,
         };
         let keep = self.fixes.last().is_none_or(|last| {
-            t_s - last.t_s >= FIX_STEP_S || last.tracking != point.tracking || last.status != status
+            t_s - last.t_s >= FIX_STEP_S
+                || last.tracking != point.tracking
+                || last.in_port != point.in_port
+                || last.status != status
         });
         if keep {
             self.fixes.push(point);
@@ -480,9 +546,10 @@ impl Sink<'_> {
                 if tip_is_known(fix) {
                     track.push(pose.t_s, tip_m);
                 } else {
-                    // Before the calibration is over the tip is not known: counted, not
-                    // drawn (the shaft is, from the readings).
-                    track.samples += 1;
+                    // Before the calibration is over, or out of the port, the tip is not
+                    // known: counted, not drawn (the shaft is, from the readings), and the
+                    // path breaks rather than join the exit to the reinsertion.
+                    track.interrupt();
                 }
                 self.instruments.entry(id).or_default().push(
                     pose.t_s,
@@ -678,6 +745,112 @@ mod tests {
         t.close(usize::MAX);
         assert_eq!(t.samples(), 2);
         assert_eq!(t.points().len(), 1);
+    }
+
+    #[test]
+    fn out_of_the_port_the_path_breaks_and_its_length_leaves_the_gap_out() {
+        // 10 mm along x in 1 mm steps, 50 samples out of the port, 10 mm along y 0.3 m away.
+        let mut t = Track::default();
+        for i in 0..=10 {
+            t.push(i as f64 * 0.1, DVec3::new(i as f64 * 0.001, 0.0, 0.0));
+        }
+        for _ in 0..50 {
+            t.interrupt();
+        }
+        for i in 0..=10 {
+            t.push(5.0 + i as f64 * 0.1, DVec3::new(0.3, i as f64 * 0.001, 0.0));
+        }
+        t.close(usize::MAX);
+        assert_eq!(t.samples(), 72);
+        assert_eq!(t.points().len(), 22);
+        assert_eq!(t.strip_starts(), [11]);
+        assert!((t.length_m() - 0.02).abs() < 1e-12, "{}", t.length_m());
+        // In the gap the tip is not known; either side it is as before.
+        assert_eq!(t.position_at(3.0), None);
+        assert_eq!(t.position_at(1.0), Some(DVec3::new(0.01, 0.0, 0.0)));
+        let back = t.position_at(5.05).unwrap();
+        assert!((back - DVec3::new(0.3, 0.0005, 0.0)).length() < 1e-12);
+        // Thinned, it still breaks there: each strip keeps its ends.
+        let mut thin = t.clone();
+        thin.close(8);
+        assert!(thin.points().len() <= 8, "{}", thin.points().len());
+        let &[s] = thin.strip_starts() else {
+            panic!("{:?}", thin.strip_starts());
+        };
+        assert_eq!((thin.points()[s - 1].t_s, thin.points()[s].t_s), (1.0, 5.0));
+        assert!((thin.length_m() - 0.02).abs() < 1e-9, "{}", thin.length_m());
+    }
+
+    #[test]
+    fn a_replay_leaves_the_poses_out_of_the_port_off_the_path() {
+        use laptrace_core::instrument::CalibrationErrorKind;
+        // Tracking with what the filter has (a failed calibration): the tip is known.
+        let calibration = CalibrationStatus::Failed(CalibrationErrorKind::NotEnoughMotion {
+            sigma_m: 0.012,
+            max_sigma_m: 0.003,
+            pivoting_rad: 0.1,
+        });
+        let modes = DeviceModes::new();
+        let (mut tracks, mut instruments) = (BTreeMap::new(), BTreeMap::new());
+        let (mut min_dt_s, mut last_t_s) = (f64::INFINITY, BTreeMap::new());
+        let mut sink = Sink {
+            modes: &modes,
+            tracks: &mut tracks,
+            instruments: &mut instruments,
+            min_dt_s: &mut min_dt_s,
+            last_t_s: &mut last_t_s,
+        };
+        let pose = |i: usize, tip_m: DVec3, in_port: bool| DevicePose {
+            device_id: 0,
+            t_s: i as f64 * 0.01,
+            position_m: DVec3::new(0.0, 0.0, 0.3),
+            world_from_sensor: glam::DQuat::IDENTITY,
+            at_rest: false,
+            instrument: Some(InstrumentFix {
+                tip_m,
+                depth_m: 0.1,
+                calibration,
+                tracking: true,
+                in_port,
+            }),
+        };
+        // 1 mm per sample in the port, then out (the strapdown's guess runs off by metres),
+        // then back in.
+        for i in 0..100 {
+            let (tip_m, in_port) = match i {
+                0..40 => (DVec3::new(i as f64 * 1e-3, 0.0, -0.1), true),
+                40..60 => (DVec3::new(0.0, i as f64 * 0.1, 0.5), false),
+                _ => (DVec3::new(0.05, (i - 60) as f64 * 1e-3, -0.1), true),
+            };
+            sink.take(pose(i, tip_m, in_port));
+        }
+        let track = tracks.get_mut(&0).unwrap();
+        track.close(usize::MAX);
+        assert_eq!(track.samples(), 100);
+        assert_eq!(track.strip_starts().len(), 1);
+        // 39 mm before, 39 mm after: nothing of the span out, nor the jump across it.
+        assert!(
+            (track.length_m() - 0.078).abs() < 1e-9,
+            "{}",
+            track.length_m()
+        );
+        let settings = DeviceSettings::default_for(0);
+        let port = settings.to_scene(DVec3::ZERO);
+        assert!(track
+            .points()
+            .iter()
+            .all(|p| (p.position_m - port).length() < 0.2));
+        // The readings say when it was out, and so does the card built from them.
+        let instrument = instruments.get_mut(&0).unwrap();
+        instrument.close();
+        let (out, status) = instrument.at(0.5).unwrap();
+        assert!(!out.in_port);
+        assert!(!out.instrument_fix(status).in_port);
+        assert!(!tip_is_known(&out.instrument_fix(status)));
+        let (back, status) = instrument.at(0.605).unwrap();
+        assert!(back.in_port && tip_is_known(&back.instrument_fix(status)));
+        let (before, _) = instrument.at(0.395).unwrap();
+        assert!(before.in_port);
     }
 
     #[test]

@@ -4,11 +4,13 @@
 //! the coloured strip up to the cursor, the dimmed one after it, the cursor's marker and
 //! the two short segments that join the strips to the exact cursor position. Uploading
 //! both strips once and choosing ranges per frame keeps a 10-minute replay's frame cheap.
+//! Where a path breaks (an instrument out of its port, [`Track::strip_starts`]) both copies
+//! are drawn as several ranges, none across the gap.
 
 use crate::compare::expert_colour;
 use crate::geometry::{device_path_strip, dimmed, marker_segments, ramp_path_strip, LineVertex};
 use crate::pane::Pane;
-use crate::path::PathPoint;
+use crate::path::{strip_ranges, PathPoint};
 use crate::replay::Track;
 
 /// Whose path a strip is.
@@ -74,7 +76,8 @@ fn strip(
 
 /// Draws `layout`'s path (tracked as `track`) in `pane` as it is at `t_s`: coloured up to
 /// the cursor, dimmed after it, the cursor's marker, and the two short segments that join
-/// the strips to the exact cursor position (between kept points).
+/// the strips to the exact cursor position (between kept points). Each strip of a broken
+/// path is its own pair of ranges; in a gap there is no cursor.
 pub fn draw_to_cursor(
     layout: &Layout,
     track: &Track,
@@ -84,9 +87,13 @@ pub fn draw_to_cursor(
     pane: &mut Pane,
 ) {
     let k = (track.count_until(t_s) as u32).min(layout.len);
-    pane.ranges.push(layout.coloured..layout.coloured + k);
-    pane.ranges
-        .push(layout.dimmed + k..layout.dimmed + layout.len);
+    for strip in strip_ranges(layout.len as usize, track.strip_starts().iter().copied()) {
+        let (start, end) = (strip.start as u32, strip.end as u32);
+        pane.ranges
+            .push(layout.coloured + start.min(k)..layout.coloured + end.min(k));
+        pane.ranges
+            .push(layout.dimmed + start.max(k)..layout.dimmed + end.max(k));
+    }
     let Some(position) = track.position_at(t_s) else {
         return;
     };
@@ -102,7 +109,8 @@ pub fn draw_to_cursor(
         let before = vertices[(layout.coloured + k - 1) as usize];
         markers.extend([before, head[0]]);
     }
-    if k < layout.len {
+    // Not to the start of the next strip: the cursor is then at the end of the last one.
+    if k < layout.len && !track.starts_strip(k as usize) {
         let after = vertices[(layout.dimmed + k) as usize];
         markers.extend([LineVertex::new(cursor, after.colour_srgba), after]);
     }
@@ -227,5 +235,49 @@ mod tests {
         assert_eq!(late.markers.len(), 2 + cross.len());
         assert_eq!(late.markers[0], vertices[3]);
         assert!((late.markers[1].position_m - Vec3::new(0.03, 0.0, 0.0)).length() < 1e-6);
+    }
+
+    #[test]
+    fn a_broken_path_is_drawn_strip_by_strip_and_the_cursor_is_not_joined_across_the_gap() {
+        // Two points, a gap (out of the port), two more.
+        let mut a = Track::default();
+        for (t, x) in [(0.0, 0.0), (1.0, 0.01)] {
+            a.push(t, DVec3::new(x, 0.0, 0.0));
+        }
+        a.interrupt();
+        for (t, x) in [(3.0, 0.1), (4.0, 0.11)] {
+            a.push(t, DVec3::new(x, 0.0, 0.0));
+        }
+        a.close(usize::MAX);
+        assert_eq!(a.strip_starts(), [2]);
+        let mut vertices = Vec::new();
+        let mut layouts = Vec::new();
+        lay_out(
+            [(PathSource::Device(0), &a, (0.0, 4.0))],
+            &mut vertices,
+            &mut layouts,
+        );
+        let layout = layouts[0];
+        let draw = |t_s| {
+            let mut pane = Pane::default();
+            draw_to_cursor(&layout, &a, (t_s, (0.0, 4.0)), &vertices, 0.002, &mut pane);
+            pane
+        };
+        // In the first strip: its coloured and dimmed parts, then the second strip dimmed.
+        assert_eq!(draw(0.5).ranges, [0..1, 5..6, 1..1, 6..8]);
+        // In the gap: no range spans it, and no cursor or joins.
+        let gap = draw(2.0);
+        assert_eq!(gap.ranges, [0..2, 6..6, 2..2, 6..8]);
+        assert!(gap.markers.is_empty(), "{:?}", gap.markers);
+        // At the last point before the gap: the cursor there, joined back only.
+        let edge = draw(1.0);
+        let mut cross = Vec::new();
+        marker_segments(Vec3::ZERO, 0.002, &mut cross);
+        assert_eq!(edge.markers.len(), 2 + cross.len());
+        assert_eq!(edge.markers[0], vertices[1]);
+        // In the second strip: joined both ways.
+        let late = draw(3.5);
+        assert_eq!(late.ranges, [0..2, 7..7, 2..3, 7..8]);
+        assert_eq!(late.markers.len(), 4 + cross.len());
     }
 }

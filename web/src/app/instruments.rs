@@ -1,5 +1,5 @@
 //! The instruments' readouts and settings on the page: one card per device with its
-//! colour, its depth and its calibration, and (live) a small form for its mode and
+//! colour, its depth, whether it is out of its port and its calibration, and (live) a small form for its mode and
 //! geometry. What the cards say is decided in `crate::instrument`; this is the DOM.
 //!
 //! Every field is a native form control inside a `<details>`, so the settings stay out of
@@ -39,6 +39,8 @@ pub struct InstrumentsView {
 struct Card {
     root: HtmlElement,
     depth: Element,
+    /// `out of the port` while withdrawn, empty otherwise.
+    port: Element,
     calibration: Element,
     summary: Element,
     form: Option<Form>,
@@ -133,6 +135,9 @@ impl InstrumentsView {
         head.append_child(&name)?;
         let depth = dom::create(d, "span", "depth", None)?;
         head.append_child(&depth)?;
+        let port = dom::create(d, "span", "port", None)?;
+        port.set_attribute("hidden", "")?;
+        head.append_child(&port)?;
         root.append_child(&head)?;
         let calibration = dom::create(d, "p", "calibration", None)?;
         root.append_child(&calibration)?;
@@ -152,6 +157,7 @@ impl InstrumentsView {
         Ok(Card {
             root,
             depth: depth.into(),
+            port: port.into(),
             calibration: calibration.into(),
             summary,
             form,
@@ -263,6 +269,10 @@ impl Card {
             }
             self.depth
                 .set_text_content(Some(&content.readout.depth_text()));
+            let port = content.readout.port.text();
+            self.port.set_text_content(Some(port));
+            // Hidden while empty, so the head's gap does not move the depth.
+            dom::set_shown(&self.port, !port.is_empty());
             self.calibration
                 .set_text_content(Some(&content.readout.calibration.text()));
         }

@@ -44,7 +44,7 @@ use crate::instrument::{
     MarkerSizes, ModeChoice, Readout, SettingsBook, ShaftAt, HEADING_NOTE,
 };
 use crate::pane::Pane;
-use crate::path::PathBuffer;
+use crate::path::{strip_ranges, PathBuffer};
 use crate::rate::RateMeter;
 use crate::render::{FixedScene, FrameInput, RenderError, Renderer, View, Viewport, MAX_VIEWS};
 use crate::route::{live_page_url, route, Route};
@@ -589,6 +589,10 @@ impl Live {
                     let tip_m = settings.to_scene(fix.tip_m);
                     if tip_is_known(&fix) {
                         paths.entry(id).or_default().push(pose.t_s, tip_m);
+                    } else if let Some(path) = paths.get_mut(&id) {
+                        // Out of the port: the path breaks rather than join the exit to
+                        // the reinsertion.
+                        path.interrupt();
                     }
                     fixes.insert(
                         id,
@@ -631,9 +635,14 @@ impl Live {
         vertices.clear();
         ranges.clear();
         for (&device_id, path) in &self.paths {
-            let start = vertices.len() as u32;
+            let start = vertices.len();
             device_path_strip(device_id, path.points(), t_range_s, vertices);
-            ranges.push(start..vertices.len() as u32);
+            // A strip per stretch in the port: none across a withdrawal.
+            ranges.extend(
+                strip_ranges(vertices.len() - start, path.strip_starts())
+                    .into_iter()
+                    .map(|r| (start + r.start) as u32..(start + r.end) as u32),
+            );
         }
         renderer.set_paths(vertices);
 

@@ -4,7 +4,7 @@
 //! | --- | --- |
 //! | `settings` | each device's mode and geometry as typed (parsing, validation), its place in the scene, the `localStorage` record and its key |
 //! | `modes` | which settings each device of a stream gets and when its tracker's mode must be set (the stream watched ahead of the tracker) |
-//! | `readout` | what an instrument's card says: depth and calibration, in words and `data-*` attributes |
+//! | `readout` | what an instrument's card says: depth, port and calibration, in words and `data-*` attributes |
 //! | `colours` | each device's colour ramp, swatch and CSS |
 //! | `segments` | the port, shaft and tip marker as line segments |
 //!
@@ -21,7 +21,8 @@ pub use colours::{
 };
 pub use modes::{DeviceModes, InfoWatch, NewDevices, SettingsBook};
 pub use readout::{
-    calibration_view, shown_depth_m, tip_is_known, CalibrationView, Readout, HEADING_NOTE,
+    calibration_view, port_view, shown_depth_m, tip_is_known, CalibrationView, PortView, Readout,
+    HEADING_NOTE,
 };
 pub use segments::{instrument_segments, port_segments, shaft_segments, MarkerSizes, ShaftAt};
 pub use settings::{

@@ -1,6 +1,7 @@
 //! What an instrument's card says, live and in a replay alike: whether its tip is known
-//! yet, its depth, where its pivot calibration stands ([`CalibrationView`]), and the
-//! [`Readout`] that puts them in words and `data-*` attributes. Both views build their
+//! yet, its depth, whether it is in its port ([`PortView`]), where its pivot calibration
+//! stands ([`CalibrationView`]), and the [`Readout`] that puts them in words and `data-*`
+//! attributes. Both views build their
 //! cards through [`Readout::of`], so they cannot drift apart.
 
 use std::fmt;
@@ -13,9 +14,51 @@ use super::settings::ModeChoice;
 /// Whether a pose's tip is worth drawing and its depth worth showing: once the pivot
 /// calibration is over (done, or failed and tracking on with what the filter has). Before
 /// it, the depth is still the filter's wide prior (centimetres off) and only the shaft's
-/// direction means something, so the shaft is drawn and the path and depth wait.
+/// direction means something, so the shaft is drawn and the path and depth wait. Nor while
+/// the instrument is out of its port: the tip is then a free strapdown's guess, metres off
+/// within seconds, so the path breaks there and the depth waits for the reinsertion.
 pub fn tip_is_known(fix: &InstrumentFix) -> bool {
-    fix.tracking && !matches!(fix.calibration, CalibrationStatus::Pending)
+    fix.tracking && fix.in_port && !matches!(fix.calibration, CalibrationStatus::Pending)
+}
+
+/// The readout's port for a device in `mode` whose newest pose carried `fix`.
+pub fn port_view(mode: ModeChoice, fix: Option<&InstrumentFix>) -> PortView {
+    match (mode, fix) {
+        (ModeChoice::Free, _) => PortView::Free,
+        (ModeChoice::Instrument, Some(f)) if !f.in_port => PortView::Out,
+        // No pose yet: the tracker starts in the port (it waits for a rest there).
+        (ModeChoice::Instrument, _) => PortView::In,
+    }
+}
+
+/// Whether an instrument is in its port, as its readout shows it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PortView {
+    /// Free mode: no port.
+    Free,
+    /// In its port (or no pose yet): the tip follows the shaft through the port.
+    In,
+    /// Withdrawn from its port: no tip, no depth, no path until it is back in.
+    Out,
+}
+
+impl PortView {
+    /// Stable name for `data-port`: `in`, `out`, empty in free mode.
+    pub fn key(self) -> &'static str {
+        match self {
+            Self::Free => "",
+            Self::In => "in",
+            Self::Out => "out",
+        }
+    }
+
+    /// The words, only while out: `out of the port`.
+    pub fn text(self) -> &'static str {
+        match self {
+            Self::Out => "out of the port",
+            Self::Free | Self::In => "",
+        }
+    }
 }
 
 /// The depth to show for a pose ([`tip_is_known`]), metres.
@@ -91,13 +134,16 @@ impl CalibrationView {
     }
 }
 
-/// One instrument's readout: the depth and the calibration, in words and attributes.
+/// One instrument's readout: the depth, the port and the calibration, in words and
+/// attributes.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Readout {
     pub device_id: u8,
     pub mode: ModeChoice,
-    /// Pivot to tip now, metres; `None` before the tracker gives one.
+    /// Pivot to tip now, metres; `None` before the tracker gives one, and while out of the
+    /// port.
     pub depth_m: Option<f64>,
+    pub port: PortView,
     pub calibration: CalibrationView,
 }
 
@@ -116,6 +162,7 @@ impl Readout {
             device_id,
             mode,
             depth_m: fix.and_then(shown_depth_m),
+            port: port_view(mode, fix),
             calibration: calibration_view(mode, fix, sigma_m),
         }
     }
@@ -133,8 +180,8 @@ impl Readout {
 
     /// `(attribute, value)` pairs for the instrument's element: `data-device`,
     /// `data-mode`, `data-depth-mm` (one decimal; empty without a depth),
-    /// `data-calibration`, `data-sigma-mm`.
-    pub fn attributes(&self) -> [(&'static str, String); 5] {
+    /// `data-calibration`, `data-sigma-mm`, `data-port` (`in`, `out`; empty in free mode).
+    pub fn attributes(&self) -> [(&'static str, String); 6] {
         let depth = match (self.mode, self.depth_m) {
             (ModeChoice::Instrument, Some(d)) if d.is_finite() => format!("{:.1}", d * 1e3),
             _ => String::new(),
@@ -152,23 +199,20 @@ impl Readout {
             ("data-depth-mm", depth),
             ("data-calibration", self.calibration.key().to_owned()),
             ("data-sigma-mm", sigma),
+            ("data-port", self.port.key().to_owned()),
         ]
     }
 }
 
 impl fmt::Display for Readout {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let depth = self.depth_text();
-        if depth.is_empty() {
-            write!(f, "device {} · {}", self.device_id, self.calibration.text())
-        } else {
-            write!(
-                f,
-                "device {} · {depth} · {}",
-                self.device_id,
-                self.calibration.text()
-            )
+        write!(f, "device {}", self.device_id)?;
+        for part in [self.depth_text().as_str(), self.port.text()] {
+            if !part.is_empty() {
+                write!(f, " · {part}")?;
+            }
         }
+        write!(f, " · {}", self.calibration.text())
     }
 }
 
@@ -182,12 +226,31 @@ mod tests {
 
     use super::*;
 
+    /// A pivot calibration that is over, ±0.8 mm.
+    fn calibrated() -> CalibrationStatus {
+        CalibrationStatus::Calibrated(laptrace_core::instrument::Calibration {
+            shaft_axis: laptrace_core::instrument::ShaftAxis::PosX,
+            sensor_to_pivot_m: 0.3,
+            sensor_to_pivot_sigma_m: 0.0008,
+            depth_m: 0.12,
+            shaft_offset_m: [0.0; 2],
+            shaft_misalignment_rad: 0.0,
+            mean_nis: 1.0,
+            pivoting_rad: 1.0,
+            duration_s: 10.0,
+            ended_at_s: 12.0,
+            gyr_bias_rad_s: DVec3::ZERO,
+            gravity_m_s2: 9.81,
+        })
+    }
+
     #[test]
     fn readouts_read_like_the_page() {
         let mut r = Readout {
             device_id: 1,
             mode: ModeChoice::Instrument,
             depth_m: None,
+            port: PortView::In,
             calibration: CalibrationView::WaitingForRest,
         };
         assert_eq!(
@@ -210,14 +273,17 @@ mod tests {
         assert_eq!(attributes[2], ("data-depth-mm", "123.4".into()));
         assert_eq!(attributes[3], ("data-calibration", "calibrated".into()));
         assert_eq!(attributes[4], ("data-sigma-mm", "0.80".into()));
+        assert_eq!(attributes[5], ("data-port", "in".into()));
         assert!(r.to_string().ends_with("calibrated ±0.8 mm"));
         let free = Readout {
             mode: ModeChoice::Free,
+            port: PortView::Free,
             calibration: CalibrationView::Free,
             ..r
         };
         assert_eq!(free.depth_text(), "");
         assert_eq!(free.attributes()[2].1, "");
+        assert_eq!(free.attributes()[5].1, "");
         assert!(free.to_string().starts_with("device 1 · free mode"));
         let failed = CalibrationView::Failed("not enough pivoting".into());
         assert_eq!(failed.text(), "not calibrated: not enough pivoting");
@@ -231,6 +297,7 @@ mod tests {
             depth_m: 0.12,
             calibration,
             tracking,
+            in_port: true,
         };
         let instrument = ModeChoice::Instrument;
         assert_eq!(
@@ -283,6 +350,7 @@ mod tests {
             depth_m: 0.12,
             calibration,
             tracking: true,
+            in_port: true,
         };
         let pivoting = fix(CalibrationStatus::Pending);
         let r = Readout::of(0, ModeChoice::Instrument, Some(&pivoting), Some(0.002));
@@ -293,22 +361,7 @@ mod tests {
                 sigma_mm: Some(2.0)
             }
         );
-        let calibrated = fix(CalibrationStatus::Calibrated(
-            laptrace_core::instrument::Calibration {
-                shaft_axis: laptrace_core::instrument::ShaftAxis::PosX,
-                sensor_to_pivot_m: 0.3,
-                sensor_to_pivot_sigma_m: 0.0008,
-                depth_m: 0.12,
-                shaft_offset_m: [0.0; 2],
-                shaft_misalignment_rad: 0.0,
-                mean_nis: 1.0,
-                pivoting_rad: 1.0,
-                duration_s: 10.0,
-                ended_at_s: 12.0,
-                gyr_bias_rad_s: DVec3::ZERO,
-                gravity_m_s2: 9.81,
-            },
-        ));
+        let calibrated = fix(calibrated());
         let r = Readout::of(0, ModeChoice::Instrument, Some(&calibrated), None);
         assert_eq!(r.depth_m, Some(0.12));
         assert_eq!(
@@ -321,5 +374,47 @@ mod tests {
         let free = Readout::of(1, ModeChoice::Free, None, None);
         assert_eq!(free.calibration, CalibrationView::Free);
         assert_eq!(free.depth_m, None);
+    }
+
+    #[test]
+    fn out_of_the_port_the_card_says_so_and_shows_no_depth() {
+        let out = InstrumentFix {
+            tip_m: DVec3::new(1.5, -2.0, 0.3),
+            depth_m: 0.12,
+            calibration: calibrated(),
+            tracking: true,
+            in_port: false,
+        };
+        assert!(!tip_is_known(&out));
+        assert_eq!(shown_depth_m(&out), None);
+        let r = Readout::of(2, ModeChoice::Instrument, Some(&out), None);
+        assert_eq!(r.port, PortView::Out);
+        assert_eq!(r.depth_m, None);
+        assert_eq!(r.depth_text(), "depth —");
+        assert_eq!(
+            r.to_string(),
+            "device 2 · depth — · out of the port · calibrated ±0.8 mm"
+        );
+        let attributes = r.attributes();
+        assert_eq!(attributes[2], ("data-depth-mm", String::new()));
+        assert_eq!(attributes[5], ("data-port", "out".into()));
+        // Back in: the depth again, and nothing about the port in the words.
+        let back = InstrumentFix {
+            in_port: true,
+            ..out
+        };
+        let r = Readout::of(2, ModeChoice::Instrument, Some(&back), None);
+        assert_eq!((r.port, r.depth_m), (PortView::In, Some(0.12)));
+        assert_eq!(r.port.text(), "");
+        assert_eq!(r.attributes()[5], ("data-port", "in".into()));
+        assert_eq!(
+            r.to_string(),
+            "device 2 · depth 120 mm · calibrated ±0.8 mm"
+        );
+        // No pose yet: in (the tracker starts in the port); free mode has no port.
+        let none = Readout::of(2, ModeChoice::Instrument, None, None);
+        assert_eq!(none.port, PortView::In);
+        let free = Readout::of(2, ModeChoice::Free, Some(&out), None);
+        assert_eq!((free.port.key(), free.port.text()), ("", ""));
     }
 }
