@@ -24,17 +24,23 @@ use crate::free::{Tracker, TrackerSettings};
 use crate::profile::{ImuSample, SensorProfile};
 use crate::protocol::{ProfileId, Sample};
 use crate::sim::{
-    Activity, AnalogErrors, AnalogReads, MpuErrors, SensorModel, SimConfig, Simulator, TaskSettings,
+    Activity, AnalogErrors, AnalogReads, Episode, MpuErrors, SensorModel, SimConfig, Simulator,
+    TaskSettings,
 };
 use crate::Pass;
 
 /// The part of the truth the scores need, per sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TipTruth {
-    /// Tip, world frame (pivot at the origin), metres.
+    /// Tip, world frame (the original pivot at the origin), metres.
     pub tip_m: DVec3,
-    /// Depth, metres.
+    /// Depth, metres (signed: negative while withdrawn behind the pivot).
     pub depth_m: f64,
+    /// Whether the tip is in the port (see [`crate::sim::Truth::in_port`]).
+    pub in_port: bool,
+    /// The port the instrument is in now, world frame, metres (the origin until an
+    /// episode moves it; see [`crate::sim::Truth::pivot_m`]).
+    pub pivot_m: DVec3,
     /// The sensor's position, metres.
     pub sensor_position_m: DVec3,
     /// `world_from_sensor`.
@@ -66,11 +72,30 @@ pub fn simulate(config: &SimConfig) -> SimRecording {
 
 /// [`simulate`], handing each raw sample to `on_sample` as the board would send it (for a
 /// test that writes the same pass as a recording and scores it against this truth).
-pub fn simulate_with(config: &SimConfig, mut on_sample: impl FnMut(&Sample)) -> SimRecording {
+pub fn simulate_with(config: &SimConfig, on_sample: impl FnMut(&Sample)) -> SimRecording {
+    simulate_episodes_with(config, &[], on_sample)
+}
+
+/// [`simulate`] with the instrument going through `episodes` as well as its planned task
+/// ([`Episode::trainee_set`] draws a realistic set); no episodes give [`simulate`]'s
+/// recording.
+pub fn simulate_episodes(config: &SimConfig, episodes: &[Episode]) -> SimRecording {
+    simulate_episodes_with(config, episodes, |_| {})
+}
+
+/// [`simulate_episodes`], handing each raw sample to `on_sample` as [`simulate_with`] does.
+pub fn simulate_episodes_with(
+    config: &SimConfig,
+    episodes: &[Episode],
+    mut on_sample: impl FnMut(&Sample),
+) -> SimRecording {
     let mut sim = Simulator::new(SimConfig {
         instruments: crate::sim::Instruments::One,
         ..*config
     });
+    if !episodes.is_empty() {
+        sim.set_episodes(0, episodes.to_vec());
+    }
     let profile = SensorProfile::from_info(&sim.info());
     let rate = f64::from(sim.info().sample_rate_hz.max(1));
     let dt_s = 1.0 / rate;
@@ -91,6 +116,8 @@ pub fn simulate_with(config: &SimConfig, mut on_sample: impl FnMut(&Sample)) -> 
         truth.push(TipTruth {
             tip_m: t.tip_position_m,
             depth_m: t.depth_m,
+            in_port: t.in_port,
+            pivot_m: t.pivot_m,
             sensor_position_m: t.sensor_position_m,
             world_from_sensor: t.world_from_sensor,
             activity: t.activity,

@@ -13,6 +13,7 @@
 //! | `peg_transfer.rs` | the task scripts: FLS-like peg transfer by one hand, bimanual with a hand-over by two |
 //! | `tremor.rs` | physiological tremor and slow sway of a hand on the instrument |
 //! | `sensor.rs` | sensor error models: the seed's analog board (+ ADC, oversampling) and an MPU-6050 |
+//! | `episodes.rs` | what trainees do besides the plan, as overlays on it: withdrawal from and reinsertion into a port (the same or the other), a bumped box, a slipped IMU, a knock that clips the accelerometer |
 //! | `procedure.rs` | the hand-held IMU calibration procedure (still period, poses over the sphere) through the same device's sensor |
 //! | `rng.rs` | xoshiro256++, so a seed gives the same samples on every platform |
 //!
@@ -20,8 +21,13 @@
 //! of a period one after the other (ids `device_id` and `device_id + 1`, left hand first),
 //! as a board with two IMUs sends them: call it [`Simulator::samples_per_period`] times per
 //! period.
+//!
+//! [`Simulator::with_episodes`] and [`Simulator::set_episodes`] add [`Episode`]s to an
+//! instrument's planned motion; without any, the samples are those of [`Simulator::new`],
+//! bit for bit.
 
 mod builder;
+mod episodes;
 mod motion;
 mod peg_transfer;
 mod procedure;
@@ -32,6 +38,7 @@ mod tremor;
 
 use glam::{DQuat, DVec3};
 
+pub use episodes::{Episode, MAX_KNOCK_FREQ_HZ, TRAINEE_KNOCK_PEAK_M_S2};
 pub use motion::{minimum_jerk, Activity, InstrumentGeometry, MotionPlan, TipPose};
 pub use procedure::{CalibrationProcedure, PoseSet, ProcedureSettings, ProcedureTruth};
 pub use sensor::{
@@ -142,18 +149,32 @@ pub struct Truth {
     pub specific_force_m_s2: DVec3,
     /// True angular velocity in the sensor frame, rad/s.
     pub gyr_rad_s: DVec3,
-    /// Whether the instrument is truly still (left alone in its port).
+    /// Whether the instrument is truly still (left alone in its port, no episode moving
+    /// it).
     pub at_rest: bool,
-    /// The instrument's pivot, world frame, metres (the origin with one instrument).
+    /// The port the instrument is in now, world frame, metres (the origin with one
+    /// instrument, until an [`Episode`] moves it: a bumped box, a reinsertion in another
+    /// port). While out of every port ([`Self::in_port`] false) it is the point of the
+    /// shaft's line that becomes the port it goes back into; the shaft's line always
+    /// passes through it.
     pub pivot_m: DVec3,
-    /// Length of shaft beyond the pivot (pivot to tip), metres.
+    /// Signed length of shaft beyond the pivot (pivot to tip), metres: negative when the
+    /// tip is behind the pivot (withdrawn).
     pub depth_m: f64,
-    /// What the hand is doing.
+    /// Whether the tip is in the port (`depth_m >= 0`): false from the pull-out's crossing
+    /// of the pivot to the push-in's.
+    pub in_port: bool,
+    /// How the sensor has slipped on the handle: `v_instrument = instrument_from_sensor *
+    /// v_sensor`, with the instrument's frame the sensor's before any slip (x along the
+    /// shaft towards the tip). The identity without a [`Episode::Slip`].
+    pub instrument_from_sensor: DQuat,
+    /// What the hand is doing (a rest that an episode moves reads as a move).
     pub activity: Activity,
 }
 
 /// Step for numerical derivatives of the (analytic, smooth) motion. Central differences
-/// with this step are exact to ~1e-6 m/s² on these motions, far below sensor noise.
+/// with this step are exact to ~1e-6 m/s² on these motions, far below sensor noise, and
+/// within 0.3 % on an episode's knock (at most [`MAX_KNOCK_FREQ_HZ`]).
 const DIFF_STEP_S: f64 = 1e-4;
 
 #[derive(Debug, Clone)]
@@ -167,6 +188,8 @@ struct Device {
     id: u8,
     plan: MotionPlan,
     pivot_m: DVec3,
+    /// Sorted by start; valid ones only.
+    episodes: Vec<Episode>,
     imu: Imu,
     noise_rng: Rng,
     /// The true (specific force, angular velocity) at the start of the next period, if
@@ -248,6 +271,7 @@ impl Simulator {
                     id: config.device_id.wrapping_add(i as u8),
                     plan,
                     pivot_m,
+                    episodes: Vec::new(),
                     imu,
                     noise_rng: Rng::new(config.seed ^ 0x0015_E000_0000_0002 ^ (k << 40)),
                     next_truth: None,
@@ -269,6 +293,31 @@ impl Simulator {
             next_period: 0,
             next_device: 0,
         }
+    }
+
+    /// A simulator at time zero whose (first) instrument goes through `episodes` as well as
+    /// its planned motion ([`Self::set_episodes`] for the second).
+    pub fn with_episodes(config: SimConfig, episodes: Vec<Episode>) -> Self {
+        let mut sim = Self::new(config);
+        sim.set_episodes(0, episodes);
+        sim
+    }
+
+    /// Gives instrument `index` (0: the first or left; 1: the right; past the last: the
+    /// last) these episodes instead of any it had, sorted by start; those that are not
+    /// [`Episode::is_valid`] are left out. Meant for a simulator at time zero: the samples
+    /// already taken are not redone.
+    pub fn set_episodes(&mut self, index: usize, mut episodes: Vec<Episode>) {
+        episodes.retain(Episode::is_valid);
+        episodes.sort_by(|a, b| a.start_s().total_cmp(&b.start_s()));
+        let i = index.min(self.devices.len() - 1);
+        self.devices[i].episodes = episodes;
+        self.devices[i].next_truth = None;
+    }
+
+    /// The episodes of instrument `index` (past the last: the last), sorted by start.
+    pub fn episodes(&self, index: usize) -> &[Episode] {
+        &self.devices[index.min(self.devices.len() - 1)].episodes
     }
 
     /// The Info message the simulated firmware sends at start-up (of the first device).
@@ -330,6 +379,11 @@ impl Simulator {
     /// The task being played (by the first instrument).
     pub fn plan(&self) -> &MotionPlan {
         &self.devices[0].plan
+    }
+
+    /// The task played by instrument `index` (past the last: the last).
+    pub fn plan_of(&self, index: usize) -> &MotionPlan {
+        &self.devices[index.min(self.devices.len() - 1)].plan
     }
 
     /// Appends the wire frames of the next `periods` sample periods to `out`, each device's
@@ -413,32 +467,79 @@ impl Simulator {
     pub fn truth_of(&self, index: usize, t_s: f64) -> Truth {
         let device = &self.devices[index.min(self.devices.len() - 1)];
         let plan = &device.plan;
-        let pose = plan.pose_at(t_s);
-        let world_from_sensor = plan.world_from_sensor(&pose);
+        let now = Posed::of(device, t_s);
+        let world_from_sensor = now.world_from_sensor;
         let h = DIFF_STEP_S;
-        let (before, after) = (plan.pose_at(t_s - h), plan.pose_at(t_s + h));
-        let p0 = plan.sensor_position_m(&pose);
-        let acc_world_m_s2 =
-            (plan.sensor_position_m(&after) - 2.0 * p0 + plan.sensor_position_m(&before)) / (h * h);
+        let (before, after) = (Posed::of(device, t_s - h), Posed::of(device, t_s + h));
+        let p0 = now.sensor_m;
+        let acc_world_m_s2 = (after.sensor_m - 2.0 * p0 + before.sensor_m) / (h * h);
         let gravity_world_m_s2 = DVec3::new(0.0, 0.0, -STANDARD_GRAVITY_M_S2);
         let specific_force_m_s2 =
             world_from_sensor.inverse() * (acc_world_m_s2 - gravity_world_m_s2);
         // q(t+h) = q(t-h) ⊗ exp(ω·2h/2): ω (sensor frame) is the rotation vector over 2h.
-        let q_before = plan.world_from_sensor(&before);
-        let q_after = plan.world_from_sensor(&after);
+        let q_before = before.world_from_sensor;
+        let q_after = after.world_from_sensor;
         let gyr_rad_s = (q_before.inverse() * q_after).to_scaled_axis() / (2.0 * h);
-        let activity = plan.activity_at(t_s);
+        let planned = plan.activity_at(t_s);
+        let moved = now.overlay.moving;
+        let activity = if moved && planned == Activity::Rest {
+            Activity::Move
+        } else {
+            planned
+        };
         Truth {
             t_s,
             sensor_position_m: device.pivot_m + p0,
-            tip_position_m: device.pivot_m + pose.tip_m,
+            tip_position_m: device.pivot_m + now.tip_m,
             world_from_sensor,
             specific_force_m_s2,
             gyr_rad_s,
             at_rest: activity == Activity::Rest,
-            pivot_m: device.pivot_m,
-            depth_m: pose.tip_m.length(),
+            pivot_m: device.pivot_m + now.overlay.pivot_shift_m,
+            depth_m: now.depth_m,
+            in_port: now.depth_m >= 0.0,
+            instrument_from_sensor: now.overlay.instrument_from_sensor,
             activity,
+        }
+    }
+}
+
+/// The pose of one instrument at one instant, its episodes applied; positions relative to
+/// its original pivot.
+struct Posed {
+    sensor_m: DVec3,
+    tip_m: DVec3,
+    world_from_sensor: DQuat,
+    depth_m: f64,
+    overlay: episodes::Overlay,
+}
+
+impl Posed {
+    fn of(device: &Device, t_s: f64) -> Self {
+        let plan = &device.plan;
+        let pose = plan.pose_at(t_s);
+        if device.episodes.is_empty() {
+            // The plan alone, computed as it always was (bit-identical samples).
+            return Self {
+                sensor_m: plan.sensor_position_m(&pose),
+                tip_m: pose.tip_m,
+                world_from_sensor: plan.world_from_sensor(&pose),
+                depth_m: pose.tip_m.length(),
+                overlay: episodes::Overlay::NONE,
+            };
+        }
+        let plan_depth_m = pose.tip_m.length();
+        let u = pose.tip_m / plan_depth_m;
+        let overlay = episodes::Overlay::at(&device.episodes, t_s, plan_depth_m);
+        let depth_m = plan_depth_m - overlay.pull_back_m;
+        let pivot_m = overlay.pivot_shift_m;
+        Self {
+            sensor_m: pivot_m - (plan.geometry.sensor_to_tip_m - depth_m) * u,
+            tip_m: pivot_m + depth_m * u,
+            world_from_sensor: (plan.world_from_sensor(&pose) * overlay.instrument_from_sensor)
+                .normalize(),
+            depth_m,
+            overlay,
         }
     }
 }
