@@ -10,6 +10,7 @@
 //! | `filter.rs` | the error-state Kalman filter: strapdown + pivot constraint + zero-velocity updates |
 //! | `smoother.rs` | Rauch-Tung-Striebel smoothing: fixed-lag (live) and fixed-interval (offline); the output's last smoothing (rests, the port crossing, orientation noise) |
 //! | `tracker.rs` | [`InstrumentTracker`]: the live pipeline, one sample at a time, state saved and restored |
+//! | `consistency.rs` | the filter's watch on its own innovations (a slipped IMU, a bumped port) |
 //! | `port.rs` | whether the shaft is in its port: withdrawals, and the fit that finds a port again |
 //! | `pivot_calibration.rs` | the pivot calibration's result and its failures (the IMU's own calibration is [`crate::calibration`]) |
 //! | `batch.rs` | [`process_batch`]: a whole recording, live or offline (what `laptrace process --instrument` calls) |
@@ -56,6 +57,7 @@
 
 mod batch;
 pub mod bench;
+mod consistency;
 mod filter;
 mod pivot_calibration;
 mod port;
@@ -72,6 +74,7 @@ pub use batch::{
     default_segment_samples, process_batch, process_offline, InstrumentOutput, SampleSource,
     SliceSource, StreamError,
 };
+pub use consistency::ConsistencySettings;
 pub use pivot_calibration::{
     Calibration, CalibrationError, CalibrationErrorKind, CalibrationStatus,
 };
@@ -503,6 +506,8 @@ pub struct InstrumentSettings {
     pub calibration: CalibrationSettings,
     /// Withdrawals from the port and reinsertions.
     pub port: PortSettings,
+    /// How the filter's consistency is averaged.
+    pub consistency: ConsistencySettings,
     /// Delay of the live output, seconds: the live pose is smoothed over this much of the
     /// future (a fixed-lag smoother), which removes the jumps of a causal filter at each
     /// correction. 0: the filter's own estimate (still delayed by half the rest
@@ -530,6 +535,7 @@ impl Default for InstrumentSettings {
             rest: RestSettings::default(),
             calibration: CalibrationSettings::default(),
             port: PortSettings::default(),
+            consistency: ConsistencySettings::default(),
             live_lag_s: 1.0,
             depth_smoothing_s: 0.3,
             orientation_smoothing_s: 0.04,

@@ -27,8 +27,10 @@
 //!   ```
 //!
 //!   (the pivot lies on the shaft: the filter's pivot-position row with a free pivot).
-//!   The fit is accepted when its RMS residual is small, the shaft turned enough for the
-//!   pivot to be seen, the pivot's standard deviation is small and the tip is beyond it.
+//!   The fit is accepted when its RMS residual is small, the drift it needs is one the
+//!   strapdown can have (χ² against the filter's own σ of velocity and accelerometer bias),
+//!   the shaft turned enough for the pivot to be seen, the pivot's standard deviation is
+//!   small and the tip is beyond it.
 //!   The fit's pivot, in the strapdown's coordinates, is the strapdown's drift: the filter
 //!   takes it as a measurement (its smoother carries the correction back over the time
 //!   outside).
@@ -129,7 +131,13 @@ pub enum NoPivot {
     Uncertain(f64),
     /// The fitted pivot is not between the sensor and the tip (depth, metres).
     NotOnShaft(f64),
+    /// The drift the fit needs is more than the strapdown can have drifted (its χ² against
+    /// the priors, 6 degrees of freedom).
+    ImplausibleDrift(f64),
 }
+
+/// χ² of 6 degrees of freedom exceeded with probability 0.001.
+const DRIFT_CHI2_6_999: f64 = 22.46;
 
 const UNKNOWNS: usize = 9;
 
@@ -216,6 +224,15 @@ pub fn fit_pivot(
     let rms_m = (sse / n).sqrt();
     if rms_m > settings.max_rms_m {
         return Err(NoPivot::NotPivoting(rms_m));
+    }
+    let drift_chi2: f64 = (0..3)
+        .map(|i| {
+            (x[3 + i] / prior.velocity_sigma_m_s.max(1e-6)).powi(2)
+                + (x[6 + i] / prior.acceleration_sigma_m_s2.max(1e-6)).powi(2)
+        })
+        .sum();
+    if drift_chi2 > DRIFT_CHI2_6_999 {
+        return Err(NoPivot::ImplausibleDrift(drift_chi2));
     }
     let cov_unit = linalg::spd_inverse(&ata).ok_or(NoPivot::Singular)?;
     // σ² of the residuals: the fit's own (at least a tenth of the threshold, so a
@@ -329,10 +346,32 @@ mod tests {
             .collect()
     }
 
+    /// A strapdown that could have drifted anyhow (the priors are no constraint).
     const LOOSE: DriftPrior = DriftPrior {
-        velocity_sigma_m_s: 0.1,
-        acceleration_sigma_m_s2: 0.2,
+        velocity_sigma_m_s: 100.0,
+        acceleration_sigma_m_s2: 100.0,
     };
+
+    /// One a second after a filter's update in the port: millimetres per second.
+    const TIGHT: DriftPrior = DriftPrior {
+        velocity_sigma_m_s: 0.005,
+        acceleration_sigma_m_s2: 0.01,
+    };
+
+    #[test]
+    fn a_hand_carrying_the_shaft_is_not_drift() {
+        // The shaft turning about a point that a hand carries 5 cm sideways in a second (a
+        // smooth move across the shaft; along it, a carried point is just depth): a drift
+        // the priors do not allow.
+        let steps = pivoting(DVec3::ZERO, 0.2, |tau| {
+            let x = tau + 1.0;
+            DVec3::new(0.0, 0.05 * x * x * (3.0 - 2.0 * x), 0.0)
+        });
+        let got = fit_pivot(&steps, 0.4, &TIGHT, &PortSettings::default());
+        assert!(matches!(got, Err(NoPivot::ImplausibleDrift(_))), "{got:?}");
+        // Without the priors the carried point reads as a pivot.
+        assert!(fit_pivot(&steps, 0.4, &LOOSE, &PortSettings::default()).is_ok());
+    }
 
     #[test]
     fn finds_a_pivot_through_a_drifting_strapdown() {

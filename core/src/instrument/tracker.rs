@@ -15,6 +15,7 @@
 
 use glam::{DQuat, DVec3};
 
+use super::consistency::Consistency;
 use super::filter::{Anchor, Filter, SampleNoise, Shaft, ShaftLine, Step, BA, N, V};
 use super::pivot_calibration::{Calibration, CalibrationErrorKind, CalibrationStatus};
 use super::port::{DriftPrior, PortState, StepPose};
@@ -71,6 +72,9 @@ pub struct Estimates {
     pub tilt_sigma_rad: f64,
     /// Standard deviation of the heading (grows without bound: no magnetometer), radians.
     pub heading_sigma_rad: f64,
+    /// The pivot rows' recent normalised innovation squared (≈ 1 when the filter is
+    /// consistent; see `consistency.rs`).
+    pub pivot_mean_nis: f64,
 }
 
 /// Phase of a running filter.
@@ -101,6 +105,8 @@ struct Running {
     filter_time_s: f64,
     /// Whether the shaft is in its port.
     port: PortState,
+    /// The pivot rows' recent NIS.
+    consistency: Consistency,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -188,6 +194,7 @@ impl Core {
             sensor_to_pivot_sigma_m: sigma,
             tilt_sigma_rad: sd(super::filter::TH).hypot(sd(super::filter::TH + 1)),
             heading_sigma_rad: sd(super::filter::TH + 2),
+            pivot_mean_nis: r.consistency.mean_nis(),
         })
     }
 
@@ -379,6 +386,7 @@ impl Core {
             next_out: first_index + samples.len() as u64,
             filter_time_s: self.elapsed_s,
             port: PortState::In,
+            consistency: Consistency::default(),
         }));
     }
 }
@@ -442,7 +450,14 @@ impl Running {
         let n = self.interval.len();
         let gyr_around = self.rest.gyr_around(n, n.max(2));
         let in_port = self.filter.in_port;
+        let nis_before = self.filter.pivot_nis;
         let step = self.filter.step(gyr_around);
+        let (sum, count) = self.filter.pivot_nis;
+        let step_nis = if count > nis_before.1 {
+            (sum - nis_before.0) / (count - nis_before.1) as f64
+        } else {
+            f64::NAN
+        };
         match &mut self.phase {
             Phase::InitialRest => {
                 if !step.rest {
@@ -470,7 +485,11 @@ impl Running {
                     self.judge(settings, status);
                 }
             }
-            Phase::Tracking => self.watch_port(settings, &step),
+            Phase::Tracking => {
+                self.watch_port(settings, &step);
+                self.consistency
+                    .push(step_nis, step.duration_s, &settings.consistency);
+            }
         }
         out(StepRecord {
             samples: std::mem::take(&mut self.interval),
@@ -528,6 +547,7 @@ impl Running {
         };
         // What the fit calls the pivot, in the strapdown's coordinates, is its drift: the
         // port is taken to be the one it left (see `port.rs` for why another cannot be told).
+        self.consistency.reset();
         f.anchor = Some(Anchor {
             position_error_m: fit.pivot_m,
             position_sigma_m: fit.pivot_sigma_m,
