@@ -41,7 +41,7 @@ fn assert_contiguous(seqs: &[u16]) {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn simulator_sends_info_first_then_contiguous_samples() {
     let relay = Relay::new();
-    laptrace_bridge::source::sim::spawn(&relay);
+    laptrace_bridge::source::sim::spawn(&relay, false);
     let url = serve(relay).await;
 
     let mut ws = connect_ws(&url).await;

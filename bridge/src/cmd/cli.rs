@@ -46,6 +46,12 @@ pub struct ServeArgs {
     #[arg(long)]
     pub simulate: bool,
 
+    /// With --simulate: the simulated instruments also do what trainees do, each pulled out
+    /// of its port and put back in once a pass of the task (the left one first ~27 s after
+    /// the script starts, out 4 s).
+    #[arg(long)]
+    pub simulate_trainee: bool,
+
     /// Serial port of an instrument (e.g. /dev/ttyACM0), or `auto` for every Arduino-like USB
     /// serial port (re-scanned every 2 s); repeat for several.
     #[arg(long = "port", value_name = "PATH|auto")]

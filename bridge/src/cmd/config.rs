@@ -7,6 +7,7 @@
 //! port = ["auto"]          # or "/dev/ttyACM0", or a list
 //! baud = 500000
 //! simulate = false
+//! simulate-trainee = false # with simulate: withdrawals from the ports, as trainees do
 //! igtl-port = 18944        # OpenIGTLink server (off without it)
 //! igtl-listen = "127.0.0.1"  # its address: loopback unless a network must reach it
 //! igtl-rate-hz = 60
@@ -57,6 +58,8 @@ enum OneOrMany {
 #[serde(deny_unknown_fields)]
 struct FileConfig {
     simulate: Option<bool>,
+    #[serde(rename = "simulate-trainee", alias = "simulate_trainee")]
+    simulate_trainee: Option<bool>,
     port: Option<OneOrMany>,
     baud: Option<u32>,
     listen: Option<String>,
@@ -122,6 +125,8 @@ impl PortSpec {
 pub struct ServeConfig {
     /// Stream the simulator.
     pub simulate: bool,
+    /// The simulator's instruments also withdraw from their ports (with `simulate`).
+    pub simulate_trainee: bool,
     /// Serial sources.
     pub ports: Vec<PortSpec>,
     /// Baud rate of every port.
@@ -153,6 +158,7 @@ impl Default for ServeConfig {
     fn default() -> Self {
         Self {
             simulate: false,
+            simulate_trainee: false,
             ports: Vec::new(),
             baud_bd: DEFAULT_BAUD_BD,
             listen: SocketAddr::from(([127, 0, 0, 1], 8080)),
@@ -195,7 +201,7 @@ fn load(path: &Path) -> anyhow::Result<FileConfig> {
         .with_context(|| format!("cannot read config file {}", path.display()))?;
     toml::from_str(&text).map_err(|e| {
         anyhow::anyhow!(
-            "config file {}: {}\nIts keys are those of `laptrace serve --help`: simulate, port, baud, listen, data-dir, igtl-port, igtl-listen, igtl-rate-hz, track, shaft-axis, sensor-to-tip-m, allow-host, secure-cookie, longest-session-min, min-free-disk-mb, trash-days, and [instrument.ID] tables (name, shaft-axis, sensor-to-tip-m)",
+            "config file {}: {}\nIts keys are those of `laptrace serve --help`: simulate, simulate-trainee, port, baud, listen, data-dir, igtl-port, igtl-listen, igtl-rate-hz, track, shaft-axis, sensor-to-tip-m, allow-host, secure-cookie, longest-session-min, min-free-disk-mb, trash-days, and [instrument.ID] tables (name, shaft-axis, sensor-to-tip-m)",
             path.display(),
             e.to_string().trim_end()
         )
@@ -288,6 +294,8 @@ pub fn serve_config(args: ServeArgs) -> anyhow::Result<ServeConfig> {
         .map(|port| SocketAddr::new(igtl_ip, port));
     Ok(ServeConfig {
         simulate: args.simulate || file.simulate.unwrap_or(defaults.simulate),
+        simulate_trainee: args.simulate_trainee
+            || file.simulate_trainee.unwrap_or(defaults.simulate_trainee),
         ports,
         baud_bd: args.baud_bd.or(file.baud).unwrap_or(defaults.baud_bd),
         listen,
@@ -431,7 +439,7 @@ mod tests {
         let dir = temp("merge");
         let path = write(
             &dir,
-            "listen = \"0.0.0.0:9000\"\nport = [\"auto\", \"tty0\"]\nbaud = 250000\ndata-dir = \"data\"\nsimulate = true\n",
+            "listen = \"0.0.0.0:9000\"\nport = [\"auto\", \"tty0\"]\nbaud = 250000\ndata-dir = \"data\"\nsimulate = true\nsimulate-trainee = true\n",
         );
         let from_file = serve_config(ServeArgs {
             config: Some(path.clone()),
@@ -442,6 +450,7 @@ mod tests {
             from_file,
             ServeConfig {
                 simulate: true,
+                simulate_trainee: true,
                 ports: vec![PortSpec::Auto, PortSpec::Path(dir.join("tty0"))],
                 baud_bd: 250_000,
                 listen: "0.0.0.0:9000".parse().unwrap(),
@@ -508,7 +517,10 @@ mod tests {
             ..ServeArgs::default()
         })
         .unwrap();
-        assert_eq!((none.igtl, none.track), (None, false));
+        assert_eq!(
+            (none.igtl, none.track, none.simulate_trainee),
+            (None, false, false)
+        );
         for (bad, says) in [
             ("shaft-axis = \"w\"\n", "unknown shaft axis"),
             ("igtl-rate-hz = 0\n", "igtl-rate-hz"),

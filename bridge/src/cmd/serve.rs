@@ -54,7 +54,9 @@ pub async fn serve(config: ServeConfig) -> anyhow::Result<()> {
     };
 
     if config.simulate {
-        source::sim::spawn(&relay);
+        source::sim::spawn(&relay, config.simulate_trainee);
+    } else if config.simulate_trainee {
+        tracing::warn!("--simulate-trainee does nothing without --simulate");
     }
     let mut named = Vec::new();
     for spec in &config.ports {
