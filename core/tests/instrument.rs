@@ -272,7 +272,11 @@ fn five_minutes_with_the_analog_board_depth_within_3_mm() {
 /// 4.52 mm (live targets 4.5 mm). Inflating the state's covariance across a gap by the
 /// motion it can hide (0.05-0.5 rad/s, 0.3-2 m/s²) made it worse (13-29 mm): the pivot
 /// updates after a gap then move states they should not, so the fix is in how the update
-/// after a gap is weighted, not in a larger prior alone.
+/// after a gap is weighted, not in a larger prior alone. Inflating only the velocity and
+/// position by an acceleration error of σ across each gap (δv = a·g, δp = a·g²/2) was tried
+/// too: at σ = 0.3 m/s² seed 13 went to 4.77 mm, held-out seed 31 from 8.98 to 8.90 mm, and
+/// seed 32 from 7.74 to 25.3 mm; at 1 m/s² the depth ran off after a gap and read as a
+/// withdrawal from the port. Interpolating the lost samples instead: 5.04 mm.
 #[test]
 #[ignore = "target missed: live tip 5.25 mm with 200 ms gaps against 4.5 mm (3.81 mm without gaps)"]
 fn gaps_of_up_to_200_ms_are_ridden_through() {

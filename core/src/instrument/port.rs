@@ -280,9 +280,16 @@ impl PortState {
     }
 
     /// Whether a step with these figures is a withdrawal: the depth's prediction went
-    /// `below_min_depth_m` below the least depth, and the shaft slides at `depth_rate_m_s`.
-    pub fn withdrawn(below_min_depth_m: f64, depth_rate_m_s: f64, settings: &PortSettings) -> bool {
-        below_min_depth_m > 0.0 && depth_rate_m_s < -settings.exit_speed_m_s
+    /// `below_min_depth_m` below the least depth, and the shaft slides outwards at more
+    /// than the exit speed by three of its standard deviations (`depth_rate_m_s`: the
+    /// filter's estimate and σ; after a sequence gap the rate is uncertain, and a false
+    /// withdrawal turns off the constraint that would have corrected it).
+    pub fn withdrawn(
+        below_min_depth_m: f64,
+        (rate_m_s, rate_sigma_m_s): (f64, f64),
+        settings: &PortSettings,
+    ) -> bool {
+        below_min_depth_m > 0.0 && rate_m_s < -(settings.exit_speed_m_s + 3.0 * rate_sigma_m_s)
     }
 
     /// A step while out: keeps the window and, when a search is due, fits a pivot.

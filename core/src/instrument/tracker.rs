@@ -507,11 +507,17 @@ impl Running {
         let f = &mut self.filter;
         let n = f.nominal;
         if self.port.is_in() {
-            let depth_rate_m_s = n
-                .shaft
-                .dir
-                .dot(n.world_from_sensor.inverse() * n.velocity_m_s);
-            if PortState::withdrawn(step.below_min_depth_m, depth_rate_m_s, &settings.port) {
+            let u = n.world_from_sensor * n.shaft.dir;
+            let depth_rate_m_s = u.dot(n.velocity_m_s);
+            let rate_var: f64 = (0..3)
+                .map(|i| {
+                    (0..3)
+                        .map(|j| u[i] * f.cov[V + i][V + j] * u[j])
+                        .sum::<f64>()
+                })
+                .sum();
+            let rate = (depth_rate_m_s, rate_var.max(0.0).sqrt());
+            if PortState::withdrawn(step.below_min_depth_m, rate, &settings.port) {
                 f.in_port = false;
                 self.port = PortState::Out {
                     since_s: self.filter_time_s,
