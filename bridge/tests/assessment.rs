@@ -534,10 +534,26 @@ async fn metrics_at_close_expert_reference_progress_exports_and_access() {
         .as_array()
         .unwrap()
         .iter()
-        .map(|i| i["metrics"].as_array().unwrap().len())
+        .map(|i| {
+            // Then `withdrawals` and `out_of_port_s`, for an instrument with metrics.
+            let port_rows = if i["error"].is_null() { 2 } else { 0 };
+            i["metrics"].as_array().unwrap().len() + port_rows
+        })
         .sum::<usize>()
         + pair.len();
     assert_eq!(rows.len(), metric_count);
+    for role in ["left", "right"] {
+        let withdrawals = rows
+            .iter()
+            .find(|r| r[4] == role && r[6] == "withdrawals")
+            .unwrap();
+        assert_eq!(withdrawals[7], "0", "{withdrawals:?}");
+        let out = rows
+            .iter()
+            .find(|r| r[4] == role && r[6] == "out_of_port_s")
+            .unwrap();
+        assert_eq!(out[7], "0", "{out:?}");
+    }
     let row = rows
         .iter()
         .find(|r| r[4] == "right" && r[6] == "path_length_m")

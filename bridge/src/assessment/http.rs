@@ -18,7 +18,7 @@ use serde::Deserialize;
 
 use super::{
     build_report, experts_key, progress, AssessError, Assessment, Comparison, InstrumentTraces,
-    Progress, Report, Viewer, ASSESSMENT_VERSION,
+    MetricView, Progress, Reference, Report, Viewer, ASSESSMENT_VERSION,
 };
 use crate::http::visible::Visible;
 use crate::http::{AppError, AppState};
@@ -173,7 +173,9 @@ fn number(x: Option<f64>) -> String {
 }
 
 /// The metrics of `report`, one row per instrument and metric (the pair's as instrument
-/// `pair`), SI units as the names say; `.` decimal, `\n` line ends.
+/// `pair`), SI units as the names say; `.` decimal, `\n` line ends. Each instrument with
+/// metrics also has a row `withdrawals` (times out of the port) and `out_of_port_s` (the
+/// time out, left out of the metrics), with no reference.
 pub fn metrics_csv(report: &Report) -> String {
     let s = &report.session;
     let prefix = format!(
@@ -185,29 +187,52 @@ pub fn metrics_csv(report: &Report) -> String {
     );
     let mut out = String::from(METRICS_CSV_HEADER);
     out.push('\n');
-    let rows = report
-        .instruments
-        .iter()
-        .flat_map(|i| {
-            i.metrics
-                .iter()
-                .map(move |m| (i.role.as_str(), Some(i.device_id), m))
-        })
-        .chain(report.pair.iter().map(|m| ("pair", None, m)));
-    for (role, device, m) in rows {
-        let r = m.reference.as_ref();
+    // (instrument, device, metric, value, reference, ratio, verdict)
+    type Row<'a> = (
+        &'a str,
+        Option<u8>,
+        &'a str,
+        Option<f64>,
+        Option<&'a Reference>,
+        Option<f64>,
+        Option<&'static str>,
+    );
+    fn metric<'a>(role: &'a str, device: Option<u8>, m: &'a MetricView) -> Row<'a> {
+        (
+            role,
+            device,
+            m.name.as_str(),
+            m.value,
+            m.reference.as_ref(),
+            m.ratio,
+            m.verdict,
+        )
+    }
+    let mut rows: Vec<Row> = Vec::new();
+    for i in &report.instruments {
+        let (role, device) = (i.role.as_str(), Some(i.device_id));
+        rows.extend(i.metrics.iter().map(|m| metric(role, device, m)));
+        if i.error.is_none() {
+            let withdrawals = Some(f64::from(i.withdrawals));
+            rows.push((role, device, "withdrawals", withdrawals, None, None, None));
+            let out_s = Some(i.out_of_port_s);
+            rows.push((role, device, "out_of_port_s", out_s, None, None, None));
+        }
+    }
+    rows.extend(report.pair.iter().map(|m| metric("pair", None, m)));
+    for (role, device, name, value, r, ratio, verdict) in rows {
         out.push_str(&format!(
             "{prefix},{},{},{},{},{},{},{},{},{},{}\n",
             csv_field(role),
             device.map_or(String::new(), |d| d.to_string()),
-            m.name,
-            number(m.value),
+            name,
+            number(value),
             number(r.map(|r| r.median)),
             number(r.map(|r| r.min)),
             number(r.map(|r| r.max)),
             r.map_or(String::new(), |r| r.n.to_string()),
-            number(m.ratio),
-            m.verdict.unwrap_or(""),
+            number(ratio),
+            verdict.unwrap_or(""),
         ));
     }
     out

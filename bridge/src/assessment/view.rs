@@ -351,12 +351,40 @@ pub struct InstrumentView {
     pub calibration: Option<CalibrationSummary>,
     /// Why there are no metrics.
     pub error: Option<String>,
+    /// Times the instrument was withdrawn from its port during the task.
+    pub withdrawals: u32,
+    /// Time out of the port during the task, seconds (left out of the metrics).
+    pub out_of_port_s: f64,
     /// The metrics with the reference, then `dtw_distance_m`.
     pub metrics: Vec<MetricView>,
     /// The closest expert.
     pub expert: Option<Overlay>,
     /// What is plotted.
     pub traces: Option<InstrumentTraces>,
+}
+
+impl InstrumentView {
+    /// "Withdrawn 2 times, 7.5 s out of the port (left out of the metrics)." when it was
+    /// withdrawn at all.
+    pub fn withdrawals_sentence(&self) -> Option<String> {
+        withdrawals_sentence(self.withdrawals, self.out_of_port_s)
+    }
+}
+
+/// "Withdrawn 1 time, 4.0 s out of the port (left out of the metrics)." for `withdrawals`
+/// > 0, else none.
+pub fn withdrawals_sentence(withdrawals: u32, out_of_port_s: f64) -> Option<String> {
+    (withdrawals > 0).then(|| {
+        format!(
+            "Withdrawn {withdrawals} time{}, {:.1} s out of the port (left out of the metrics).",
+            if withdrawals == 1 { "" } else { "s" },
+            if out_of_port_s.is_finite() {
+                out_of_port_s.max(0.0)
+            } else {
+                0.0
+            }
+        )
+    })
 }
 
 /// A trainee's sessions' values of one metric.
@@ -625,6 +653,8 @@ pub fn build_report(
                 geometry: inst.geometry.clone(),
                 calibration: inst.calibration,
                 error: inst.error.clone(),
+                withdrawals: inst.withdrawals,
+                out_of_port_s: inst.out_of_port_s,
                 metrics,
                 expert,
                 traces: inst.traces.clone(),
@@ -710,6 +740,22 @@ pub fn progress(trainee: &str, task: Option<&str>, sessions: &[StoredAssessment]
 #[cfg(test)]
 mod tests {
     use super::*;
+    #[test]
+    fn withdrawals_are_said_only_when_there_were_some() {
+        assert_eq!(withdrawals_sentence(0, 0.0), None);
+        assert_eq!(
+            withdrawals_sentence(1, 4.04).as_deref(),
+            Some("Withdrawn 1 time, 4.0 s out of the port (left out of the metrics).")
+        );
+        assert_eq!(
+            withdrawals_sentence(3, 12.25).as_deref(),
+            Some("Withdrawn 3 times, 12.2 s out of the port (left out of the metrics).")
+        );
+        assert_eq!(
+            withdrawals_sentence(2, f64::NAN).as_deref(),
+            Some("Withdrawn 2 times, 0.0 s out of the port (left out of the metrics).")
+        );
+    }
 
     fn reference(values: &[f64]) -> Reference {
         Reference::of(values.to_vec()).unwrap()

@@ -389,6 +389,15 @@ pub fn page(report: &Report, links: &Links, shared: bool) -> String {
                 c.ended_at_s
             );
         }
+        if let Some(w) = inst.withdrawals_sentence() {
+            let _ = write!(
+                out,
+                r#"<p class="note" id="withdrawals-{role}" data-withdrawals="{}" data-out-of-port-s="{:.1}">{}</p>"#,
+                inst.withdrawals,
+                inst.out_of_port_s,
+                escape(&w)
+            );
+        }
         if let Some(e) = &inst.error {
             let _ = write!(
                 out,
