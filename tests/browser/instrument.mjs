@@ -1,5 +1,6 @@
-// Instrument mode in the live view, end to end: `laptrace serve --simulate` streams two
-// simulated instruments (device ids 0 and 1, ports 10 cm apart) → WebSocket → the wasm
+// Instrument mode in the live view, end to end: `laptrace serve --simulate
+// --simulate-trainee` streams two simulated instruments (device ids 0 and 1, ports 10 cm
+// apart), each withdrawn from its port and put back once a pass → WebSocket → the wasm
 // tracker in instrument mode → wgpu, in headless Chromium (WebGL2).
 //
 // Asserts: two instrument cards, both in instrument mode by default; both calibrated within
@@ -8,9 +9,12 @@
 // devices' colours on the canvas (screenshot instruments-*.png); and the settings form:
 // a bad length is refused with a message, free mode is applied to device 1 at once,
 // remembered across a reload (localStorage), and instrument mode comes back the same way.
+// Before the form: each card says "out of the port" (data-port="out", no depth) while its
+// instrument is withdrawn, and shows a depth in range again once it is back in.
 // Then the replay: a session recorded from the page's first moment (so it holds the
 // initial rest and the pivoting) in instrument mode replays with both instruments
-// calibrated, depths in range, both colours drawn (instruments-replay-webgl2.png).
+// calibrated, depths in range, both colours drawn (instruments-replay-webgl2.png); its
+// assessment, metrics.csv and report count one withdrawal per instrument.
 import { mkdirSync, mkdtempSync, rmSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
@@ -31,6 +35,15 @@ const CALIBRATED_WITHIN_S = 40;
 /// The simulator's truth is 117-177 mm (default seed, both hands); the tracker's live
 /// depth may stray a few millimetres beyond, and not more.
 const DEPTH_RANGE_MM = [105, 190];
+/// `--simulate-trainee` withdraws each instrument from its port once a pass of the task
+/// (60 s) and puts it back after 4 s: device 0 at 27 s of the script, device 1 at 42.6 s
+/// (bridge/src/source/sim.rs). Waited for this long after the depth check.
+const WITHDRAWN_WITHIN_S = 45;
+/// The pull out and the push back in take 0.8 s each: depths this close to a reading out
+/// of the port are not held to DEPTH_RANGE_MM.
+const PULLED_MS = 1500;
+/// A withdrawal from the start of the pull to the end of the push back in, seconds.
+const WITHDRAWAL_S = 0.8 + 4 + 0.8;
 
 const { check, counts } = tap();
 
@@ -53,7 +66,7 @@ async function devicePixels(page, png) {
 }
 
 const dataDir = mkdtempSync(join(tmpdir(), 'laptrace-instruments-'));
-const bridge = startBridge(['--simulate', '--data-dir', dataDir]);
+const bridge = startBridge(['--simulate', '--simulate-trainee', '--data-dir', dataDir]);
 const consoleLines = [];
 let context;
 try {
@@ -122,24 +135,74 @@ try {
   });
 
   await check(`depths stay within the simulator's range (${DEPTH_RANGE_MM.join('-')} mm) for 8 s`, async () => {
-    const seen = [[], []];
+    const readings = [[], []];
     const t0 = Date.now();
     while (Date.now() - t0 < 8000) {
       for (const c of await cards(page)) {
+        const at = Date.now();
+        // Out of the port (--simulate-trainee) there is no depth; the pull out and the push
+        // back in are left out too (PULLED_MS either side of it).
+        if (c.port === 'out') {
+          readings[Number(c.device)].push({ at, out: true });
+          continue;
+        }
+        assert(c.port === 'in', `device ${c.device}: data-port ${c.port}`);
         assert(c.depthMm !== '', `device ${c.device} shows no depth: ${c.text}`);
-        seen[Number(c.device)].push(Number(c.depthMm));
+        readings[Number(c.device)].push({ at, depth: Number(c.depthMm) });
         assert(new RegExp(`depth ${Math.round(Number(c.depthMm))} mm`).test(c.text)
           || new RegExp(`depth ${Math.round(Number(c.depthMm) + 0.5)} mm`).test(c.text)
           || new RegExp(`depth ${Math.round(Number(c.depthMm) - 0.5)} mm`).test(c.text), `depth text: ${c.text}`);
       }
       await page.waitForTimeout(200);
     }
-    seen.forEach((depths, id) => {
+    readings.forEach((rs, id) => {
+      const outAt = rs.filter((r) => r.out).map((r) => r.at);
+      const depths = rs.filter((r) => !r.out && outAt.every((t) => Math.abs(r.at - t) > PULLED_MS))
+        .map((r) => r.depth);
       const lo = Math.min(...depths);
       const hi = Math.max(...depths);
-      console.log(`  device ${id}: depth ${lo.toFixed(1)}-${hi.toFixed(1)} mm over ${depths.length} readings`);
+      console.log(`  device ${id}: depth ${lo.toFixed(1)}-${hi.toFixed(1)} mm over ${depths.length} readings${outAt.length ? ` (${outAt.length} out of the port left out)` : ''}`);
+      assert(depths.length > 10, `device ${id}: ${depths.length} readings in the port`);
       assert(lo >= DEPTH_RANGE_MM[0] && hi <= DEPTH_RANGE_MM[1], `device ${id}: depth ${lo}-${hi} mm`);
     });
+  });
+
+  await check('each instrument is withdrawn from its port and put back (--simulate-trainee): the card says so', async () => {
+    for (const id of ['0', '1']) {
+      const t0 = Date.now();
+      const out = await waitForCards(page, (c) => c.length === 2 && c[Number(id)].port === 'out',
+        `device ${id} out of the port`, WITHDRAWN_WITHIN_S * 1000);
+      const card = out[Number(id)];
+      const outSeen = Date.now();
+      const outAt = (outSeen - connectedAt) / 1000;
+      assert(/out of the port/.test(card.text) && card.depthMm === '' && /depth —/.test(card.text),
+        `device ${id} out: ${card.text}`);
+      assert(card.calibration === 'calibrated', `device ${id} out: ${JSON.stringify(card)}`);
+      const other = out[1 - Number(id)];
+      assert(other.port === 'in' && !/out of the port/.test(other.text), `the other card while ${id} is out: ${other.text}`);
+      const back = await waitForCards(page, (c) => c[Number(id)].port === 'in' && c[Number(id)].depthMm !== '',
+        `device ${id} back in the port`, 15000);
+      const backAt = (Date.now() - connectedAt) / 1000;
+      const again = back[Number(id)];
+      assert(!/out of the port/.test(again.text) && /depth -?\d+ mm/.test(again.text), `device ${id} back: ${again.text}`);
+      // Tracked again once the push back in is over (WITHDRAWAL_S after the pull began,
+      // which is about when the card said "out") and the port fit's window is past it:
+      // the tracker may say "in" a little before the tip is truly back.
+      const settled = outSeen + WITHDRAWAL_S * 1000 + PULLED_MS;
+      await page.waitForTimeout(Math.max(0, settled - Date.now()));
+      const depths = [];
+      const t1 = Date.now();
+      while (Date.now() - t1 < 2000) {
+        const c = (await cards(page))[Number(id)];
+        assert(c.port === 'in' && c.depthMm !== '', `device ${id} after it is back: ${c.text}`);
+        depths.push(Number(c.depthMm));
+        await page.waitForTimeout(200);
+      }
+      const lo = Math.min(...depths);
+      const hi = Math.max(...depths);
+      console.log(`  device ${id}: out ${outAt.toFixed(1)} s after connecting (waited ${((Date.now() - t0) / 1000).toFixed(1)} s in all), back in at ${backAt.toFixed(1)} s, depth from ${((settled - connectedAt) / 1000).toFixed(1)} s ${lo.toFixed(1)}-${hi.toFixed(1)} mm`);
+      assert(lo >= DEPTH_RANGE_MM[0] && hi <= DEPTH_RANGE_MM[1], `device ${id} after it is back: depth ${lo}-${hi} mm`);
+    }
   });
 
   await check('both instruments are drawn in their own colours (instruments-webgl2.png)', async () => {
@@ -223,6 +286,30 @@ try {
     const early = await waitForCards(p, (c) => c.length === 2
       && c.every((x) => x.calibration === 'waiting' || x.calibration === 'calibrating'), 'not calibrated at 0.5 s', 5000);
     assert(early.every((c) => c.depthMm === '' && /depth —/.test(c.text)), `no depth before the calibration: ${JSON.stringify(early)}`);
+    await p.close();
+  });
+
+  await check('the assessment and the report count the withdrawals and leave the time out of the metrics', async () => {
+    const a = await api(base, 'GET', `/api/sessions/${session.json.id}/assessment`);
+    assert(a.status === 200, `assessment: ${a.status} ${JSON.stringify(a.json)}`);
+    for (const inst of a.json.instruments) {
+      console.log(`  ${inst.role}: withdrawn ${inst.withdrawals} times, ${inst.out_of_port_s.toFixed(1)} s out of the port`);
+      assert(inst.error === null, `${inst.role}: ${inst.error}`);
+      // One withdrawal each in the recording (27 s and 42.6 s into the script; the tip out
+      // ~4.6 s between its crossings of the port; the tracker may see it back a little
+      // early); the left one's next (87 s) too if this machine took that long to stop.
+      const n = inst.withdrawals;
+      assert(n === 1 || n === 2, `${inst.role}: ${n} withdrawals`);
+      assert(inst.out_of_port_s >= 2 && inst.out_of_port_s <= 7 * n, `${inst.role}: ${inst.out_of_port_s} s out`);
+    }
+    const csv = await fetch(`${base}/api/sessions/${session.json.id}/metrics.csv`).then((r) => r.text());
+    assert(/,left,0,withdrawals,[12],/.test(csv) && /,right,1,out_of_port_s,\d/.test(csv), `metrics.csv: ${csv}`);
+    const p = await context.newPage();
+    await p.goto(`${base}/report/${session.json.id}`);
+    for (const role of ['left', 'right']) {
+      const text = await p.locator(`#withdrawals-${role}`).textContent();
+      assert(/^Withdrawn (1 time|2 times), \d+\.\d s out of the port \(left out of the metrics\)\.$/.test(text), `report, ${role}: ${text}`);
+    }
     await p.close();
   });
 } finally {
