@@ -30,6 +30,12 @@ use crate::protocol::{Decoder, DecoderStats, Event, Message, Sample};
 /// integrating across it would be fiction. Seconds.
 const MAX_INTEGRATION_GAP_S: f64 = 0.1;
 
+/// A gap longer than this, or the board's clock going backwards (the board restarted: its
+/// clock counts from its boot), restarts the device's track: the orientation across it is
+/// unknown, and a restarted IMU has new biases. An instrument track then looks for its
+/// initial rest and calibrates again, as at the start. Seconds.
+const RESTART_GAP_S: f64 = 1.0;
+
 /// How a device is tracked.
 // Set once per device and copied, never moved per sample: `Copy` matters more than size.
 #[allow(clippy::large_enum_variant)]
@@ -125,6 +131,8 @@ struct DeviceTrack {
     last_t_us: Option<u32>,
     t_s: f64,
     nominal_dt_s: f64,
+    /// Tracks restarted by a restarted board or a long gap.
+    restarts: u32,
 }
 
 impl DeviceTrack {
@@ -140,7 +148,32 @@ impl DeviceTrack {
             last_t_us: None,
             t_s: 0.0,
             nominal_dt_s,
+            restarts: 0,
         }
+    }
+
+    /// A fresh engine in the same mode, after the old one's held-back poses came out (the
+    /// clock runs on).
+    fn restart(&mut self, device_id: u8, on_pose: &mut impl FnMut(DevicePose)) {
+        let mode = match &mut self.engine {
+            Engine::Free(_) => TrackingMode::Free,
+            Engine::Instrument {
+                tracker,
+                pending_t_s,
+                ..
+            } => {
+                let calibration = tracker.calibration();
+                tracker.finish(|p| {
+                    let t_s = pending_t_s.pop_front().unwrap_or(f64::NAN);
+                    on_pose(instrument_pose(device_id, t_s, &p, calibration));
+                });
+                TrackingMode::Instrument(*tracker.settings())
+            }
+        };
+        if let Ok(engine) = Engine::new(&mode, self.nominal_dt_s) {
+            self.engine = engine;
+        }
+        self.restarts += 1;
     }
 
     fn track(&mut self, sample: &Sample, on_pose: &mut impl FnMut(DevicePose)) {
@@ -149,8 +182,20 @@ impl DeviceTrack {
         let dt_s = match self.last_t_us {
             None => self.nominal_dt_s,
             Some(last) => {
-                let dt_s = f64::from(sample.t_us.wrapping_sub(last)) * 1e-6;
+                let step_us = sample.t_us.wrapping_sub(last);
+                // A step of more than half the counter's range (35 min) is the clock going
+                // backwards: a restarted board. The time between is unknown; its clock's
+                // reading now (the time since its boot) is the least it can have been.
+                let restarted = step_us > u32::MAX / 2;
+                let dt_s = if restarted {
+                    f64::from(sample.t_us) * 1e-6
+                } else {
+                    f64::from(step_us) * 1e-6
+                };
                 self.t_s += dt_s;
+                if restarted || dt_s > RESTART_GAP_S {
+                    self.restart(sample.device_id, on_pose);
+                }
                 dt_s
             }
         };
@@ -281,6 +326,13 @@ impl StreamTracker {
         track.last_t_us.map(|_| track.t_s)
     }
 
+    /// Times `device_id`'s track restarted because its board restarted (its clock went
+    /// backwards) or its stream stopped for more than a second: its instrument track then
+    /// calibrates again.
+    pub fn restarts(&self, device_id: u8) -> u32 {
+        self.devices.get(&device_id).map_or(0, |t| t.restarts)
+    }
+
     /// Samples of `device_id` pushed whose poses have not come out yet (instrument mode's
     /// lag, in samples; 0 in free mode).
     pub fn pending_samples(&self, device_id: u8) -> usize {
@@ -394,6 +446,73 @@ mod tests {
         assert!(poses.iter().all(|p| p.instrument.is_none()));
         // Free mode has no instrument filter to ask.
         assert!(st.estimates(0).is_none() && st.estimates(7).is_none());
+    }
+
+    /// A board restarted mid-task (a brown-out, the reset button): 1.5 s without samples,
+    /// then its clock and sequence numbers from zero again (its boot took 0.2 s) and its
+    /// Info again. The track's clock runs on (no 71-minute jump from the counter's wrap), no
+    /// sample loses its pose, and the instrument track starts again: it calibrates anew
+    /// (the orientation across the gap and the restarted IMU's biases are unknown) and
+    /// tracks again once that is over.
+    #[test]
+    fn a_restarted_board_restarts_its_track_and_its_clock_runs_on() {
+        let rate_hz = 200.0;
+        let config = SimConfig {
+            sample_rate_hz: rate_hz,
+            task: TaskSettings {
+                task_s: 90.0,
+                ..TaskSettings::default()
+            },
+            ..SimConfig::default()
+        };
+        let mut sim = Simulator::new(config);
+        let mut bytes = Vec::new();
+        encode(&Message::Info(sim.info()), &mut bytes);
+        let (reset_at, lost, boot_us) = (30 * 200, 300, 200_000u32);
+        let mut sent = 0;
+        for i in 0..80 * 200 {
+            let mut s = sim.next_sample();
+            if i == reset_at + lost {
+                encode(&Message::Info(sim.info()), &mut bytes);
+            }
+            if (reset_at..reset_at + lost).contains(&i) {
+                continue;
+            }
+            if i >= reset_at + lost {
+                let k = (i - reset_at - lost) as u32;
+                s.seq = k as u16;
+                s.t_us = boot_us + k * 5000;
+            }
+            encode(&Message::Sample(s), &mut bytes);
+            sent += 1;
+        }
+        let mut st = StreamTracker::new();
+        st.set_mode(0, instrument_mode()).unwrap();
+        let mut poses = Vec::new();
+        st.push_bytes(&bytes, |p| poses.push(p));
+        assert_eq!(st.restarts(0), 1);
+        st.finish(|p| poses.push(p));
+        assert_eq!(poses.len(), sent, "one pose per sample");
+        let worst_step = poses
+            .windows(2)
+            .map(|w| w[1].t_s - w[0].t_s)
+            .fold(f64::NEG_INFINITY, f64::max);
+        assert!(
+            (0.0..=0.21 + 1e-9).contains(&worst_step),
+            "the clock steps by the boot time at most: {worst_step} s"
+        );
+        let fix = |p: &DevicePose| p.instrument.unwrap();
+        let calibrated = |p: &DevicePose| matches!(fix(p).calibration, CalibrationStatus::Calibrated(_));
+        let (before, after) = poses.split_at(reset_at);
+        assert!(calibrated(&before[before.len() - 1]), "calibrated before the restart");
+        assert!(!fix(&after[0]).tracking, "a new track after the restart");
+        // The task's own motion is not a pivot calibration's: here the new calibration ends
+        // short of its precision (NotEnoughMotion) and the track goes on with what the
+        // filter has, as the card then says.
+        let again = after
+            .iter()
+            .position(|p| fix(p).tracking && fix(p).calibration != CalibrationStatus::Pending);
+        assert!(again.is_some(), "tracking again after the restart");
     }
 
     /// Two simulated instruments (as `laptrace serve --simulate` streams them), 200 Hz to
