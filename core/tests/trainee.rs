@@ -47,8 +47,12 @@ fn score_from(poses: &[InstrumentPose], rec: &SimRecording, from: usize) -> TipE
 /// Withdrawn at 60 s for 4 s and put back in the port `port_shift_m` from the one it left.
 /// Returns, per pass, (the share of the time out flagged, seconds still flagged after the
 /// reinsertion, the errors after the episode, the same without it).
-fn withdrawal(seed: u64, port_shift_m: DVec3) -> Vec<(Pass, f64, f64, TipErrors, TipErrors)> {
-    let c = case(SensorModel::Mpu6050, seed);
+fn withdrawal(
+    sensor: SensorModel,
+    seed: u64,
+    port_shift_m: DVec3,
+) -> Vec<(Pass, f64, f64, TipErrors, TipErrors)> {
+    let c = case(sensor, seed);
     let config = bench::sim_config(&c);
     let episode = Episode::Withdrawal {
         start_s: AT_S,
@@ -87,7 +91,7 @@ fn withdrawal(seed: u64, port_shift_m: DVec3) -> Vec<(Pass, f64, f64, TipErrors,
             let e = score_from(&poses, &rec, after);
             let base = score_from(&track(&plain, &c, pass), &plain, after);
             eprintln!(
-                "seed {seed} shift {port_shift_m} {pass:?}: flagged {:.1} % of the time out, {late:.2} s late; after: tip {:.2} depth {:.2} path {:+.1} %; without the episode: tip {:.2} depth {:.2} path {:+.1} %",
+                "{sensor:?} seed {seed} shift {port_shift_m} {pass:?}: flagged {:.1} % of the time out, {late:.2} s late; after: tip {:.2} depth {:.2} path {:+.1} %; without the episode: tip {:.2} depth {:.2} path {:+.1} %",
                 100.0 * flagged_in_time,
                 e.tip_rmse_m * 1e3,
                 e.depth_rmse_m * 1e3,
@@ -108,8 +112,13 @@ fn withdrawal(seed: u64, port_shift_m: DVec3) -> Vec<(Pass, f64, f64, TipErrors,
 /// taken out). Held-out seeds 2001 and 2003.
 #[test]
 fn withdrawn_and_put_back_in_the_same_port() {
-    for seed in [2001, 2003] {
-        for (pass, flagged, late_s, e, base) in withdrawal(seed, DVec3::ZERO) {
+    for (sensor, seed) in [
+        (SensorModel::Mpu6050, 2001),
+        (SensorModel::Mpu6050, 2003),
+        (SensorModel::SeedAnalog, 2004),
+        (SensorModel::SeedAnalog, 2005),
+    ] {
+        for (pass, flagged, late_s, e, base) in withdrawal(sensor, seed, DVec3::ZERO) {
             assert!(flagged >= 0.99, "{pass:?}: flagged {flagged}");
             assert!(
                 late_s <= WINDOW_S,
@@ -137,7 +146,9 @@ fn withdrawn_and_put_back_in_the_same_port() {
 /// `instrument/port.rs`).
 #[test]
 fn put_back_in_the_other_port_keeps_the_depth() {
-    for (pass, flagged, late_s, e, base) in withdrawal(2002, DVec3::new(0.1, 0.0, 0.0)) {
+    for (pass, flagged, late_s, e, base) in
+        withdrawal(SensorModel::Mpu6050, 2002, DVec3::new(0.1, 0.0, 0.0))
+    {
         assert!(flagged >= 0.99, "{pass:?}: flagged {flagged}");
         assert!(
             late_s <= WINDOW_S,
