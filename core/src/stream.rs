@@ -502,9 +502,13 @@ mod tests {
             "the clock steps by the boot time at most: {worst_step} s"
         );
         let fix = |p: &DevicePose| p.instrument.unwrap();
-        let calibrated = |p: &DevicePose| matches!(fix(p).calibration, CalibrationStatus::Calibrated(_));
+        let calibrated =
+            |p: &DevicePose| matches!(fix(p).calibration, CalibrationStatus::Calibrated(_));
         let (before, after) = poses.split_at(reset_at);
-        assert!(calibrated(&before[before.len() - 1]), "calibrated before the restart");
+        assert!(
+            calibrated(&before[before.len() - 1]),
+            "calibrated before the restart"
+        );
         assert!(!fix(&after[0]).tracking, "a new track after the restart");
         // The task's own motion is not a pivot calibration's: here the new calibration ends
         // short of its precision (NotEnoughMotion) and the track goes on with what the
