@@ -44,6 +44,35 @@ fn score_from(poses: &[InstrumentPose], rec: &SimRecording, from: usize) -> TipE
     bench::score_tips(&tips, Some(&depths), &truth, 0)
 }
 
+/// The span after an episode is as good as without it: depth within 1.5 mm, path length
+/// within 2 points, and the tip within `tip_margin_m` (`None`: not checked).
+fn assert_as_good(what: &str, e: &TipErrors, base: &TipErrors, tip_margin_m: Option<f64>) {
+    if let Some(margin) = tip_margin_m {
+        assert!(
+            e.tip_rmse_m <= base.tip_rmse_m + margin,
+            "{what}: tip after {e:?} against {base:?}"
+        );
+    }
+    assert!(
+        e.depth_rmse_m <= base.depth_rmse_m + 1.5e-3,
+        "{what}: depth after {e:?} against {base:?}"
+    );
+    assert!(
+        (e.path_length_error - base.path_length_error).abs() <= 0.02,
+        "{what}: path after {e:?} against {base:?}"
+    );
+}
+
+/// The whole time out is flagged, and the flag ends within the fit's window of the
+/// reinsertion.
+fn assert_flagged(what: &str, flagged: f64, late_s: f64) {
+    assert!(flagged >= 0.99, "{what}: flagged {flagged}");
+    assert!(
+        late_s <= WINDOW_S,
+        "{what}: flagged {late_s} s after the reinsertion"
+    );
+}
+
 /// Withdrawn at 60 s for 4 s and put back in the port `port_shift_m` from the one it left.
 /// Returns, per pass, (the share of the time out flagged, seconds still flagged after the
 /// reinsertion, the errors after the episode, the same without it).
@@ -119,23 +148,9 @@ fn withdrawn_and_put_back_in_the_same_port() {
         (SensorModel::SeedAnalog, 2005),
     ] {
         for (pass, flagged, late_s, e, base) in withdrawal(sensor, seed, DVec3::ZERO) {
-            assert!(flagged >= 0.99, "{pass:?}: flagged {flagged}");
-            assert!(
-                late_s <= WINDOW_S,
-                "{pass:?}: flagged {late_s} s after the reinsertion"
-            );
-            assert!(
-                e.tip_rmse_m <= base.tip_rmse_m + 1.5e-3,
-                "{pass:?} seed {seed}: tip after {e:?} against {base:?}"
-            );
-            assert!(
-                e.depth_rmse_m <= base.depth_rmse_m + 1.5e-3,
-                "{pass:?} seed {seed}: depth after {e:?} against {base:?}"
-            );
-            assert!(
-                (e.path_length_error - base.path_length_error).abs() <= 0.02,
-                "{pass:?} seed {seed}: path after {e:?} against {base:?}"
-            );
+            let what = format!("{sensor:?} seed {seed} {pass:?}");
+            assert_flagged(&what, flagged, late_s);
+            assert_as_good(&what, &e, &base, Some(1.5e-3));
         }
     }
 }
@@ -149,19 +164,9 @@ fn put_back_in_the_other_port_keeps_the_depth() {
     for (pass, flagged, late_s, e, base) in
         withdrawal(SensorModel::Mpu6050, 2002, DVec3::new(0.1, 0.0, 0.0))
     {
-        assert!(flagged >= 0.99, "{pass:?}: flagged {flagged}");
-        assert!(
-            late_s <= WINDOW_S,
-            "{pass:?}: flagged {late_s} s after the reinsertion"
-        );
-        assert!(
-            e.depth_rmse_m <= base.depth_rmse_m + 1.5e-3,
-            "{pass:?}: depth after {e:?} against {base:?}"
-        );
-        assert!(
-            (e.path_length_error - base.path_length_error).abs() <= 0.02,
-            "{pass:?}: path after {e:?} against {base:?}"
-        );
+        let what = format!("{pass:?}");
+        assert_flagged(&what, flagged, late_s);
+        assert_as_good(&what, &e, &base, None);
         assert!(e.tip_rmse_m <= 0.1, "{pass:?}: tip after {e:?}");
     }
 }
@@ -224,14 +229,7 @@ fn a_knock_that_saturates_the_accelerometer_is_ridden_through() {
         );
         for pass in [Pass::Live, Pass::Offline] {
             let (e, base) = episode_cost(sensor, 2021, knock, pass);
-            assert!(
-                e.tip_rmse_m <= base.tip_rmse_m + 1.5e-3,
-                "{sensor:?} {pass:?}: {e:?} against {base:?}"
-            );
-            assert!(
-                e.depth_rmse_m <= base.depth_rmse_m + 1.5e-3,
-                "{sensor:?} {pass:?}: {e:?} against {base:?}"
-            );
+            assert_as_good(&format!("{sensor:?} {pass:?}"), &e, &base, Some(1.5e-3));
         }
     }
 }
@@ -252,20 +250,14 @@ fn slip() -> Episode {
     }
 }
 
-/// The box bumped, its port moved by 6 mm: the depth after it as good as without (the tip
-/// is then off by the bump: the world frame's origin is the port where it was).
+/// The box bumped, its port moved by 6 mm: the depth and path length after it as good as
+/// without (the tip is then off by up to the bump: the world frame's origin is the port
+/// where it was).
 #[test]
 fn a_bumped_port_keeps_the_depth() {
     for pass in [Pass::Live, Pass::Offline] {
         let (e, base) = episode_cost(SensorModel::Mpu6050, 2031, bump(), pass);
-        assert!(
-            e.depth_rmse_m <= base.depth_rmse_m + 1.5e-3,
-            "{pass:?}: {e:?} against {base:?}"
-        );
-        assert!(
-            e.tip_rmse_m <= base.tip_rmse_m + 7e-3,
-            "{pass:?}: {e:?} against {base:?}"
-        );
+        assert_as_good(&format!("{pass:?}"), &e, &base, Some(7e-3));
     }
 }
 
@@ -279,13 +271,6 @@ fn a_bumped_port_keeps_the_depth() {
 fn a_slipped_imu_keeps_the_depth() {
     for pass in [Pass::Live, Pass::Offline] {
         let (e, base) = episode_cost(SensorModel::Mpu6050, 2041, slip(), pass);
-        assert!(
-            e.depth_rmse_m <= base.depth_rmse_m + 1.5e-3,
-            "{pass:?}: {e:?} against {base:?}"
-        );
-        assert!(
-            e.tip_rmse_m <= base.tip_rmse_m + 3e-3,
-            "{pass:?}: {e:?} against {base:?}"
-        );
+        assert_as_good(&format!("{pass:?}"), &e, &base, Some(3e-3));
     }
 }
