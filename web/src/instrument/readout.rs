@@ -66,6 +66,16 @@ pub fn shown_depth_m(fix: &InstrumentFix) -> Option<f64> {
     tip_is_known(fix).then_some(fix.depth_m)
 }
 
+/// `length_m` in millimetres with `decimals` decimals; a length that rounds to zero from
+/// below (a depth at the port's mouth) reads `0`, not `-0`.
+fn millimetres(length_m: f64, decimals: usize) -> String {
+    let text = format!("{:.*}", decimals, length_m * 1e3);
+    match text.strip_prefix('-') {
+        Some(rest) if rest.chars().all(|c| c == '0' || c == '.') => rest.to_owned(),
+        _ => text,
+    }
+}
+
 /// The readout's calibration for a device in `mode` whose newest pose carried `fix`;
 /// `sigma_m` is the sensor-to-pivot distance's uncertainty while calibrating, if known.
 pub fn calibration_view(
@@ -172,7 +182,7 @@ impl Readout {
         match (self.mode, self.depth_m) {
             (ModeChoice::Free, _) => String::new(),
             (ModeChoice::Instrument, Some(d)) if d.is_finite() => {
-                format!("depth {:.0} mm", d * 1e3)
+                format!("depth {} mm", millimetres(d, 0))
             }
             (ModeChoice::Instrument, _) => "depth —".to_owned(),
         }
@@ -183,7 +193,7 @@ impl Readout {
     /// `data-calibration`, `data-sigma-mm`, `data-port` (`in`, `out`; empty in free mode).
     pub fn attributes(&self) -> [(&'static str, String); 6] {
         let depth = match (self.mode, self.depth_m) {
-            (ModeChoice::Instrument, Some(d)) if d.is_finite() => format!("{:.1}", d * 1e3),
+            (ModeChoice::Instrument, Some(d)) if d.is_finite() => millimetres(d, 1),
             _ => String::new(),
         };
         let sigma = match &self.calibration {
@@ -374,6 +384,14 @@ mod tests {
         let free = Readout::of(1, ModeChoice::Free, None, None);
         assert_eq!(free.calibration, CalibrationView::Free);
         assert_eq!(free.depth_m, None);
+    }
+
+    #[test]
+    fn a_depth_that_rounds_to_zero_from_below_has_no_sign() {
+        assert_eq!(millimetres(-0.0003, 0), "0");
+        assert_eq!(millimetres(-0.00004, 1), "0.0");
+        assert_eq!(millimetres(-0.0006, 0), "-1");
+        assert_eq!(millimetres(0.1234, 1), "123.4");
     }
 
     #[test]
