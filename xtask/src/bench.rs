@@ -27,6 +27,13 @@
 //!    Then the IMU calibration's worth: each held-out seed's datasheet-wide device does
 //!    the simulated calibration procedure and its task is tracked with and without it
 //!    (`core/examples/calibration_bench.rs`), unless `--no-calibration`.
+//!    Then what trainees do: withdrawal and reinsertion (same port, other port), a knock
+//!    that clips the accelerometer, a bumped port, a slipped IMU and `Episode::trainee_set`'s
+//!    mix, per sensor, live and offline, worst and 90th percentile over 16 held-out seeds
+//!    (5000-5015, 180-s tasks) of the errors after each episode against the same seed
+//!    without it, and how well withdrawals are flagged (`core/examples/trainee_bench.rs`),
+//!    unless `--no-trainee`. 23 min on two cores shared with other builds
+//!    (about 19 CPU-minutes).
 //! 5. Prints the skill metrics' tables (each metric on tracker output against the
 //!    same metric on the truth, 1 mm of noise on the truth, and expert-versus-novice
 //!    separation as effect size and AUC on held-out simulated subjects; printed by
@@ -205,8 +212,8 @@ fn native_versus_wasm() -> Result<()> {
 }
 
 /// `cargo xtask bench [--no-peers] [--no-criterion] [--no-instrument] [--no-worst-case]
-/// [--no-stress] [--no-calibration] [--no-metrics] [--no-path-length] [--no-wasm]
-/// [--no-overhead] [-- ARGS for core/benches/broad.rs]`.
+/// [--no-stress] [--no-calibration] [--no-trainee] [--no-metrics] [--no-path-length]
+/// [--no-wasm] [--no-overhead] [-- ARGS for core/benches/broad.rs]`.
 pub fn run(args: &[String]) -> Result<()> {
     let mut peers = true;
     let mut criterion = true;
@@ -214,6 +221,7 @@ pub fn run(args: &[String]) -> Result<()> {
     let mut worst_case = true;
     let mut stress = true;
     let mut calibration = true;
+    let mut trainee = true;
     let mut metrics = true;
     let mut path_length = true;
     let mut wasm_bench = true;
@@ -228,6 +236,7 @@ pub fn run(args: &[String]) -> Result<()> {
             "--no-worst-case" => worst_case = false,
             "--no-stress" => stress = false,
             "--no-calibration" => calibration = false,
+            "--no-trainee" => trainee = false,
             "--no-metrics" => metrics = false,
             "--no-path-length" => path_length = false,
             "--no-wasm" => wasm_bench = false,
@@ -341,6 +350,12 @@ pub fn run(args: &[String]) -> Result<()> {
         sh::step(
             "IMU calibration: held-out datasheet-wide devices tracked with and without it",
             || core_example("calibration_bench", &["32", "1000", "wide"]),
+        )?;
+    }
+    if trainee {
+        sh::step(
+            "trainee episodes: withdrawals, knocks, bumps, slips over held-out seeds",
+            || core_example("trainee_bench", &[]),
         )?;
     }
     if metrics {
