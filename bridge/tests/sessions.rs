@@ -959,65 +959,48 @@ async fn a_bad_device_setup_is_refused_with_the_field_and_its_range() {
     let relay = Relay::new();
     let (sessions, _) = Sessions::open(&dir, &relay).unwrap();
     let url = serve(AppState::new(relay).with_sessions(Arc::new(sessions))).await;
-    let refused = |r: &HttpResponse| {
-        assert_eq!(r.status, 400, "{}", r.text());
-        r.json()["error"].as_str().unwrap().to_owned()
-    };
-
-    // Out of range: the device, the field, the value and the range.
-    let r = start_with(
-        &url,
-        json!([{"device_id": 1, "mode": "instrument",
-        "geometry": {"shaft_axis": "x", "sensor_to_tip_m": 400}}]),
-    )
-    .await;
-    let why = refused(&r);
-    assert!(
-        why.contains("device 1")
-            && why.contains("geometry.sensor_to_tip_m = 400 m")
-            && why.contains("0.1-0.7 m (100-700 mm)"),
-        "{why}"
-    );
-    let r = start_with(
-        &url,
-        json!([{"device_id": 0, "geometry": {"port_m": [0.0, 0.9, 0.0]}}]),
-    )
-    .await;
-    let why = refused(&r);
-    assert!(
-        why.contains("geometry.port_m") && why.contains("±0.5 m"),
-        "{why}"
-    );
-    // Not of its type: serde's words with the path to the field.
-    let r = start_with(&url, json!([{"device_id": 0, "mode": "trocar"}])).await;
-    let why = refused(&r);
-    assert!(
-        why.contains("devices[0].mode") && why.contains("`instrument`"),
-        "{why}"
-    );
-    let r = start_with(
-        &url,
-        json!([{"device_id": 0, "geometry": {"shaft_axis": "w"}}]),
-    )
-    .await;
-    let why = refused(&r);
-    assert!(why.contains("x, -x, y, -y, z, -z"), "{why}");
-    let r = start_with(
-        &url,
-        json!([{"device_id": 0, "geometry": {"sensor_to_tip_mm": 400}}]),
-    )
-    .await;
-    let why = refused(&r);
-    assert!(
-        why.contains("sensor_to_tip_mm") && why.contains("sensor_to_tip_m`"),
-        "{why}"
-    );
-    let r = start_with(
-        &url,
-        json!([{"device_id": 0, "geometry": {"sensor_to_tip_m": "0.4"}}]),
-    )
-    .await;
-    refused(&r);
+    // Each set-up is refused (400) with every one of its words in the error.
+    let cases: [(Value, &[&str]); 6] = [
+        // Out of range: the device, the field, the value and the range.
+        (
+            json!([{"device_id": 1, "mode": "instrument",
+            "geometry": {"shaft_axis": "x", "sensor_to_tip_m": 400}}]),
+            &[
+                "device 1",
+                "geometry.sensor_to_tip_m = 400 m",
+                "0.1-0.7 m (100-700 mm)",
+            ],
+        ),
+        (
+            json!([{"device_id": 0, "geometry": {"port_m": [0.0, 0.9, 0.0]}}]),
+            &["geometry.port_m", "±0.5 m"],
+        ),
+        // Not of its type: serde's words with the path to the field.
+        (
+            json!([{"device_id": 0, "mode": "trocar"}]),
+            &["devices[0].mode", "`instrument`"],
+        ),
+        (
+            json!([{"device_id": 0, "geometry": {"shaft_axis": "w"}}]),
+            &["x, -x, y, -y, z, -z"],
+        ),
+        (
+            json!([{"device_id": 0, "geometry": {"sensor_to_tip_mm": 400}}]),
+            &["sensor_to_tip_mm", "sensor_to_tip_m`"],
+        ),
+        (
+            json!([{"device_id": 0, "geometry": {"sensor_to_tip_m": "0.4"}}]),
+            &[],
+        ),
+    ];
+    for (devices, needles) in cases {
+        let r = start_with(&url, devices.clone()).await;
+        assert_eq!(r.status, 400, "{devices}: {}", r.text());
+        let why = r.json()["error"].as_str().unwrap().to_owned();
+        for needle in needles {
+            assert!(why.contains(needle), "{devices}: {why}");
+        }
+    }
 
     // Nothing was started by any of them; a good one starts.
     let (status, current) = http_get(&url, "/api/sessions/current").await;
