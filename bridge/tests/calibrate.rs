@@ -12,7 +12,10 @@ use laptrace_core::sim::{
     CalibrationProcedure, ProcedureSettings, SensorModel, SimConfig, Simulator,
 };
 
-use common::{laptrace, read_rows, simulated_recording, temp_dir, INSTRUMENT_HEADER};
+use common::{
+    laptrace, process, process_instrument, read_rows, simulated_recording, temp_dir,
+    INSTRUMENT_HEADER,
+};
 
 /// The procedure as the bridge records it: the device's Info (repeated every second, as
 /// the firmware does), then every sample.
@@ -77,19 +80,13 @@ fn calibrates_a_recorded_procedure_and_process_applies_it() {
     std::fs::write(&task, &bytes).unwrap();
     let out = tmp.join("tip.csv");
     let l = format!("{}", config.geometry.sensor_to_tip_m);
-    let run = laptrace(&[
-        "process",
-        task.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--instrument",
-        "--shaft-axis",
+    let run = process_instrument(
+        &task,
+        &out,
         "x",
-        "--sensor-to-tip-m",
         &l,
-        "--imu-calibration",
-        cal_path.to_str().unwrap(),
-    ]);
+        &["--imu-calibration", cal_path.to_str().unwrap()],
+    );
     assert!(run.status.success());
     let rows = read_rows(&out, INSTRUMENT_HEADER);
     assert_eq!(rows.len(), truth.len());
@@ -115,14 +112,11 @@ fn calibrates_a_recorded_procedure_and_process_applies_it() {
     let other = tmp.join("mpu.ltraw");
     std::fs::write(&other, &bytes).unwrap();
     let refused = tmp.join("refused.csv");
-    let run = laptrace(&[
-        "process",
-        other.to_str().unwrap(),
-        "--out",
-        refused.to_str().unwrap(),
-        "--imu-calibration",
-        cal_path.to_str().unwrap(),
-    ]);
+    let run = process(
+        &other,
+        &refused,
+        &["--imu-calibration", cal_path.to_str().unwrap()],
+    );
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(!run.status.success());
     assert!(

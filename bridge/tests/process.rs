@@ -9,14 +9,16 @@ mod common;
 
 use std::io::{BufRead as _, BufReader, Write as _};
 use std::path::{Path, PathBuf};
-use std::process::Output;
 
 use glam::{DQuat, DVec3};
 use laptrace_core::accuracy;
 use laptrace_core::instrument::bench::score_tips;
 use laptrace_core::sim::{Instruments, SimConfig, Simulator};
 
-use common::{laptrace, read_rows, simulated_recording, temp_dir, FREE_HEADER, INSTRUMENT_HEADER};
+use common::{
+    process, process_instrument, read_rows, simulated_recording, temp_dir, FREE_HEADER,
+    INSTRUMENT_HEADER,
+};
 
 /// The trial and its bounds: those of `core/tests/broad.rs` for the same trial (about 20 %
 /// above what the trackers reached; `cargo xtask bench` measured live 0.37°, offline 0.25°
@@ -29,13 +31,6 @@ fn broad_dir() -> PathBuf {
     std::env::var_os("LAPTRACE_BROAD_DIR")
         .map(PathBuf::from)
         .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/broad"))
-}
-
-fn process(args: &[&str]) -> Output {
-    let all: Vec<&str> = std::iter::once("process")
-        .chain(args.iter().copied())
-        .collect();
-    laptrace(&all)
 }
 
 fn quat(row: &[f64]) -> DQuat {
@@ -103,13 +98,7 @@ fn broad_trial_tilt_within_the_bench_bounds() {
         ("live", TILT_LIVE_MAX_DEG),
     ] {
         let out = tmp.join(format!("{mode}.csv"));
-        let run = process(&[
-            input.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--mode",
-            mode,
-        ]);
+        let run = process(&input, &out, &["--mode", mode]);
         assert!(run.status.success());
         let rows = read_rows(&out, FREE_HEADER);
         assert_eq!(rows.len(), truth.len(), "one row per input sample");
@@ -133,17 +122,11 @@ fn broad_trial_tilt_within_the_bench_bounds() {
     }
     // The seed's method is far worse (its tilt error is tens of degrees): the flag works.
     let out = tmp.join("seed.csv");
-    assert!(process(&[
-        input.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--algorithm",
-        "seed",
-        "--mode",
-        "live",
-    ])
-    .status
-    .success());
+    assert!(
+        process(&input, &out, &["--algorithm", "seed", "--mode", "live"])
+            .status
+            .success()
+    );
     let quats: Vec<DQuat> = read_rows(&out, FREE_HEADER)
         .iter()
         .map(|r| quat(r))
@@ -172,16 +155,7 @@ fn simulated_instrument_recording_tip_against_truth() {
     std::fs::write(&input, &bytes).unwrap();
     let l = format!("{}", config.geometry.sensor_to_tip_m);
     let out = tmp.join("tip.csv");
-    let run = process(&[
-        input.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--instrument",
-        "--shaft-axis",
-        "x",
-        "--sensor-to-tip-m",
-        &l,
-    ]);
+    let run = process_instrument(&input, &out, "x", &l, &[]);
     assert!(run.status.success());
     assert!(String::from_utf8_lossy(&run.stderr).contains("pivot calibration: sensor to pivot"));
     let rows = read_rows(&out, INSTRUMENT_HEADER);
@@ -220,16 +194,7 @@ fn simulated_instrument_recording_tip_against_truth() {
 
     // The wrong shaft axis: the calibration says so and names the one that fits.
     let wrong = tmp.join("wrong.csv");
-    let run = process(&[
-        input.to_str().unwrap(),
-        "--out",
-        wrong.to_str().unwrap(),
-        "--instrument",
-        "--shaft-axis",
-        "y",
-        "--sensor-to-tip-m",
-        &l,
-    ]);
+    let run = process_instrument(&input, &wrong, "y", &l, &[]);
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(!run.status.success());
     assert!(stderr.contains("sim.ltraw: instrument mode:"), "{stderr}");
@@ -252,7 +217,7 @@ fn two_devices_need_a_device_id() {
     let input = tmp.join("two.ltraw");
     std::fs::write(&input, &bytes).unwrap();
     let out = tmp.join("out.csv");
-    let run = process(&[input.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let run = process(&input, &out, &[]);
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(!run.status.success());
     assert!(
@@ -261,15 +226,7 @@ fn two_devices_need_a_device_id() {
     );
     assert!(stderr.contains("--device ID"), "{stderr}");
     assert!(!out.exists());
-    let run = process(&[
-        input.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--device",
-        "1",
-        "--mode",
-        "live",
-    ]);
+    let run = process(&input, &out, &["--device", "1", "--mode", "live"]);
     assert!(run.status.success());
     assert_eq!(read_rows(&out, FREE_HEADER).len(), 2000);
     let _ = std::fs::remove_dir_all(&tmp);
@@ -299,7 +256,7 @@ fn fails_with(file_name: &str, content: &[u8], message: &str) {
     let input = tmp.join(file_name);
     std::fs::write(&input, content).unwrap();
     let out = tmp.join("out.csv");
-    let run = process(&[input.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let run = process(&input, &out, &[]);
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(!run.status.success(), "{file_name}: succeeded");
     assert!(
@@ -329,11 +286,7 @@ fn a_valid_small_csv_passes() {
     let input = tmp.join("ok.csv.gz");
     std::fs::write(&input, gzip(small_csv(|_, l| l).as_bytes())).unwrap();
     let out = tmp.join("out.csv");
-    assert!(
-        process(&[input.to_str().unwrap(), "--out", out.to_str().unwrap()])
-            .status
-            .success()
-    );
+    assert!(process(&input, &out, &[]).status.success());
     assert_eq!(read_rows(&out, FREE_HEADER).len(), 200);
     let _ = std::fs::remove_dir_all(&tmp);
 }
@@ -382,7 +335,7 @@ fn malformed_inputs_name_file_line_and_column() {
     let input = tmp.join("cut.csv.gz");
     std::fs::write(&input, cut).unwrap();
     let out = tmp.join("out.csv");
-    let run = process(&[input.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let run = process(&input, &out, &[]);
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(!run.status.success());
     let prefix = format!("{}:", input.display());
@@ -416,18 +369,7 @@ fn a_recording_that_ends_before_the_calibration_says_what_to_do() {
     std::fs::write(&input, &bytes).unwrap();
     let out = tmp.join("out.csv");
     for mode in ["live", "offline"] {
-        let run = process(&[
-            input.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--instrument",
-            "--shaft-axis",
-            "x",
-            "--sensor-to-tip-m",
-            "0.4",
-            "--mode",
-            mode,
-        ]);
+        let run = process_instrument(&input, &out, "x", "0.4", &["--mode", mode]);
         let stderr = String::from_utf8_lossy(&run.stderr);
         assert!(!run.status.success());
         assert!(

@@ -48,6 +48,38 @@ pub fn laptrace(args: &[&str]) -> Output {
     out
 }
 
+/// Runs `laptrace process INPUT --out OUT ARGS` (see [`laptrace`]).
+pub fn process(input: &Path, out: &Path, args: &[&str]) -> Output {
+    let head = [
+        "process",
+        input.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let all: Vec<&str> = head.into_iter().chain(args.iter().copied()).collect();
+    laptrace(&all)
+}
+
+/// [`process`] in instrument mode: the shaft along `shaft_axis`, the tip `sensor_to_tip_m`
+/// from the sensor, then `args`.
+pub fn process_instrument(
+    input: &Path,
+    out: &Path,
+    shaft_axis: &str,
+    sensor_to_tip_m: &str,
+    args: &[&str],
+) -> Output {
+    let mut all = vec![
+        "--instrument",
+        "--shaft-axis",
+        shaft_axis,
+        "--sensor-to-tip-m",
+        sensor_to_tip_m,
+    ];
+    all.extend_from_slice(args);
+    process(input, out, &all)
+}
+
 /// The rows of a CSV that `laptrace process` wrote, as numbers, after checking the header.
 pub fn read_rows(path: &Path, header: &str) -> Vec<Vec<f64>> {
     let text = std::fs::read_to_string(path).unwrap();
