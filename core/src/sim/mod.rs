@@ -12,7 +12,7 @@
 //! | `builder.rs` | building a plan move by move, as the trainee's skill executes each move |
 //! | `peg_transfer.rs` | the task scripts: FLS-like peg transfer by one hand, bimanual with a hand-over by two |
 //! | `tremor.rs` | physiological tremor and slow sway of a hand on the instrument |
-//! | `sensor.rs` | sensor error models: the seed's analog board (+ ADC, oversampling) and an MPU-6050 |
+//! | `sensor/` | sensor error models: the seed's analog board (+ ADC, oversampling) in `analog.rs`, an MPU-6050 in `mpu6050.rs`, their shared parts in `mod.rs` |
 //! | `episodes.rs` | what trainees do besides the plan, as overlays on it: withdrawal from and reinsertion into a port (the same or the other), a bumped box, a slipped IMU, a knock that clips the accelerometer |
 //! | `procedure.rs` | the hand-held IMU calibration procedure (still period, poses over the sphere) through the same device's sensor |
 //! | `rng.rs` | xoshiro256++, so a seed gives the same samples on every platform |

@@ -1,36 +1,15 @@
-//! Sensor error models: true specific force and angular velocity in, raw counts out, for
-//! the seed's analog IMU read by the ATmega328P's ADC ([`AnalogImu`]) and for an
-//! MPU-6050-class digital IMU ([`Mpu6050Imu`]).
-//!
-//! Both follow the usual inertial sensor error model (Groves, "Principles of GNSS, Inertial,
-//! and Multisensor Integrated Navigation Systems", 2nd ed. 2013, §4.4.6, eq. 4.17):
-//! `x̃ = b + (I + M)·x + w`, with `b` a fixed offset drawn once per device plus a bias
-//! instability, `M` the scale factors (diagonal) and cross-coupling/misalignment
-//! (off-diagonal) errors drawn once per device, and `w` white noise at the datasheet's
-//! density over the sensor's bandwidth. The bias instability is a first-order Gauss-Markov
-//! process (Groves §14.2.7; exact discretisation `b ← e^(−Δt/τ)·b + σ·√(1 − e^(−2Δt/τ))·n`),
-//! which for times well under `τ` is a random walk.
-//!
-//! The analog board's outputs go through its single-pole filters (signal and noise alike),
-//! then the ADC: `counts = ⌊V·2¹⁰/V_ref⌋` per read, with the ADC's own noise, and, as the
-//! firmware oversamples (Atmel AVR121), `4ⁿ` reads spread evenly over the period summed
-//! and shifted right by `n` for `10 + n` bits.
-//!
-//! Two ways to draw a device's errors. The default ([`AnalogErrors::default`],
-//! [`MpuErrors::default`]) draws Gaussians of small σ: a favourable slice of the
-//! datasheets, kept so that existing configurations give bit-identical samples.
-//! [`AnalogErrors::datasheet_wide`] / [`MpuErrors::datasheet_wide`] draw every term
-//! uniformly over its datasheet range ([`AnalogRanges`], [`MpuRanges`], each field citing
-//! its table), and add what the default leaves out: the analog board's three chips
-//! misaligned with each other, nonlinearity, a warm-up of every zero level over the first
-//! minutes (an exponential settling of drawn amplitude and time constant), and the ADC's
-//! gain, offset and per-board noise.
+//! The seed's analog board (ADXL335 + LPR530AL + LY530ALH) read by the ATmega328P's ADC:
+//! its noise, its per-device errors (Gaussian or datasheet-wide) and [`AnalogImu`].
 
 use glam::{DMat3, DVec3};
 
-use super::rng::Rng;
-use crate::profile::mpu6050::{ACC_LSB_PER_G, GYR_LSB_PER_DEG_S};
+use super::{
+    bow, draw_nonlinearity_and_warmup, misalignment, rms_through_single_pole, sensitivity_errors,
+    symmetric, uniform_sensitivity, within, GaussMarkov, NonlinearityAndWarmup, SensorErrors,
+    Warmup,
+};
 use crate::profile::seed_analog::*;
+use crate::sim::rng::Rng;
 use crate::STANDARD_GRAVITY_M_S2;
 
 /// Datasheet noise figures and the board's output filters.
@@ -277,120 +256,6 @@ impl AnalogReads {
     }
 }
 
-/// A first-order Gauss-Markov process per axis.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct GaussMarkov {
-    value: [f64; 3],
-    sigma: f64,
-    tau_s: f64,
-}
-
-impl GaussMarkov {
-    fn new(rng: &mut Rng, sigma: f64, tau_s: f64) -> Self {
-        Self {
-            value: std::array::from_fn(|_| sigma * rng.normal()),
-            sigma,
-            tau_s,
-        }
-    }
-
-    fn step(&mut self, rng: &mut Rng, dt_s: f64) {
-        if self.sigma <= 0.0 || self.tau_s <= 0.0 {
-            return;
-        }
-        let a = (-dt_s / self.tau_s).exp();
-        let b = self.sigma * (1.0 - a * a).sqrt();
-        for v in &mut self.value {
-            *v = a * *v + b * rng.normal();
-        }
-    }
-}
-
-/// `I + M`: scale errors on the diagonal, cross-axis terms off it.
-fn sensitivity_errors(rng: &mut Rng, scale: f64, cross_axis: f64) -> DMat3 {
-    let mut cols = [[0.0; 3]; 3];
-    for (c, col) in cols.iter_mut().enumerate() {
-        for (r, v) in col.iter_mut().enumerate() {
-            *v = if r == c {
-                1.0 + scale * rng.normal()
-            } else {
-                cross_axis * rng.normal()
-            };
-        }
-    }
-    DMat3::from_cols_array_2d(&cols)
-}
-
-/// Uniform in `[−half_width, half_width)`.
-fn symmetric(rng: &mut Rng, half_width: f64) -> f64 {
-    rng.range(-half_width, half_width)
-}
-
-/// Uniform in `[range[0], range[1])`.
-fn within(rng: &mut Rng, range: [f64; 2]) -> f64 {
-    rng.range(range[0], range[1])
-}
-
-/// `I + M` with every term uniform: scale errors `±scale` on the diagonal, cross-axis
-/// terms `±cross_axis` off it.
-fn uniform_sensitivity(rng: &mut Rng, scale: f64, cross_axis: f64) -> DMat3 {
-    let mut cols = [[0.0; 3]; 3];
-    for (c, col) in cols.iter_mut().enumerate() {
-        for (r, v) in col.iter_mut().enumerate() {
-            *v = if r == c {
-                1.0 + symmetric(rng, scale)
-            } else {
-                symmetric(rng, cross_axis)
-            };
-        }
-    }
-    DMat3::from_cols_array_2d(&cols)
-}
-
-/// A small rotation, `sensor_from_board`: each component of the rotation vector uniform
-/// in `±max_rad`.
-fn misalignment(rng: &mut Rng, max_rad: f64) -> DMat3 {
-    let v = DVec3::new(
-        symmetric(rng, max_rad),
-        symmetric(rng, max_rad),
-        symmetric(rng, max_rad),
-    );
-    DMat3::from_quat(glam::DQuat::from_scaled_axis(v))
-}
-
-/// An exponential settling `amplitude · (1 − e^(−t/τ))` per axis or channel.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Warmup<const N: usize> {
-    amplitude: [f64; N],
-    tau_s: f64,
-    elapsed_s: f64,
-}
-
-impl<const N: usize> Warmup<N> {
-    const NONE: Self = Self {
-        amplitude: [0.0; N],
-        tau_s: 1.0,
-        elapsed_s: 0.0,
-    };
-
-    fn advance(&mut self, dt_s: f64) {
-        self.elapsed_s += dt_s;
-    }
-
-    fn value(&self, i: usize) -> f64 {
-        if self.amplitude[i] == 0.0 || self.tau_s <= 0.0 {
-            return 0.0;
-        }
-        self.amplitude[i] * (1.0 - (-self.elapsed_s / self.tau_s).exp())
-    }
-}
-
-/// RMS of white noise of density `d` through a single-pole low-pass of bandwidth `f`:
-/// the equivalent noise bandwidth is `f·π/2`.
-fn rms_through_single_pole(density: f64, bandwidth_hz: f64) -> f64 {
-    density * (bandwidth_hz * std::f64::consts::FRAC_PI_2).sqrt()
-}
-
 impl AnalogNoise {
     /// The stationary RMS noise (volts) and the output filter's bandwidth (Hz) of each of
     /// the six ADC channels, in channel order: each sensor's datasheet density through the
@@ -410,20 +275,6 @@ impl AnalogNoise {
         }
         (noise_rms_v, bandwidth_hz)
     }
-}
-
-/// A device's drawn errors, in SI units and the sensor frame: `x̃ = b + (I + M)·x`, with
-/// the drifting part of `b` as it is now.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SensorErrors {
-    /// Accelerometer bias, m/s².
-    pub acc_bias_m_s2: DVec3,
-    /// Gyro bias, rad/s.
-    pub gyr_bias_rad_s: DVec3,
-    /// Accelerometer `I + M`.
-    pub acc_sensitivity: DMat3,
-    /// Gyro `I + M`.
-    pub gyr_sensitivity: DMat3,
 }
 
 /// One simulated analog IMU with its errors drawn, and its filters' state.
@@ -489,10 +340,18 @@ impl AnalogImu {
         let chips = DMat3::from_cols(lpr530al.row(0), lpr530al.row(1), ly530alh.row(2)).transpose();
         let gyr_sensitivity =
             uniform_sensitivity(rng, ranges.gyr_scale, ranges.gyr_cross_axis) * chips;
-        let acc_bow = std::array::from_fn(|_| symmetric(rng, ranges.acc_nonlinearity_fs));
-        let gyr_bow = std::array::from_fn(|_| symmetric(rng, ranges.gyr_nonlinearity_fs));
-        let delta_c = within(rng, ranges.warmup_delta_c);
-        let tau_s = within(rng, ranges.warmup_tau_s);
+        let NonlinearityAndWarmup {
+            acc_bow,
+            gyr_bow,
+            delta_c,
+            tau_s,
+        } = draw_nonlinearity_and_warmup(
+            rng,
+            ranges.acc_nonlinearity_fs,
+            ranges.gyr_nonlinearity_fs,
+            ranges.warmup_delta_c,
+            ranges.warmup_tau_s,
+        );
         let mut amplitude = [0.0; 6];
         for axis in 0..3 {
             amplitude[ACC_CHANNELS[axis]] =
@@ -513,11 +372,7 @@ impl AnalogImu {
         imu.adc_noise_v = adc_noise_lsb * f64::from(adc_ref_mv) / 1000.0 / 1024.0;
         imu.acc_bow = acc_bow;
         imu.gyr_bow = gyr_bow;
-        imu.warmup_v = Warmup {
-            amplitude,
-            tau_s,
-            elapsed_s: 0.0,
-        };
+        imu.warmup_v = Warmup::settling(amplitude, tau_s);
         imu.adc_gain = adc_gain;
         imu.adc_offset_counts = adc_offset_counts;
         imu
@@ -614,7 +469,7 @@ impl AnalogImu {
         let f = (self.acc_sensitivity * specific_force_m_s2).to_array();
         for axis in 0..3 {
             let ch = ACC_CHANNELS[axis];
-            let f = f[axis] + self.acc_bow[axis] * f[axis] * f[axis] / ANALOG_ACC_FULL_SCALE_M_S2;
+            let f = bow(self.acc_bow[axis], f[axis], ANALOG_ACC_FULL_SCALE_M_S2);
             v[ch] = self.acc_zero_v[axis]
                 + self.acc_drift.value[axis]
                 + self.acc_v_per_m_s2 * f
@@ -622,7 +477,7 @@ impl AnalogImu {
         }
         let w = (self.gyr_sensitivity * gyr_rad_s).to_array();
         for (axis, &(channel, sign)) in GYR_AXES.iter().enumerate() {
-            let w = w[axis] + self.gyr_bow[axis] * w[axis] * w[axis] / ANALOG_GYR_FULL_SCALE_RAD_S;
+            let w = bow(self.gyr_bow[axis], w[axis], ANALOG_GYR_FULL_SCALE_RAD_S);
             v[channel] = self.gyr_zero_v[axis]
                 + self.gyr_drift.value[axis]
                 + sign * self.gyr_v_per_rad_s * w
@@ -688,374 +543,10 @@ impl AnalogImu {
     }
 }
 
-/// Datasheet noise of an MPU-6050 (InvenSense MPU-6000/6050 Product Specification rev 3.4,
-/// Tables 6.1-6.2) at the firmware's DLPF_CFG = 1.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct MpuNoise {
-    /// Accelerometer power spectral density, µg/√Hz (datasheet: 400).
-    pub acc_density_ug_sqrt_hz: f64,
-    /// Gyro rate noise spectral density, °/s/√Hz (datasheet: 0.005).
-    pub gyr_density_deg_s_sqrt_hz: f64,
-    /// Accelerometer DLPF bandwidth, Hz (DLPF_CFG = 1: 184 Hz).
-    pub acc_bandwidth_hz: f64,
-    /// Gyro DLPF bandwidth, Hz (DLPF_CFG = 1: 188 Hz).
-    pub gyr_bandwidth_hz: f64,
-}
-
-impl Default for MpuNoise {
-    fn default() -> Self {
-        Self {
-            acc_density_ug_sqrt_hz: 400.0,
-            gyr_density_deg_s_sqrt_hz: 0.005,
-            acc_bandwidth_hz: 184.0,
-            gyr_bandwidth_hz: 188.0,
-        }
-    }
-}
-
-/// Spread of an MPU-6050's per-device errors (standard deviations).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct MpuErrors {
-    /// Accelerometer zero-g offset, m/s² (datasheet: ±50 mg x/y, ±80 mg z initial).
-    pub acc_offset_m_s2: f64,
-    /// Gyro zero-rate offset, rad/s (datasheet: ±20 °/s initial; typically a few °/s).
-    pub gyr_offset_rad_s: f64,
-    /// Accelerometer scale error, as a fraction (datasheet: ±3 % initial tolerance).
-    pub acc_scale: f64,
-    /// Misalignment of the sensor die in its package, common to the accelerometer and
-    /// the gyro (both are on one die), standard deviation of each component of the
-    /// rotation vector, radians. Most of the datasheet's ±2 % cross-axis sensitivity.
-    pub package_misalignment_rad: f64,
-    /// Accelerometer cross-axis sensitivity besides the package misalignment (the axes'
-    /// non-orthogonality), as a fraction.
-    pub acc_cross_axis: f64,
-    /// Gyro scale error, as a fraction (datasheet: ±3 % initial tolerance).
-    pub gyr_scale: f64,
-    /// Gyro cross-axis sensitivity besides the package misalignment, as a fraction.
-    pub gyr_cross_axis: f64,
-    /// Accelerometer bias instability, stationary RMS, m/s² (0.5 mg).
-    pub acc_drift_m_s2: f64,
-    /// Gyro bias instability, stationary RMS, rad/s (0.02 °/s).
-    pub gyr_drift_rad_s: f64,
-    /// Correlation time of the drifts, seconds.
-    pub drift_tau_s: f64,
-    /// `None` (the default): the Gaussian spreads above. `Some`: every per-device term
-    /// drawn uniformly over its datasheet range instead (the fields above then set only
-    /// the drifts: `acc_drift_m_s2`, `gyr_drift_rad_s`, `drift_tau_s`).
-    pub ranges: Option<MpuRanges>,
-}
-
-impl MpuErrors {
-    /// Every per-device error drawn uniformly over its datasheet range
-    /// ([`MpuRanges::datasheet`]); drifts as [`MpuErrors::default`].
-    pub fn datasheet_wide() -> Self {
-        Self {
-            ranges: Some(MpuRanges::datasheet()),
-            ..Self::default()
-        }
-    }
-}
-
-/// Per-device error ranges of an MPU-6050, drawn uniformly over `±value` per device
-/// (InvenSense PS-MPU-6000A-00 rev 3.4, Table 6.1 gyroscope and Table 6.2 accelerometer,
-/// at ±500 °/s and ±4 g; V_DD = 3.3 V, 25 °C).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct MpuRanges {
-    /// Accelerometer zero-g initial calibration tolerance, ± m/s² per axis (Table 6.2:
-    /// ±50 mg x/y, ±80 mg z).
-    pub acc_offset_m_s2: [f64; 3],
-    /// Accelerometer initial calibration tolerance (sensitivity), ± fraction (Table 6.2:
-    /// ±3 %).
-    pub acc_scale: f64,
-    /// Accelerometer cross-axis sensitivity, ± fraction per term (Table 6.2: ±2 %).
-    pub acc_cross_axis: f64,
-    /// Accelerometer nonlinearity, ± fraction of full scale (Table 6.2: 0.5 %, best-fit
-    /// straight line), a quadratic bow reaching it at ±4 g.
-    pub acc_nonlinearity_fs: f64,
-    /// Accelerometer zero-g level change versus temperature, ± m/s²/°C per axis (Table
-    /// 6.2: ±35 mg x/y, ±60 mg z over 0-70 °C).
-    pub acc_zero_tempco_m_s2_per_c: [f64; 3],
-    /// Gyro initial ZRO tolerance, ± rad/s (Table 6.1: ±20 °/s).
-    pub gyr_offset_rad_s: f64,
-    /// Gyro sensitivity scale factor tolerance, ± fraction (Table 6.1: ±3 %).
-    pub gyr_scale: f64,
-    /// Gyro cross-axis sensitivity, ± fraction per term (Table 6.1: ±2 %).
-    pub gyr_cross_axis: f64,
-    /// Gyro nonlinearity, ± fraction of full scale (Table 6.1: 0.2 %), at ±500 °/s.
-    pub gyr_nonlinearity_fs: f64,
-    /// Gyro ZRO variation over temperature, ± rad/s/°C (Table 6.1: ±20 °/s over −40 to
-    /// +85 °C).
-    pub gyr_zero_tempco_rad_s_per_c: f64,
-    /// The package's placement on the board, ± radians per rotation axis, common to the
-    /// accelerometer and the gyro (one die; not a datasheet figure: ±1°, an assumption).
-    pub package_alignment_rad: f64,
-    /// Warm-up temperature rise range, °C (assumption, as [`AnalogRanges::warmup_delta_c`]).
-    pub warmup_delta_c: [f64; 2],
-    /// Warm-up time constant range, seconds (assumption).
-    pub warmup_tau_s: [f64; 2],
-}
-
-impl MpuRanges {
-    /// The datasheet's ranges (see the fields).
-    pub fn datasheet() -> Self {
-        let g = STANDARD_GRAVITY_M_S2;
-        Self {
-            acc_offset_m_s2: [0.050 * g, 0.050 * g, 0.080 * g],
-            acc_scale: 0.03,
-            acc_cross_axis: 0.02,
-            acc_nonlinearity_fs: 0.005,
-            acc_zero_tempco_m_s2_per_c: [0.035 * g / 70.0, 0.035 * g / 70.0, 0.060 * g / 70.0],
-            gyr_offset_rad_s: 20f64.to_radians(),
-            gyr_scale: 0.03,
-            gyr_cross_axis: 0.02,
-            gyr_nonlinearity_fs: 0.002,
-            gyr_zero_tempco_rad_s_per_c: 20f64.to_radians() / 125.0,
-            package_alignment_rad: 1f64.to_radians(),
-            warmup_delta_c: [0.0, 8.0],
-            warmup_tau_s: [60.0, 600.0],
-        }
-    }
-
-    /// No error at all (each term can then be switched on alone).
-    pub fn none() -> Self {
-        Self {
-            acc_offset_m_s2: [0.0; 3],
-            acc_scale: 0.0,
-            acc_cross_axis: 0.0,
-            acc_nonlinearity_fs: 0.0,
-            acc_zero_tempco_m_s2_per_c: [0.0; 3],
-            gyr_offset_rad_s: 0.0,
-            gyr_scale: 0.0,
-            gyr_cross_axis: 0.0,
-            gyr_nonlinearity_fs: 0.0,
-            gyr_zero_tempco_rad_s_per_c: 0.0,
-            package_alignment_rad: 0.0,
-            warmup_delta_c: [0.0, 0.0],
-            warmup_tau_s: [60.0, 60.0],
-        }
-    }
-}
-
-/// The MPU-6050's full scales at the firmware's ranges, for the nonlinearity.
-const MPU_ACC_FULL_SCALE_M_S2: f64 = 4.0 * STANDARD_GRAVITY_M_S2;
-const MPU_GYR_FULL_SCALE_RAD_S: f64 = 500.0 * std::f64::consts::PI / 180.0;
-
-impl Default for MpuErrors {
-    fn default() -> Self {
-        Self {
-            acc_offset_m_s2: 0.02 * STANDARD_GRAVITY_M_S2,
-            gyr_offset_rad_s: 3f64.to_radians(),
-            acc_scale: 0.01,
-            package_misalignment_rad: 0.01,
-            acc_cross_axis: 0.003,
-            gyr_scale: 0.01,
-            gyr_cross_axis: 0.003,
-            acc_drift_m_s2: 0.5e-3 * STANDARD_GRAVITY_M_S2,
-            gyr_drift_rad_s: 0.02f64.to_radians(),
-            drift_tau_s: 300.0,
-            ranges: None,
-        }
-    }
-}
-
-/// One simulated MPU-6050 with its errors drawn.
-#[derive(Debug, Clone)]
-pub struct Mpu6050Imu {
-    acc_offset_m_s2: DVec3,
-    gyr_offset_rad_s: DVec3,
-    acc_sensitivity: DMat3,
-    gyr_sensitivity: DMat3,
-    acc_drift: GaussMarkov,
-    gyr_drift: GaussMarkov,
-    acc_noise_m_s2: f64,
-    gyr_noise_rad_s: f64,
-    /// Nonlinearity `k` per axis (zero in the default model).
-    acc_bow: [f64; 3],
-    gyr_bow: [f64; 3],
-    /// Warm-up of the offsets, SI units.
-    acc_warmup: Warmup<3>,
-    gyr_warmup: Warmup<3>,
-}
-
-impl Mpu6050Imu {
-    /// Draws one device's errors.
-    pub fn new(rng: &mut Rng, noise: &MpuNoise, errors: &MpuErrors) -> Self {
-        match &errors.ranges {
-            None => Self::new_gaussian(rng, noise, errors),
-            Some(ranges) => Self::new_wide(rng, noise, errors, ranges),
-        }
-    }
-
-    /// Every per-device term uniform over its datasheet range ([`MpuRanges`]).
-    fn new_wide(rng: &mut Rng, noise: &MpuNoise, errors: &MpuErrors, r: &MpuRanges) -> Self {
-        let acc_offset_m_s2 = DVec3::from_array(std::array::from_fn(|i| {
-            symmetric(rng, r.acc_offset_m_s2[i])
-        }));
-        let gyr_offset_rad_s =
-            DVec3::from_array(std::array::from_fn(|_| symmetric(rng, r.gyr_offset_rad_s)));
-        let die_from_board = misalignment(rng, r.package_alignment_rad);
-        let acc_sensitivity =
-            uniform_sensitivity(rng, r.acc_scale, r.acc_cross_axis) * die_from_board;
-        let gyr_sensitivity =
-            uniform_sensitivity(rng, r.gyr_scale, r.gyr_cross_axis) * die_from_board;
-        let acc_bow = std::array::from_fn(|_| symmetric(rng, r.acc_nonlinearity_fs));
-        let gyr_bow = std::array::from_fn(|_| symmetric(rng, r.gyr_nonlinearity_fs));
-        let delta_c = within(rng, r.warmup_delta_c);
-        let tau_s = within(rng, r.warmup_tau_s);
-        let acc_amplitude =
-            std::array::from_fn(|i| symmetric(rng, r.acc_zero_tempco_m_s2_per_c[i]) * delta_c);
-        let gyr_amplitude =
-            std::array::from_fn(|_| symmetric(rng, r.gyr_zero_tempco_rad_s_per_c) * delta_c);
-        let mut imu = Self::assemble(
-            rng,
-            noise,
-            errors,
-            (acc_offset_m_s2, acc_sensitivity),
-            (gyr_offset_rad_s, gyr_sensitivity),
-        );
-        imu.acc_bow = acc_bow;
-        imu.gyr_bow = gyr_bow;
-        imu.acc_warmup = Warmup {
-            amplitude: acc_amplitude,
-            tau_s,
-            elapsed_s: 0.0,
-        };
-        imu.gyr_warmup = Warmup {
-            amplitude: gyr_amplitude,
-            tau_s,
-            elapsed_s: 0.0,
-        };
-        imu
-    }
-
-    /// Today's model: Gaussian spreads ([`MpuErrors`]'s fields).
-    fn new_gaussian(rng: &mut Rng, noise: &MpuNoise, errors: &MpuErrors) -> Self {
-        let mut vec = |sigma: f64| DVec3::new(rng.normal(), rng.normal(), rng.normal()) * sigma;
-        let acc_offset_m_s2 = vec(errors.acc_offset_m_s2);
-        let gyr_offset_rad_s = vec(errors.gyr_offset_rad_s);
-        let die_from_package = DMat3::from_quat(glam::DQuat::from_scaled_axis(
-            DVec3::new(rng.normal(), rng.normal(), rng.normal()) * errors.package_misalignment_rad,
-        ));
-        let acc_sensitivity =
-            sensitivity_errors(rng, errors.acc_scale, errors.acc_cross_axis) * die_from_package;
-        let gyr_sensitivity =
-            sensitivity_errors(rng, errors.gyr_scale, errors.gyr_cross_axis) * die_from_package;
-        Self::assemble(
-            rng,
-            noise,
-            errors,
-            (acc_offset_m_s2, acc_sensitivity),
-            (gyr_offset_rad_s, gyr_sensitivity),
-        )
-    }
-
-    /// The drifts and noise (drawn in the same order in both models).
-    fn assemble(
-        rng: &mut Rng,
-        noise: &MpuNoise,
-        errors: &MpuErrors,
-        (acc_offset_m_s2, acc_sensitivity): (DVec3, DMat3),
-        (gyr_offset_rad_s, gyr_sensitivity): (DVec3, DMat3),
-    ) -> Self {
-        // The registers are sampled from the DLPF's output: white at the register rate
-        // with the RMS of the datasheet density over the filter's noise bandwidth.
-        let acc_noise_m_s2 = rms_through_single_pole(
-            noise.acc_density_ug_sqrt_hz * 1e-6 * STANDARD_GRAVITY_M_S2,
-            noise.acc_bandwidth_hz,
-        );
-        let gyr_noise_rad_s = rms_through_single_pole(
-            noise.gyr_density_deg_s_sqrt_hz.to_radians(),
-            noise.gyr_bandwidth_hz,
-        );
-        Self {
-            acc_offset_m_s2,
-            gyr_offset_rad_s,
-            acc_sensitivity,
-            gyr_sensitivity,
-            acc_drift: GaussMarkov::new(rng, errors.acc_drift_m_s2, errors.drift_tau_s),
-            gyr_drift: GaussMarkov::new(rng, errors.gyr_drift_rad_s, errors.drift_tau_s),
-            acc_noise_m_s2,
-            gyr_noise_rad_s,
-            acc_bow: [0.0; 3],
-            gyr_bow: [0.0; 3],
-            acc_warmup: Warmup::NONE,
-            gyr_warmup: Warmup::NONE,
-        }
-    }
-
-    fn acc_warmup_now(&self) -> DVec3 {
-        DVec3::from_array(std::array::from_fn(|i| self.acc_warmup.value(i)))
-    }
-
-    fn gyr_warmup_now(&self) -> DVec3 {
-        DVec3::from_array(std::array::from_fn(|i| self.gyr_warmup.value(i)))
-    }
-
-    /// The device's errors now.
-    pub fn errors(&self) -> SensorErrors {
-        SensorErrors {
-            acc_bias_m_s2: self.acc_offset_m_s2
-                + DVec3::from_array(self.acc_drift.value)
-                + self.acc_warmup_now(),
-            gyr_bias_rad_s: self.gyr_offset_rad_s
-                + DVec3::from_array(self.gyr_drift.value)
-                + self.gyr_warmup_now(),
-            acc_sensitivity: self.acc_sensitivity,
-            gyr_sensitivity: self.gyr_sensitivity,
-        }
-    }
-
-    /// Raw registers (accelerometer x, y, z, gyro x, y, z at ±4 g and ±500 °/s) for the true
-    /// specific force and angular velocity, `period_s` after the last sample.
-    pub fn sample(
-        &mut self,
-        rng: &mut Rng,
-        specific_force_m_s2: DVec3,
-        gyr_rad_s: DVec3,
-        period_s: f64,
-    ) -> [i16; 6] {
-        self.acc_drift.step(rng, period_s);
-        self.gyr_drift.step(rng, period_s);
-        self.acc_warmup.advance(period_s);
-        self.gyr_warmup.advance(period_s);
-        let bow =
-            |k: [f64; 3], x: DVec3, full_scale: f64| x + DVec3::from_array(k) * x * x / full_scale;
-        let acc_warmup = self.acc_warmup_now();
-        let gyr_warmup = self.gyr_warmup_now();
-        let mut noise = |sigma: f64| DVec3::new(rng.normal(), rng.normal(), rng.normal()) * sigma;
-        let acc = bow(
-            self.acc_bow,
-            self.acc_sensitivity * specific_force_m_s2,
-            MPU_ACC_FULL_SCALE_M_S2,
-        ) + self.acc_offset_m_s2
-            + DVec3::from_array(self.acc_drift.value)
-            + acc_warmup
-            + noise(self.acc_noise_m_s2);
-        let gyr = bow(
-            self.gyr_bow,
-            self.gyr_sensitivity * gyr_rad_s,
-            MPU_GYR_FULL_SCALE_RAD_S,
-        ) + self.gyr_offset_rad_s
-            + DVec3::from_array(self.gyr_drift.value)
-            + gyr_warmup
-            + noise(self.gyr_noise_rad_s);
-        let acc_lsb = acc * (ACC_LSB_PER_G / STANDARD_GRAVITY_M_S2);
-        let gyr_lsb = gyr * GYR_LSB_PER_DEG_S.to_degrees();
-        let to_i16 = |x: f64| x.round().clamp(f64::from(i16::MIN), f64::from(i16::MAX)) as i16;
-        [
-            to_i16(acc_lsb.x),
-            to_i16(acc_lsb.y),
-            to_i16(acc_lsb.z),
-            to_i16(gyr_lsb.x),
-            to_i16(gyr_lsb.y),
-            to_i16(gyr_lsb.z),
-        ]
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::sensor::check_uniform_draws as check;
 
     #[test]
     fn firmware_oversampling_follows_the_sketch() {
@@ -1101,50 +592,6 @@ mod tests {
         // read (2 counts at 12 bits) and 3/8 of a count on average from the shift.
         let expected = (1.80 + 0.33) / 3.3 * 4096.0 - 2.375;
         assert!((mean - expected).abs() < 0.3, "{mean} vs {expected}");
-    }
-
-    #[test]
-    fn mpu_noise_matches_the_datasheet_density() {
-        let mut rng = Rng::new(2);
-        let errors = MpuErrors {
-            acc_offset_m_s2: 0.0,
-            gyr_offset_rad_s: 0.0,
-            acc_scale: 0.0,
-            package_misalignment_rad: 0.0,
-            acc_cross_axis: 0.0,
-            gyr_scale: 0.0,
-            gyr_cross_axis: 0.0,
-            acc_drift_m_s2: 0.0,
-            gyr_drift_rad_s: 0.0,
-            ..MpuErrors::default()
-        };
-        let mut imu = Mpu6050Imu::new(&mut rng, &MpuNoise::default(), &errors);
-        let n = 20_000;
-        let (mut acc_sq, mut gyr_sq) = (0.0, 0.0);
-        for _ in 0..n {
-            let raw = imu.sample(&mut rng, DVec3::ZERO, DVec3::ZERO, 1e-3);
-            acc_sq += f64::from(raw[0]).powi(2) / f64::from(n);
-            gyr_sq += f64::from(raw[3]).powi(2) / f64::from(n);
-        }
-        // 400 µg/√Hz over 184·π/2 Hz: 6.8 mg = 56 LSB; 0.005 °/s/√Hz over 188·π/2 Hz:
-        // 0.086 °/s = 5.6 LSB.
-        assert!((acc_sq.sqrt() - 55.7).abs() < 2.0, "{}", acc_sq.sqrt());
-        assert!((gyr_sq.sqrt() - 5.63).abs() < 0.3, "{}", gyr_sq.sqrt());
-    }
-
-    /// Largest |x| over the draws, per term, and whether every draw stayed within `limit`.
-    fn check(name: &str, values: &[f64], limit: f64) {
-        let max = values.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        assert!(
-            max <= limit,
-            "{name}: {max} beyond the datasheet's ±{limit}"
-        );
-        // Uniform over the range: 2000 draws reach past 90 % of it (a Gaussian of small σ
-        // would not).
-        assert!(
-            max >= 0.9 * limit,
-            "{name}: draws span only ±{max} of ±{limit}"
-        );
     }
 
     #[test]
@@ -1237,59 +684,6 @@ mod tests {
                     }
                 }
             }
-        }
-    }
-
-    #[test]
-    fn mpu_datasheet_draws_stay_within_and_span_the_ranges() {
-        let r = MpuRanges::datasheet();
-        let errors = MpuErrors::datasheet_wide();
-        let imus: Vec<Mpu6050Imu> = (0..2000)
-            .map(|seed| Mpu6050Imu::new(&mut Rng::new(seed), &MpuNoise::default(), &errors))
-            .collect();
-        for axis in 0..3 {
-            let v: Vec<f64> = imus.iter().map(|m| m.acc_offset_m_s2[axis]).collect();
-            check("MPU zero-g", &v, r.acc_offset_m_s2[axis]);
-            let v: Vec<f64> = imus.iter().map(|m| m.gyr_offset_rad_s[axis]).collect();
-            check("MPU ZRO", &v, r.gyr_offset_rad_s);
-            let v: Vec<f64> = imus.iter().map(|m| m.acc_warmup.amplitude[axis]).collect();
-            check(
-                "MPU zero-g warm-up",
-                &v,
-                r.acc_zero_tempco_m_s2_per_c[axis] * r.warmup_delta_c[1],
-            );
-            let v: Vec<f64> = imus.iter().map(|m| m.gyr_warmup.amplitude[axis]).collect();
-            check(
-                "MPU ZRO warm-up",
-                &v,
-                r.gyr_zero_tempco_rad_s_per_c * r.warmup_delta_c[1],
-            );
-            let v: Vec<f64> = imus.iter().map(|m| m.gyr_bow[axis]).collect();
-            check("MPU gyro nonlinearity", &v, r.gyr_nonlinearity_fs);
-        }
-        // The drift is included in errors(): the bias at t = 0 is the offset plus a drift
-        // of ~0.5 mg, so it may pass the limit by a few drift σ only.
-        let slack = 5.0 * errors.acc_drift_m_s2;
-        for m in &imus {
-            let b = m.errors().acc_bias_m_s2;
-            for axis in 0..3 {
-                assert!(b[axis].abs() <= r.acc_offset_m_s2[axis] + slack);
-            }
-        }
-    }
-
-    #[test]
-    fn warm_up_settles_to_its_amplitude() {
-        let mut rng = Rng::new(4);
-        let mut imu = Mpu6050Imu::new(&mut rng, &MpuNoise::default(), &MpuErrors::datasheet_wide());
-        let start = imu.errors().gyr_bias_rad_s - DVec3::from_array(imu.gyr_drift.value);
-        for _ in 0..(20.0 * imu.gyr_warmup.tau_s) as usize {
-            imu.sample(&mut rng, DVec3::ZERO, DVec3::ZERO, 1.0);
-        }
-        let end = imu.errors().gyr_bias_rad_s - DVec3::from_array(imu.gyr_drift.value);
-        let moved = end - start;
-        for axis in 0..3 {
-            assert!((moved[axis] - imu.gyr_warmup.amplitude[axis]).abs() < 1e-9);
         }
     }
 
