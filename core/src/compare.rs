@@ -211,14 +211,23 @@ fn dtw(a: &[DVec3], b: &[DVec3], band: usize) -> (f64, Vec<(usize, usize)>) {
             steps[idx] = best.1 + 1;
         }
     }
-    // Trace back from the end.
+    let pairs = trace_back(n, m, |i, j| at(&cost, &steps, i, j).0);
+    let (total, count) = at(&cost, &steps, n - 1, m - 1);
+    (total / f64::from(count.max(1)), pairs)
+}
+
+/// The warping path, traced back from `(n − 1, m − 1)` to `(0, 0)` through the cheapest of
+/// the diagonal, upper and left neighbours (ties to the first, in that order), as index
+/// pairs from the start. One trace for the banded grid and the full-grid reference the
+/// tests check it against, so that both break ties alike.
+fn trace_back(n: usize, m: usize, cost: impl Fn(usize, usize) -> f64) -> Vec<(usize, usize)> {
     let mut pairs = vec![(n - 1, m - 1)];
     let (mut i, mut j) = (n - 1, m - 1);
     while i > 0 || j > 0 {
         let mut next = (i, j);
         let mut best = f64::INFINITY;
         let mut consider = |ii: usize, jj: usize| {
-            let c = at(&cost, &steps, ii, jj).0;
+            let c = cost(ii, jj);
             if c < best {
                 best = c;
                 next = (ii, jj);
@@ -237,8 +246,7 @@ fn dtw(a: &[DVec3], b: &[DVec3], band: usize) -> (f64, Vec<(usize, usize)>) {
         pairs.push(next);
     }
     pairs.reverse();
-    let (total, count) = at(&cost, &steps, n - 1, m - 1);
-    (total / f64::from(count.max(1)), pairs)
+    pairs
 }
 
 fn min_cell(best: (f64, u32), cost: f64, steps: u32) -> (f64, u32) {
@@ -543,30 +551,7 @@ mod tests {
                 steps[idx] = best.1 + 1;
             }
         }
-        let mut pairs = vec![(n - 1, m - 1)];
-        let (mut i, mut j) = (n - 1, m - 1);
-        while i > 0 || j > 0 {
-            let mut next = (i, j);
-            let mut best = f64::INFINITY;
-            let mut consider = |ii: usize, jj: usize| {
-                if cost[ii * m + jj] < best {
-                    best = cost[ii * m + jj];
-                    next = (ii, jj);
-                }
-            };
-            if i > 0 && j > 0 {
-                consider(i - 1, j - 1);
-            }
-            if i > 0 {
-                consider(i - 1, j);
-            }
-            if j > 0 {
-                consider(i, j - 1);
-            }
-            (i, j) = next;
-            pairs.push(next);
-        }
-        pairs.reverse();
+        let pairs = trace_back(n, m, |i, j| cost[i * m + j]);
         let last = (n - 1) * m + (m - 1);
         (cost[last] / f64::from(steps[last].max(1)), pairs)
     }
