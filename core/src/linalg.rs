@@ -160,6 +160,18 @@ pub fn spd_inverse<const N: usize>(a: &Mat<N>) -> Option<Mat<N>> {
     Some(out)
 }
 
+/// The gain `K = P[:,j] / s` and the innovation variance `s = P[j][j] + r` of a scalar
+/// measurement of component `j`, shared by [`scalar_update`] and
+/// [`scalar_update_consider`]; `None` where `s` is not positive and finite (then neither
+/// updates anything).
+fn scalar_gain<const N: usize>(p: &Mat<N>, j: usize, r: f64) -> Option<([f64; N], f64)> {
+    let s = p[j][j] + r;
+    if s <= 0.0 || !s.is_finite() {
+        return None;
+    }
+    Some((std::array::from_fn(|i| p[i][j] / s), s))
+}
+
 /// Scalar Kalman update of a state that measures component `j` directly
 /// (`H = e_jᵀ`, innovation `innovation`, variance `r`): updates `p` and returns the
 /// correction `K · innovation`. Joseph-free but symmetric: `P ← P − K Kᵀ s`.
@@ -169,24 +181,15 @@ pub fn scalar_update<const N: usize>(
     innovation: f64,
     r: f64,
 ) -> [f64; N] {
-    let s = p[j][j] + r;
-    let mut k = [0.0; N];
-    if s <= 0.0 || !s.is_finite() {
-        return k;
-    }
-    for i in 0..N {
-        k[i] = p[i][j] / s;
-    }
+    let Some((k, s)) = scalar_gain(p, j, r) else {
+        return [0.0; N];
+    };
     for i in 0..N {
         for c in 0..N {
             p[i][c] -= k[i] * k[c] * s;
         }
     }
-    let mut dx = [0.0; N];
-    for i in 0..N {
-        dx[i] = k[i] * innovation;
-    }
-    dx
+    k.map(|ki| ki * innovation)
 }
 
 /// [`scalar_update`] that leaves state `consider` alone (a Schmidt "consider" state: its
@@ -201,14 +204,9 @@ pub fn scalar_update_consider<const N: usize>(
     r: f64,
     consider: usize,
 ) -> [f64; N] {
-    let s = p[j][j] + r;
-    let mut k = [0.0; N];
-    if s <= 0.0 || !s.is_finite() {
-        return k;
-    }
-    for i in 0..N {
-        k[i] = p[i][j] / s;
-    }
+    let Some((mut k, s)) = scalar_gain(p, j, r) else {
+        return [0.0; N];
+    };
     k[consider] = 0.0;
     let row_j = p[j];
     for a in 0..N {
@@ -216,11 +214,7 @@ pub fn scalar_update_consider<const N: usize>(
             p[a][b] += -k[a] * row_j[b] - row_j[a] * k[b] + k[a] * k[b] * s;
         }
     }
-    let mut dx = [0.0; N];
-    for i in 0..N {
-        dx[i] = k[i] * innovation;
-    }
-    dx
+    k.map(|ki| ki * innovation)
 }
 
 /// `m · v`.
