@@ -59,14 +59,8 @@ fn main() {
         let (tb, pb) = path(minutes / 1.2, minutes, |x| x * x * (3.0 - 2.0 * x), 2);
         let turn = DQuat::from_rotation_z(-70f64.to_radians());
         let pb: Vec<DVec3> = pb.iter().map(|p| turn * *p).collect();
-        let a = TimedPath {
-            time_s: &ta,
-            tip_m: &pa,
-        };
-        let b = TimedPath {
-            time_s: &tb,
-            tip_m: &pb,
-        };
+        let a = TimedPath::new(&ta, &pa);
+        let b = TimedPath::new(&tb, &pb);
         let timed = |s: &CompareSettings| {
             let t = Instant::now();
             let al = align(a, b, s).expect("valid paths");

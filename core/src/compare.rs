@@ -62,6 +62,13 @@ pub struct TimedPath<'a> {
     pub tip_m: &'a [DVec3],
 }
 
+impl<'a> TimedPath<'a> {
+    /// The path of the tip positions `tip_m` at the times `time_s`.
+    pub fn new(time_s: &'a [f64], tip_m: &'a [DVec3]) -> Self {
+        Self { time_s, tip_m }
+    }
+}
+
 /// The result of [`align`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct Alignment {
@@ -419,14 +426,8 @@ mod tests {
         // The expert: 20 s instead of 30, a non-uniform pace, and 70° of heading.
         let (tb, pb) = path(2000, 20.0, |x| x * x * (3.0 - 2.0 * x));
         let pb = rotated(&pb, -70f64.to_radians());
-        let a = TimedPath {
-            time_s: &ta,
-            tip_m: &pa,
-        };
-        let b = TimedPath {
-            time_s: &tb,
-            tip_m: &pb,
-        };
+        let a = TimedPath::new(&ta, &pa);
+        let b = TimedPath::new(&tb, &pb);
         let al = align(a, b, &CompareSettings::default()).unwrap();
         assert!(
             (al.heading_rad.to_degrees() - 70.0).abs() < 1.0,
@@ -467,14 +468,8 @@ mod tests {
             .map(|p| *p + DVec3::new(0.0, 0.0, -0.02))
             .collect();
         let al = align(
-            TimedPath {
-                time_s: &ta,
-                tip_m: &pa,
-            },
-            TimedPath {
-                time_s: &tb,
-                tip_m: &pb,
-            },
+            TimedPath::new(&ta, &pa),
+            TimedPath::new(&tb, &pb),
             &CompareSettings::default(),
         )
         .unwrap();
@@ -489,30 +484,13 @@ mod tests {
         let ok_t = [0.0, 1.0];
         let ok_p = [DVec3::ZERO; 2];
         let s = CompareSettings::default();
-        let ok = TimedPath {
-            time_s: &ok_t,
-            tip_m: &ok_p,
-        };
+        let ok = TimedPath::new(&ok_t, &ok_p);
         assert_eq!(
-            align(
-                TimedPath {
-                    time_s: &t,
-                    tip_m: &p
-                },
-                ok,
-                &s
-            ),
+            align(TimedPath::new(&t, &p), ok, &s),
             Err(CompareError::BadSample(2))
         );
         assert_eq!(
-            align(
-                ok,
-                TimedPath {
-                    time_s: &t[..1],
-                    tip_m: &p[..1]
-                },
-                &s
-            ),
+            align(ok, TimedPath::new(&t[..1], &p[..1]), &s),
             Err(CompareError::TooShort)
         );
     }
@@ -604,24 +582,8 @@ mod tests {
         let (_, pb) = path(30_001, 3000.0, |x| x * x * (3.0 - 2.0 * x));
         let tb: Vec<f64> = (0..pb.len()).map(|i| i as f64 * 0.1).collect();
         let (ra, rb) = (
-            resample(
-                TimedPath {
-                    time_s: &ta,
-                    tip_m: &pa,
-                },
-                rate_hz,
-            )
-            .unwrap()
-            .1,
-            resample(
-                TimedPath {
-                    time_s: &tb,
-                    tip_m: &pb,
-                },
-                rate_hz,
-            )
-            .unwrap()
-            .1,
+            resample(TimedPath::new(&ta, &pa), rate_hz).unwrap().1,
+            resample(TimedPath::new(&tb, &pb), rate_hz).unwrap().1,
         );
         assert!(
             ra.len() <= s.max_points && ra.len() >= s.max_points - 1,
@@ -631,18 +593,7 @@ mod tests {
         let band = (s.band_fraction * ra.len() as f64).ceil() as usize;
         let cells = Band::new(ra.len(), rb.len(), band.max(ra.len() - rb.len())).cells;
         assert!(cells <= 2_100_000, "{cells} cells (12 bytes each)");
-        let al = align(
-            TimedPath {
-                time_s: &ta,
-                tip_m: &pa,
-            },
-            TimedPath {
-                time_s: &tb,
-                tip_m: &pb,
-            },
-            &s,
-        )
-        .unwrap();
+        let al = align(TimedPath::new(&ta, &pa), TimedPath::new(&tb, &pb), &s).unwrap();
         assert!(
             al.distance_m < 3e-3,
             "the same figure at another pace: {}",
