@@ -70,6 +70,12 @@ fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs()
 }
 
+/// `got` within `tol` of `want` (absolute), or a failure naming `what` and both values:
+/// the check of every measure against its closed form.
+fn assert_near(what: &str, got: f64, want: f64, tol: f64) {
+    assert!((got - want).abs() < tol, "{what}: {got} vs {want}");
+}
+
 const START: DVec3 = DVec3::new(-0.05, 0.08, -0.15);
 
 #[test]
@@ -219,16 +225,9 @@ fn minimum_jerk_reach_smoothness() {
             "T {duration_s}: {} vs {nj_expected}",
             m.normalized_jerk
         );
-        assert!(
-            (m.ldlj - ldlj_expected).abs() < 0.02,
-            "T {duration_s}: {} vs {ldlj_expected}",
-            m.ldlj
-        );
-        assert!(
-            (m.sparc - sparc_expected).abs() < 0.01,
-            "T {duration_s}: {} vs {sparc_expected}",
-            m.sparc
-        );
+        let what = |measure: &str| format!("T {duration_s}: {measure}");
+        assert_near(&what("LDLJ"), m.ldlj, ldlj_expected, 0.02);
+        assert_near(&what("SPARC"), m.sparc, sparc_expected, 0.01);
     }
     // With the default 5 Hz low-pass the jerk at the reach's ends (a step of 60·A/T³) is
     // smoothed: a 2 s reach loses part of its jerk integral (at most the steps' energy
@@ -244,8 +243,8 @@ fn minimum_jerk_reach_smoothness() {
         "{}",
         m.normalized_jerk
     );
-    assert!((m.ldlj - ldlj_expected).abs() < 0.08, "{}", m.ldlj);
-    assert!((m.sparc - sparc_expected).abs() < 0.02, "{}", m.sparc);
+    assert_near("LDLJ", m.ldlj, ldlj_expected, 0.08);
+    assert_near("SPARC", m.sparc, sparc_expected, 0.02);
 }
 
 /// Time a minimum-jerk reach of length `a` over `t` spends below `threshold` at one end
@@ -288,16 +287,8 @@ fn idle_time_and_task_time_around_a_pause() {
     let idle = tail + pause + head;
     let task = 2.0 * t + pause - head - tail;
     assert_eq!(m.movements, 2);
-    assert!(
-        (m.idle_time_s - idle).abs() < 0.02,
-        "{} vs {idle}",
-        m.idle_time_s
-    );
-    assert!(
-        (m.task_time_s - task).abs() < 0.02,
-        "{} vs {task}",
-        m.task_time_s
-    );
+    assert_near("idle time", m.idle_time_s, idle, 0.02);
+    assert_near("task time", m.task_time_s, task, 0.02);
     // Path: two sides of a square.
     assert!(rel(m.path_length_m, 2.0 * a) < 2e-3, "{m:?}");
 }
