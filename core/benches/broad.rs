@@ -315,18 +315,7 @@ fn run() -> Result<(), String> {
                 std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
                 let mut bytes = Vec::with_capacity(out.len() * 64);
                 for o in &out {
-                    let q = o.world_from_sensor;
-                    let r = f64::from(u8::from(o.at_rest));
-                    for v in [
-                        q.w,
-                        q.x,
-                        q.y,
-                        q.z,
-                        o.position_m.x,
-                        o.position_m.y,
-                        o.position_m.z,
-                        r,
-                    ] {
+                    for v in o.to_array() {
                         bytes.extend_from_slice(&v.to_le_bytes());
                     }
                 }

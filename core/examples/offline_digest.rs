@@ -26,7 +26,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 
-use laptrace_core::free::{self, Algorithm, Output, Settings};
+use laptrace_core::free::{self, Algorithm, Settings};
 use laptrace_core::free::{Pose, Tracker, TrackerSettings, TrackerState};
 use laptrace_core::instrument::bench::{settings_for, sim_config, simulate, BenchCase};
 use laptrace_core::instrument::{process_batch, InstrumentPose, InstrumentTracker};
@@ -127,20 +127,6 @@ fn free_fields(p: &Pose, s: &TrackerState) -> [f64; 30] {
     ]
 }
 
-fn output_fields(o: &Output) -> [f64; 8] {
-    let q = o.world_from_sensor;
-    [
-        q.w,
-        q.x,
-        q.y,
-        q.z,
-        o.position_m.x,
-        o.position_m.y,
-        o.position_m.z,
-        f64::from(u8::from(o.at_rest)),
-    ]
-}
-
 /// The other trackers' hashes on the same recording, one line each.
 fn other_digests(
     samples: &[laptrace_core::profile::ImuSample],
@@ -192,7 +178,7 @@ fn other_digests(
         let out = free::process_batch(samples, dt_s, mode, algorithm, &Settings::default());
         let mut h = Fnv::new();
         for o in &out {
-            h.add(&output_fields(o));
+            h.add(&o.to_array());
         }
         println!(
             "free process_batch {algorithm:?} {mode:?}: {} outputs, hash {:016x}",

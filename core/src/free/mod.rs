@@ -72,6 +72,24 @@ pub struct Output {
     pub at_rest: bool,
 }
 
+impl Output {
+    /// The sample as eight numbers: quaternion w, x, y, z, position x, y, z, rest 0/1.
+    /// The one layout of the broad bench's output dumps and of the offline digest's hashes.
+    pub fn to_array(&self) -> [f64; 8] {
+        let q = self.world_from_sensor;
+        [
+            q.w,
+            q.x,
+            q.y,
+            q.z,
+            self.position_m.x,
+            self.position_m.y,
+            self.position_m.z,
+            f64::from(u8::from(self.at_rest)),
+        ]
+    }
+}
+
 /// Processes a whole recording sampled every `dt_s` seconds: one [`Output`] per input
 /// sample, in order.
 ///
