@@ -9,7 +9,7 @@ mod common;
 
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-use common::{connect_ws, http, post_json, sample_frames, temp_dir, Bridge, WsClient};
+use common::{connect_ws, get, post_json, sample_frames, stop_session, temp_dir, Bridge, WsClient};
 use futures_util::StreamExt as _;
 use laptrace_bridge::store::recorder::{now_us, Recorder};
 use laptrace_bridge::Relay;
@@ -91,23 +91,14 @@ async fn recording_overhead() {
         sorted.sort_unstable();
         phases.push((recording, cpu, sorted));
         if let Some(id) = id {
-            let r = http(
-                &bridge.url,
-                "POST",
-                &format!("/api/sessions/{id}/stop"),
-                &[],
-                &[],
-            )
-            .await;
+            let r = stop_session(&bridge.url, &id).await;
             assert_eq!(r.status, 200);
             let s = r.json();
             assert_eq!(s["summary"]["frames_dropped"], 0, "{s}");
             assert!(s["summary"]["samples"].as_u64().unwrap() >= 2000, "{s}");
         }
     }
-    let health = http(&bridge.url, "GET", "/api/health", &[], &[])
-        .await
-        .json();
+    let health = get(&bridge.url, "/api/health").await.json();
     let recorder = &health["recording"]["recorder"];
     assert_eq!(recorder["dropped_chunks"], 0);
     assert_eq!(recorder["write_errors"], 0);

@@ -12,7 +12,7 @@ mod common;
 use std::process::Command;
 use std::time::Duration;
 
-use common::{addr_of, parse_response, temp_dir, Bridge, HttpResponse};
+use common::{addr_of, parse_response, request_head, temp_dir, Bridge, HttpResponse};
 use futures_util::{SinkExt, StreamExt};
 use serde_json::{json, Value};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
@@ -109,24 +109,8 @@ async fn send(
         .await
         .unwrap_or_else(|_| panic!("connecting to {addr} timed out"))
         .unwrap_or_else(|e| panic!("connecting to {addr}: {e}"));
-    let mut request = format!("{method} {path} HTTP/1.1\r\n");
     // `Connection: Upgrade` of a WebSocket upgrade replaces the usual `close`.
-    if !headers
-        .iter()
-        .any(|(n, _)| n.eq_ignore_ascii_case("connection"))
-    {
-        request.push_str("Connection: close\r\n");
-    }
-    if !headers.iter().any(|(n, _)| n.eq_ignore_ascii_case("host")) {
-        request.push_str(&format!("Host: {addr}\r\n"));
-    }
-    for (name, value) in headers {
-        request.push_str(&format!("{name}: {value}\r\n"));
-    }
-    if !body.is_empty() || method == "POST" {
-        request.push_str(&format!("Content-Length: {}\r\n", body.len()));
-    }
-    request.push_str("\r\n");
+    let request = request_head(addr, method, path, headers, body);
     stream.write_all(request.as_bytes()).await.unwrap();
     stream.write_all(body).await.unwrap();
     let mut bytes = Vec::new();

@@ -16,7 +16,7 @@ use std::path::Path;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use common::{http, post_json, status_of, temp_dir};
+use common::{create_share, get, http, post_json, status_of, stop_session, temp_dir};
 use laptrace_bridge::relay::Feed;
 use laptrace_bridge::store::{Library, NewSession, StopReason};
 use laptrace_bridge::{app, AppState, Relay, Sessions};
@@ -44,10 +44,6 @@ fn simulator(seed: u64, skill: Skill) -> Simulator {
     config.seed = seed;
     config.task.skill = skill;
     Simulator::new(config)
-}
-
-async fn get(url: &str, path: &str) -> common::HttpResponse {
-    http(url, "GET", path, &[], &[]).await
 }
 
 /// Records `seconds` of `sim` as a session with `body` through the API: the devices' Info
@@ -90,7 +86,7 @@ async fn record(
         assert!(Instant::now() < deadline, "recorder behind: {current}");
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
-    let stopped = http(url, "POST", &format!("/api/sessions/{id}/stop"), &[], &[]).await;
+    let stopped = stop_session(url, &id).await;
     assert_eq!(stopped.status, 200, "{}", stopped.text());
     stopped.json()
 }
@@ -609,14 +605,7 @@ async fn metrics_at_close_expert_reference_progress_exports_and_access() {
 
     // Access: a share link reads this one session, without the notes, the experts' names
     // and ids, or the progress over sessions that were not shared.
-    let share = http(
-        &url,
-        "POST",
-        &format!("/api/sessions/{id}/shares"),
-        &[],
-        &[],
-    )
-    .await;
+    let share = create_share(&url, &id).await;
     assert_eq!(share.status, 201);
     let token = share.json()["token"].as_str().unwrap().to_owned();
     let shared = get(&url, &format!("/api/shared/{token}/assessment")).await;

@@ -10,7 +10,7 @@ use std::process::Command;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use common::{http, post_json, temp_dir, Bridge};
+use common::{get, post_json, temp_dir, Bridge};
 use laptrace_bridge::store::{RecordingLimits, SESSIONS_DIR};
 use laptrace_bridge::{app, AppState, Relay, Sessions};
 use laptrace_core::protocol::{encode, Decoder, Event, MarkKind, Message};
@@ -50,9 +50,7 @@ impl Drop for Tmpfs {
 async fn wait_stopped(url: &str, id: &str, within: Duration) -> Value {
     let deadline = Instant::now() + within;
     loop {
-        let session = http(url, "GET", &format!("/api/sessions/{id}"), &[], &[])
-            .await
-            .json();
+        let session = get(url, &format!("/api/sessions/{id}")).await.json();
         if !session["ended_at_us"].is_null() {
             return session;
         }
@@ -180,9 +178,7 @@ async fn a_full_disk_stops_the_recording_cleanly_with_its_reason() {
             session["raw_bytes"].as_u64(),
             Some(std::fs::metadata(&path).unwrap().len())
         );
-        let health = http(&bridge.url, "GET", "/api/health", &[], &[])
-            .await
-            .json();
+        let health = get(&bridge.url, "/api/health").await.json();
         let errors = &health["recording"]["recorder"]["write_errors"];
         assert!(errors.as_u64().is_some_and(|n| n > 0), "{health}");
         assert!(bridge.terminate());
@@ -219,9 +215,7 @@ async fn a_forgotten_session_stops_at_the_longest_session() {
         tokio::time::sleep(Duration::from_millis(10)).await;
         let session = sessions.current().await.unwrap();
         if session.is_none() {
-            break http(&url, "GET", &format!("/api/sessions/{id}"), &[], &[])
-                .await
-                .json();
+            break get(&url, &format!("/api/sessions/{id}")).await.json();
         }
         assert!(started.elapsed() < Duration::from_secs(10), "never stopped");
     };
@@ -262,14 +256,7 @@ async fn a_lost_library_and_an_unfinished_assessment_lose_no_recording() {
     .json();
     let samples = stopped["summary"]["samples"].as_u64().unwrap();
     assert!(samples > 1000, "{stopped}");
-    let assessment = http(
-        &bridge.url,
-        "GET",
-        &format!("/api/sessions/{id}/assessment"),
-        &[],
-        &[],
-    )
-    .await;
+    let assessment = get(&bridge.url, &format!("/api/sessions/{id}/assessment")).await;
     assert_eq!(assessment.status, 200, "{}", assessment.text());
     assert!(bridge.terminate());
 
@@ -286,14 +273,7 @@ async fn a_lost_library_and_an_unfinished_assessment_lose_no_recording() {
         .unwrap();
     }
     let bridge = Bridge::serve(&args);
-    let assessment = http(
-        &bridge.url,
-        "GET",
-        &format!("/api/sessions/{id}/assessment"),
-        &[],
-        &[],
-    )
-    .await;
+    let assessment = get(&bridge.url, &format!("/api/sessions/{id}/assessment")).await;
     let text = assessment.text();
     assert!(
         text.contains("did not finish") && text.contains("not tried again"),
@@ -318,9 +298,7 @@ async fn a_lost_library_and_an_unfinished_assessment_lose_no_recording() {
         stdout.contains(&id) && stdout.contains("without a library row"),
         "{stdout}"
     );
-    let list = http(&bridge.url, "GET", "/api/sessions", &[], &[])
-        .await
-        .json();
+    let list = get(&bridge.url, "/api/sessions").await.json();
     let session = &list[0];
     assert_eq!(session["id"], id.as_str(), "{list}");
     assert_eq!(session["stop"]["kind"], "adopted");
@@ -411,14 +389,7 @@ async fn an_assessor_killed_mid_computation_fails_once_not_at_every_start() {
 
     for start in 0..2 {
         let bridge = Bridge::serve(&args);
-        let assessment = http(
-            &bridge.url,
-            "GET",
-            &format!("/api/sessions/{id}/assessment"),
-            &[],
-            &[],
-        )
-        .await;
+        let assessment = get(&bridge.url, &format!("/api/sessions/{id}/assessment")).await;
         let text = assessment.text();
         assert!(text.contains("did not finish"), "start {start}: {text}");
         assert_eq!(marked(&data), 0, "no mark left");

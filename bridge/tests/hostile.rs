@@ -11,7 +11,7 @@ mod common;
 
 use std::time::{Duration, Instant};
 
-use common::{addr_of, connect_ws, http, igtl_port, post_json, temp_dir, Bridge};
+use common::{addr_of, connect_ws, get, igtl_port, post_json, temp_dir, Bridge};
 use futures_util::{SinkExt as _, StreamExt as _};
 use serde_json::json;
 use tokio::io::{AsyncReadExt as _, AsyncWriteExt as _};
@@ -165,7 +165,7 @@ async fn recording_survives_hostile_clients_losing_nothing() {
                 url.clone(),
                 format!("/api/sessions/{earlier_id}/assessment"),
             );
-            tokio::spawn(async move { http(&url, "GET", &path, &[], &[]).await.status })
+            tokio::spawn(async move { get(&url, &path).await.status })
         })
         .collect();
     let viewers: Vec<_> = (0..50)

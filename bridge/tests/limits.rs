@@ -8,7 +8,7 @@ mod common;
 
 use std::time::{Duration, Instant};
 
-use common::{addr_of, connect_ws, http, parse_response, Bridge};
+use common::{addr_of, connect_ws, get, parse_response, Bridge};
 use laptrace_bridge::http::server::Limits;
 use laptrace_bridge::http::MAX_VIEWERS;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
@@ -86,12 +86,7 @@ async fn silent_and_slow_clients_are_closed_after_the_header_timeout() {
         assert!(closed + Duration::from_secs(1) >= timeout, "{closed:?}");
     }
     // And the bridge still answers.
-    assert_eq!(
-        http(&bridge.url, "GET", "/api/health", &[], &[])
-            .await
-            .status,
-        200
-    );
+    assert_eq!(get(&bridge.url, "/api/health").await.status, 200);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -125,12 +120,7 @@ async fn past_the_connection_cap_the_next_gets_503_with_retry_after() {
 
     drop(idle);
     tokio::time::sleep(Duration::from_millis(500)).await;
-    assert_eq!(
-        http(&bridge.url, "GET", "/api/health", &[], &[])
-            .await
-            .status,
-        200
-    );
+    assert_eq!(get(&bridge.url, "/api/health").await.status, 200);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -153,9 +143,7 @@ async fn past_the_viewer_cap_the_next_websocket_gets_503() {
         }
         Err(e) => panic!("expected a 503, got {e}"),
     }
-    let health = http(&bridge.url, "GET", "/api/health", &[], &[])
-        .await
-        .json();
+    let health = get(&bridge.url, "/api/health").await.json();
     assert_eq!(health["clients"], MAX_VIEWERS);
     viewers.pop();
     // The freed place is taken again.

@@ -8,7 +8,7 @@ mod py;
 use std::process::Command;
 use std::time::Duration;
 
-use common::{http, http_get, post_json, temp_dir, Bridge};
+use common::{http_get, post_json, stop_session, temp_dir, Bridge};
 use serde_json::{json, Value};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -30,14 +30,7 @@ async fn an_exported_mcap_has_every_channel_count_and_the_sessions_time_range() 
     assert_eq!(created.status, 201, "{}", created.text());
     let id = created.json()["id"].as_str().unwrap().to_owned();
     tokio::time::sleep(Duration::from_secs(6)).await;
-    let stopped = http(
-        &bridge.url,
-        "POST",
-        &format!("/api/sessions/{id}/stop"),
-        &[],
-        &[],
-    )
-    .await;
+    let stopped = stop_session(&bridge.url, &id).await;
     assert_eq!(stopped.status, 200, "{}", stopped.text());
     let session = stopped.json();
     // The assessment, so that the export has metrics to carry.

@@ -61,12 +61,7 @@ async fn simulator_sends_info_first_then_contiguous_samples() {
     // Loose on purpose: the rate itself (1000 ± 50 per second) is the browser test's job.
     assert!(seqs.len() >= 500, "only {} samples in 1.5 s", seqs.len());
     assert_contiguous(&seqs);
-    let stats = received.stats();
-    assert_eq!(
-        (stats.crc_errors, stats.malformed, stats.gaps),
-        (0, 0, 0),
-        "{stats:?}"
-    );
+    received.assert_intact();
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -125,12 +120,7 @@ async fn a_client_that_never_reads_does_not_hold_up_another() {
     assert_eq!(seqs.len(), TOTAL_SAMPLES);
     assert_eq!(seqs[0], 0);
     assert_contiguous(&seqs);
-    let stats = received.stats();
-    assert_eq!(
-        (stats.crc_errors, stats.malformed, stats.gaps),
-        (0, 0, 0),
-        "{stats:?}"
-    );
+    received.assert_intact();
 
     // The stuck client fell behind and skipped ahead: what it reads now is intact frames
     // with sequence gaps, never torn ones. (Had it stayed stuck past the send timeout, the

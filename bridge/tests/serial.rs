@@ -7,8 +7,8 @@ use std::process::Command;
 use std::time::Duration;
 
 use common::{
-    connect_ws, http, post_json, read_until, sample_frames, temp_dir, wait_for_health, Bridge,
-    Received, Socat,
+    connect_ws, get, post_json, read_until, sample_frames, stop_session, temp_dir, wait_for_health,
+    Bridge, Received, Socat,
 };
 use laptrace_core::protocol::{self, encode, Event, Mark, MarkKind, Message};
 use tokio::io::AsyncWriteExt;
@@ -45,6 +45,31 @@ fn source_state(health: &serde_json::Value) -> String {
         .to_owned()
 }
 
+/// Unplugs the device (`socat` ends), waits for the bridge to see it go, plugs it back in
+/// and waits for the bridge to reopen the port for the first time: the new cable, and how
+/// long the bridge took from the replug.
+async fn replug(socat: Socat, bridge: &Bridge) -> (Socat, Duration) {
+    let (a, b) = (socat.a.clone(), socat.b.clone());
+    socat.stop();
+    wait_for_health(
+        &bridge.url,
+        Duration::from_secs(5),
+        "the device to go",
+        |h| source_state(h) == "disconnected",
+    )
+    .await;
+    let replugged = std::time::Instant::now();
+    let socat = Socat::start(&a, &b);
+    wait_for_health(
+        &bridge.url,
+        Duration::from_secs(5),
+        "the device to come back",
+        |h| h["sources"][0]["reconnects"] == 1,
+    )
+    .await;
+    (socat, replugged.elapsed())
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn relays_every_frame_and_recovers_after_a_replug() {
     const N: u16 = 3000;
@@ -71,32 +96,11 @@ async fn relays_every_frame_and_recovers_after_a_replug() {
         bridge.stderr()
     );
     assert_eq!(received.seqs(DEVICE), (0..N).collect::<Vec<_>>());
-    let stats = received.stats();
-    assert_eq!(
-        (stats.crc_errors, stats.malformed, stats.gaps),
-        (0, 0, 0),
-        "{stats:?}"
-    );
+    received.assert_intact();
 
-    // Unplug: the bridge notices and waits for the device.
-    socat.stop();
-    wait_for_health(
-        &bridge.url,
-        Duration::from_secs(5),
-        "the device to go",
-        |h| source_state(h) == "disconnected",
-    )
-    .await;
-
-    // Replug: the bridge reopens the port and the same browser connection gets new frames.
-    let _socat = Socat::start(&a, &b);
-    wait_for_health(
-        &bridge.url,
-        Duration::from_secs(5),
-        "the device to come back",
-        |h| h["sources"][0]["reconnects"] == 1,
-    )
-    .await;
+    // Unplug: the bridge notices and waits for the device. Replug: the bridge reopens the
+    // port and the same browser connection gets new frames.
+    let (_socat, _) = replug(socat, &bridge).await;
     write_samples(&a, N..N + 500).await;
     let back = read_until(&mut ws, &mut received, Duration::from_secs(20), |r| {
         r.samples >= usize::from(N) + 500
@@ -150,24 +154,7 @@ async fn a_replug_is_marked_in_the_recording_and_recovers_within_2_s() {
         frames_ok(1000),
     )
     .await;
-    socat.stop();
-    wait_for_health(
-        &bridge.url,
-        Duration::from_secs(5),
-        "the device to go",
-        |h| source_state(h) == "disconnected",
-    )
-    .await;
-    let replugged = std::time::Instant::now();
-    let _socat = Socat::start(&a, &b);
-    wait_for_health(
-        &bridge.url,
-        Duration::from_secs(5),
-        "the device to come back",
-        |h| h["sources"][0]["reconnects"] == 1,
-    )
-    .await;
-    let back_after = replugged.elapsed();
+    let (_socat, back_after) = replug(socat, &bridge).await;
     eprintln!("replug: the bridge read the port again after {back_after:?}");
     assert!(back_after < Duration::from_secs(2), "{back_after:?}");
     write_samples(&a, 1000..1500).await;
@@ -199,28 +186,14 @@ async fn a_replug_is_marked_in_the_recording_and_recovers_within_2_s() {
     )
     .await;
 
-    let stopped = http(
-        &bridge.url,
-        "POST",
-        &format!("/api/sessions/{id}/stop"),
-        &[],
-        &[],
-    )
-    .await;
+    let stopped = stop_session(&bridge.url, &id).await;
     assert_eq!(stopped.status, 200);
     assert!(
         stopped.json()["summary"]["gaps"].as_u64() >= Some(1),
         "{}",
         stopped.text()
     );
-    let raw = http(
-        &bridge.url,
-        "GET",
-        &format!("/api/sessions/{id}/raw"),
-        &[],
-        &[],
-    )
-    .await;
+    let raw = get(&bridge.url, &format!("/api/sessions/{id}/raw")).await;
     let mut received = Received::default();
     received.push(&raw.body);
     let marks: Vec<(u8, MarkKind)> = received

@@ -9,8 +9,8 @@ use std::sync::Arc;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use common::{
-    connect_ws, http, http_get, laptrace, on_terminal_for, post_json, read_until, status_of,
-    temp_dir, Bridge, HttpResponse, Received,
+    connect_ws, create_share, get, http, http_get, laptrace, on_terminal_for, post_json,
+    read_until, status_of, stop_session, temp_dir, Bridge, HttpResponse, Received,
 };
 use laptrace_bridge::{app, AppState, Relay, Sessions};
 use laptrace_core::protocol::{encode, Event, MarkKind, Message};
@@ -165,7 +165,7 @@ async fn record_list_export_share_revoke_delete() {
     let delete_open = http(&url, "DELETE", &format!("/api/sessions/{id}"), &[], &[]).await;
     assert_eq!(delete_open.status, 409, "{}", delete_open.text());
 
-    let stopped = http(&url, "POST", &format!("/api/sessions/{id}/stop"), &[], &[]).await;
+    let stopped = stop_session(&url, &id).await;
     assert_eq!(stopped.status, 200, "{}", stopped.text());
     let stopped = stopped.json();
     assert_eq!(stopped["summary"]["samples"], SAMPLES);
@@ -177,7 +177,7 @@ async fn record_list_export_share_revoke_delete() {
     assert_eq!(current, "null");
 
     // The raw stream: marks around Info and every sample, nothing lost or torn.
-    let raw = http(&url, "GET", &format!("/api/sessions/{id}/raw"), &[], &[]).await;
+    let raw = get(&url, &format!("/api/sessions/{id}/raw")).await;
     assert_eq!(raw.status, 200);
     assert_eq!(raw.header("content-type"), Some("application/octet-stream"));
     assert_eq!(
@@ -196,18 +196,10 @@ async fn record_list_export_share_revoke_delete() {
     let seqs = received.seqs(0);
     assert_eq!(seqs.len(), SAMPLES);
     assert_contiguous(&seqs);
-    let stats = received.stats();
-    assert_eq!((stats.crc_errors, stats.malformed, stats.gaps), (0, 0, 0));
+    received.assert_intact();
 
     // Exports.
-    let csv = http(
-        &url,
-        "GET",
-        &format!("/api/sessions/{id}/export.csv"),
-        &[],
-        &[],
-    )
-    .await;
+    let csv = get(&url, &format!("/api/sessions/{id}/export.csv")).await;
     assert_eq!(csv.status, 200);
     assert_eq!(csv.header("content-type"), Some("text/csv; charset=utf-8"));
     assert!(csv
@@ -215,14 +207,7 @@ async fn record_list_export_share_revoke_delete() {
         .unwrap()
         .contains(&format!("laptrace-{id}.csv")));
     assert_eq!(check_csv_with_python(&csv.body, &dir), SAMPLES);
-    let exported = http(
-        &url,
-        "GET",
-        &format!("/api/sessions/{id}/export.json"),
-        &[],
-        &[],
-    )
-    .await;
+    let exported = get(&url, &format!("/api/sessions/{id}/export.json")).await;
     assert_eq!(exported.status, 200);
     let exported = exported.json();
     assert_eq!(exported["summary"], stopped["summary"]);
@@ -233,7 +218,7 @@ async fn record_list_export_share_revoke_delete() {
     let list = |query: &'static str| {
         let url = url.clone();
         async move {
-            let r = http(&url, "GET", &format!("/api/sessions{query}"), &[], &[]).await;
+            let r = get(&url, &format!("/api/sessions{query}")).await;
             (r.status, r.json())
         }
     };
@@ -272,20 +257,13 @@ async fn record_list_export_share_revoke_delete() {
     assert_eq!(list("?from=tomorrow").await.0, 400);
 
     // Share, open without notes, revoke: 404 from then on.
-    let share = http(
-        &url,
-        "POST",
-        &format!("/api/sessions/{id}/shares"),
-        &[],
-        &[],
-    )
-    .await;
+    let share = create_share(&url, &id).await;
     assert_eq!(share.status, 201, "{}", share.text());
     let share = share.json();
     let token = share["token"].as_str().unwrap().to_owned();
     assert_eq!(token.len(), 43);
     assert_eq!(share["url"], format!("/s/{token}"));
-    let shared = http(&url, "GET", &format!("/api/shared/{token}"), &[], &[]).await;
+    let shared = get(&url, &format!("/api/shared/{token}")).await;
     assert_eq!(shared.status, 200);
     let shared = shared.json();
     assert_eq!(shared["trainee"], "Ann O'Neil");
@@ -294,13 +272,13 @@ async fn record_list_export_share_revoke_delete() {
         None,
         "a share link leaves the notes out"
     );
-    let shared_raw = http(&url, "GET", &format!("/api/shared/{token}/raw"), &[], &[]).await;
+    let shared_raw = get(&url, &format!("/api/shared/{token}/raw")).await;
     assert_eq!(shared_raw.body, raw.body);
     let (status, page) = http_get(&url, &format!("/s/{token}")).await;
     assert_eq!(status, 200);
     assert!(page.contains("<html"));
     // The list shows the link's number and first characters, never its token again.
-    let listed = http(&url, "GET", &format!("/api/sessions/{id}/shares"), &[], &[]).await;
+    let listed = get(&url, &format!("/api/sessions/{id}/shares")).await;
     assert_eq!(listed.json()[0]["prefix"], token[..6]);
     assert_eq!(listed.json()[0]["id"], share["id"]);
     assert!(!listed.text().contains(&token), "{}", listed.text());
@@ -310,24 +288,13 @@ async fn record_list_export_share_revoke_delete() {
         format!("/api/shared/{token}"),
         format!("/api/shared/{token}/raw"),
     ] {
-        assert_eq!(
-            http(&url, "GET", &path, &[], &[]).await.status,
-            404,
-            "{path}"
-        );
+        assert_eq!(get(&url, &path).await.status, 404, "{path}");
     }
     let twice = http(&url, "DELETE", &format!("/api/shares/{token}"), &[], &[]).await;
     assert_eq!(twice.status, 404);
 
     // Delete: to the trash, out of the list and its share links; restorable; then for good.
-    let share = http(
-        &url,
-        "POST",
-        &format!("/api/sessions/{id}/shares"),
-        &[],
-        &[],
-    )
-    .await;
+    let share = create_share(&url, &id).await;
     let token = share.json()["token"].as_str().unwrap().to_owned();
     let deleted = http(&url, "DELETE", &format!("/api/sessions/{id}"), &[], &[]).await;
     assert_eq!(deleted.status, 204, "{}", deleted.text());
@@ -339,11 +306,11 @@ async fn record_list_export_share_revoke_delete() {
         status_of(&url, "GET", &format!("/api/shared/{token}")).await,
         404
     );
-    let listed = http(&url, "GET", "/api/sessions", &[], &[]).await.json();
+    let listed = get(&url, "/api/sessions").await.json();
     assert_eq!(listed, json!([]), "a deleted session leaves the list");
     let file = dir.join("sessions").join(format!("{id}.ltraw"));
     assert!(file.exists(), "the trash keeps the recording");
-    let trash = http(&url, "GET", "/api/trash", &[], &[]).await.json();
+    let trash = get(&url, "/api/trash").await.json();
     assert_eq!(trash["keep_days"], 30.0);
     assert_eq!(trash["sessions"][0]["id"], id.as_str());
     assert_eq!(trash["sessions"][0]["trainee"], "Ann O'Neil");
@@ -368,7 +335,7 @@ async fn record_list_export_share_revoke_delete() {
     let purged = http(&url, "DELETE", &format!("/api/trash/{id}"), &[], &[]).await;
     assert_eq!(purged.status, 204, "{}", purged.text());
     assert!(!file.exists());
-    let trash = http(&url, "GET", "/api/trash", &[], &[]).await.json();
+    let trash = get(&url, "/api/trash").await.json();
     assert_eq!(trash["sessions"], json!([]));
     assert_eq!(
         status_of(&url, "GET", &format!("/api/shared/{token}")).await,
@@ -396,7 +363,7 @@ async fn traversal_oversized_malformed_and_cross_site_requests_are_refused() {
         "/pkg/..%2F..%2FCargo.toml",
         "/pkg/%2e%2e/%2e%2e/bridge/Cargo.toml",
     ] {
-        let r = http(&url, "GET", path, &[], &[]).await;
+        let r = get(&url, path).await;
         assert_eq!(r.status, 404, "{path}: {}", r.text());
         assert!(
             !r.text().contains("[package]") && !r.text().contains("secret\n"),
@@ -563,9 +530,7 @@ async fn kill_9_mid_session_then_restart_recovers_it() {
         stdout.contains(&id) && stdout.contains("closed at its last intact frame"),
         "{stdout}"
     );
-    let list = http(&bridge.url, "GET", "/api/sessions", &[], &[])
-        .await
-        .json();
+    let list = get(&bridge.url, "/api/sessions").await.json();
     let session = &list[0];
     assert_eq!(session["id"], id);
     assert_eq!(session["recovered"], true);
@@ -595,21 +560,9 @@ async fn kill_9_mid_session_then_restart_recovers_it() {
     assert_eq!(rebound.status, 421, "{}", rebound.text());
 
     // Intact up to the end: no CRC error, no torn frame, no gap, every sample in order.
-    let raw = http(
-        &bridge.url,
-        "GET",
-        &format!("/api/sessions/{id}/raw"),
-        &[],
-        &[],
-    )
-    .await;
+    let raw = get(&bridge.url, &format!("/api/sessions/{id}/raw")).await;
     let (received, marks) = decode(&raw.body);
-    let stats = received.stats();
-    assert_eq!(
-        (stats.crc_errors, stats.malformed, stats.gaps),
-        (0, 0, 0),
-        "{stats:?}"
-    );
+    received.assert_intact();
     assert_eq!(
         marks,
         [MarkKind::RecordingStarted, MarkKind::RecordingStopped]
@@ -633,14 +586,7 @@ async fn kill_9_mid_session_then_restart_recovers_it() {
     assert!(loss_ms < 250.0, "lost {loss_ms} ms");
 
     // The recovered session replays and exports like any other; and from the command line.
-    let csv = http(
-        &bridge.url,
-        "GET",
-        &format!("/api/sessions/{id}/export.csv"),
-        &[],
-        &[],
-    )
-    .await;
+    let csv = get(&bridge.url, &format!("/api/sessions/{id}/export.csv")).await;
     assert_eq!(check_csv_with_python(&csv.body, &dir), samples);
     let out = dir.join("cli.csv");
     let out_arg = out.to_str().unwrap();
@@ -688,15 +634,9 @@ async fn kill_9_mid_session_then_restart_recovers_it() {
         "{}",
         bridge.stdout()
     );
-    let s = http(
-        &bridge.url,
-        "GET",
-        &format!("/api/sessions/{second}"),
-        &[],
-        &[],
-    )
-    .await
-    .json();
+    let s = get(&bridge.url, &format!("/api/sessions/{second}"))
+        .await
+        .json();
     assert_eq!(s["recovered"], false);
     assert!(s["summary"]["samples"].as_u64().unwrap() > 100);
     let _ = std::fs::remove_dir_all(&dir);
@@ -740,9 +680,7 @@ async fn the_lab_token_is_needed_beyond_loopback() {
             .mode();
         assert_eq!(mode & 0o777, 0o600);
     }
-    let health = http(&bridge.url, "GET", "/api/health", &[], &[])
-        .await
-        .json();
+    let health = get(&bridge.url, "/api/health").await.json();
     assert_eq!(health["writes_need_token"], true);
 
     let url = bridge.url.clone();
@@ -780,7 +718,7 @@ async fn the_lab_token_is_needed_beyond_loopback() {
     .await;
     assert_eq!(created.status, 201, "{}", created.text());
     let id = created.json()["id"].as_str().unwrap().to_owned();
-    refused(http(&url, "POST", &format!("/api/sessions/{id}/stop"), &[], &[]).await);
+    refused(stop_session(&url, &id).await);
     let stopped = http(
         &url,
         "POST",
@@ -790,16 +728,7 @@ async fn the_lab_token_is_needed_beyond_loopback() {
     )
     .await;
     assert_eq!(stopped.status, 200);
-    refused(
-        http(
-            &url,
-            "POST",
-            &format!("/api/sessions/{id}/shares"),
-            &[],
-            &[],
-        )
-        .await,
-    );
+    refused(create_share(&url, &id).await);
     let share = http(
         &url,
         "POST",
@@ -829,7 +758,7 @@ async fn the_lab_token_is_needed_beyond_loopback() {
         format!("/api/sessions/{id}/shares"),
         "/ws".to_owned(),
     ] {
-        refused(http(&url, "GET", &path, &[], &[]).await);
+        refused(get(&url, &path).await);
     }
     assert_eq!(
         status_of(&url, "GET", &format!("/api/shared/{share_token}")).await,
@@ -921,9 +850,7 @@ async fn laptrace_toml_sets_what_flags_leave_out() {
     let config = dir.join("laptrace.toml");
     // The file's listen address is overridden by the flag (port 0); the rest comes from it.
     let bridge = Bridge::serve(&["--config", config.to_str().unwrap()]);
-    let health = http(&bridge.url, "GET", "/api/health", &[], &[])
-        .await
-        .json();
+    let health = get(&bridge.url, "/api/health").await.json();
     assert_eq!(health["sources"][0]["name"], "simulator");
     assert_eq!(health["recording"]["data_dir"], data.display().to_string());
     assert!(data.join("laptrace.sqlite").exists());

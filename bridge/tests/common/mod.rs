@@ -153,6 +153,16 @@ impl Received {
         self.decoder.stats()
     }
 
+    /// Asserts that the stream came through whole: no CRC errors, malformed frames or gaps.
+    pub fn assert_intact(&self) {
+        let stats = self.stats();
+        assert_eq!(
+            (stats.crc_errors, stats.malformed, stats.gaps),
+            (0, 0, 0),
+            "{stats:?}"
+        );
+    }
+
     /// Sequence numbers of `device_id`'s samples, in arrival order.
     pub fn seqs(&self, device_id: u8) -> Vec<u16> {
         self.events
@@ -242,7 +252,32 @@ pub async fn http(
 ) -> HttpResponse {
     let addr = addr_of(base_url);
     let mut stream = TcpStream::connect(&addr).await.unwrap();
-    let mut request = format!("{method} {path} HTTP/1.1\r\nConnection: close\r\n");
+    let request = request_head(&addr, method, path, headers, body);
+    stream.write_all(request.as_bytes()).await.unwrap();
+    // The server may answer (413) before taking the whole body: that is not an error here.
+    let _ = stream.write_all(body).await;
+    let mut response = Vec::new();
+    let _ = stream.read_to_end(&mut response).await;
+    parse_response(&response, "")
+}
+
+/// The head of an HTTP/1.1 request to `addr` (`host:port`): `Connection: close` unless
+/// `headers` name a connection (a WebSocket upgrade's `Upgrade`), `Host: addr` unless they
+/// name a host, then `headers`, and `Content-Length` for a body or a POST.
+pub fn request_head(
+    addr: &str,
+    method: &str,
+    path: &str,
+    headers: &[(&str, impl std::fmt::Display)],
+    body: &[u8],
+) -> String {
+    let mut request = format!("{method} {path} HTTP/1.1\r\n");
+    if !headers
+        .iter()
+        .any(|(name, _)| name.eq_ignore_ascii_case("connection"))
+    {
+        request.push_str("Connection: close\r\n");
+    }
     if !headers
         .iter()
         .any(|(name, _)| name.eq_ignore_ascii_case("host"))
@@ -256,12 +291,7 @@ pub async fn http(
         request.push_str(&format!("Content-Length: {}\r\n", body.len()));
     }
     request.push_str("\r\n");
-    stream.write_all(request.as_bytes()).await.unwrap();
-    // The server may answer (413) before taking the whole body: that is not an error here.
-    let _ = stream.write_all(body).await;
-    let mut response = Vec::new();
-    let _ = stream.read_to_end(&mut response).await;
-    parse_response(&response, "")
+    request
 }
 
 /// The status, headers (names in lower case) and body of the HTTP/1.1 answer in `bytes`,
@@ -325,6 +355,35 @@ pub async fn status_of(base_url: &str, method: &str, path: &str) -> u16 {
 pub async fn http_get(base_url: &str, path: &str) -> (u16, String) {
     let response = http(base_url, "GET", path, &[], &[]).await;
     (response.status, response.text())
+}
+
+/// `GET path` (no headers).
+pub async fn get(base_url: &str, path: &str) -> HttpResponse {
+    http(base_url, "GET", path, &[], &[]).await
+}
+
+/// `POST /api/sessions/ID/stop` (no headers, no body).
+pub async fn stop_session(base_url: &str, id: impl std::fmt::Display) -> HttpResponse {
+    http(
+        base_url,
+        "POST",
+        &format!("/api/sessions/{id}/stop"),
+        &[],
+        &[],
+    )
+    .await
+}
+
+/// `POST /api/sessions/ID/shares` (no headers, no body): a new share link.
+pub async fn create_share(base_url: &str, id: impl std::fmt::Display) -> HttpResponse {
+    http(
+        base_url,
+        "POST",
+        &format!("/api/sessions/{id}/shares"),
+        &[],
+        &[],
+    )
+    .await
 }
 
 /// `POST path` with a JSON body (and the extra headers).
