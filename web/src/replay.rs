@@ -471,14 +471,23 @@ impl RecordingBuilder {
                 let _ = self.tracker.set_mode(device_id, TrackingMode::Free);
             }
         }
-        let mut sink = Sink {
-            modes: &self.modes,
-            tracks: &mut self.tracks,
-            instruments: &mut self.instruments,
-            min_dt_s: &mut self.min_dt_s,
-            last_t_s: &mut self.last_t_s,
-        };
-        self.tracker.push_bytes(bytes, |pose| sink.take(pose));
+        let (tracker, mut sink) = self.tracker_and_sink();
+        tracker.push_bytes(bytes, |pose| sink.take(pose));
+    }
+
+    /// The tracker and, borrowed apart from it, the [`Sink`] its poses go to: what both
+    /// [`RecordingBuilder::push`] and [`RecordingBuilder::finish`] feed.
+    fn tracker_and_sink(&mut self) -> (&mut ReplayTracker, Sink<'_>) {
+        (
+            &mut self.tracker,
+            Sink {
+                modes: &self.modes,
+                tracks: &mut self.tracks,
+                instruments: &mut self.instruments,
+                min_dt_s: &mut self.min_dt_s,
+                last_t_s: &mut self.last_t_s,
+            },
+        )
     }
 
     /// Samples tracked so far.
@@ -488,14 +497,8 @@ impl RecordingBuilder {
 
     /// Ends the recording.
     pub fn finish(mut self) -> Recording {
-        let mut sink = Sink {
-            modes: &self.modes,
-            tracks: &mut self.tracks,
-            instruments: &mut self.instruments,
-            min_dt_s: &mut self.min_dt_s,
-            last_t_s: &mut self.last_t_s,
-        };
-        self.tracker.finish(|pose| sink.take(pose));
+        let (tracker, mut sink) = self.tracker_and_sink();
+        tracker.finish(|pose| sink.take(pose));
         for track in self.tracks.values_mut() {
             track.close(self.max_points);
         }
