@@ -60,6 +60,17 @@ pub struct MetricInfo {
     pub ratio: bool,
 }
 
+impl MetricInfo {
+    /// The label a table or a progress chart shows: `metric` for an unknown name.
+    fn shown_label(&self) -> &'static str {
+        if self.label.is_empty() {
+            "metric"
+        } else {
+            self.label
+        }
+    }
+}
+
 /// How metric `name` is shown; unknown names are neutral, unscaled.
 pub fn metric_info(name: &str) -> MetricInfo {
     use Direction::{Higher, Lower, Neutral};
@@ -288,11 +299,7 @@ fn view_of(name: &str, value: Option<f64>, reference: Option<Reference>) -> Metr
     let (ratio, verdict, sentence) = sentence(name, value, reference.as_ref());
     MetricView {
         name: name.to_owned(),
-        label: if info.label.is_empty() {
-            "metric"
-        } else {
-            info.label
-        },
+        label: info.shown_label(),
         unit: info.unit,
         scale: info.scale,
         direction: info.direction,
@@ -714,11 +721,7 @@ pub fn progress(trainee: &str, task: Option<&str>, sessions: &[StoredAssessment]
                     let info = metric_info(&name);
                     series.push(ProgressSeries {
                         role,
-                        label: if info.label.is_empty() {
-                            "metric"
-                        } else {
-                            info.label
-                        },
+                        label: info.shown_label(),
                         unit: info.unit,
                         scale: info.scale,
                         direction: info.direction,
