@@ -459,10 +459,7 @@ mod tests {
         let rate_hz = 200.0;
         let config = SimConfig {
             sample_rate_hz: rate_hz,
-            task: TaskSettings {
-                task_s: 90.0,
-                ..TaskSettings::default()
-            },
+            task: TaskSettings::lasting(90.0),
             ..SimConfig::default()
         };
         let mut sim = Simulator::new(config);
@@ -524,9 +521,7 @@ mod tests {
     fn two_instruments(rate_hz: f64, seconds: f64) -> (Simulator, Vec<u8>) {
         let config = SimConfig {
             sample_rate_hz: rate_hz,
-            instruments: Instruments::Two {
-                pivot_spacing_m: 0.1,
-            },
+            instruments: Instruments::BOX_TRAINER_PAIR,
             task: TaskSettings {
                 task_s: seconds,
                 ..TaskSettings::default()

@@ -390,13 +390,8 @@ fn every_metric_is_invariant_to_a_rotation_about_the_vertical_through_the_pivot(
     use laptrace_core::sim::{Instruments, TaskSettings};
     let config = SimConfig {
         seed: 31,
-        instruments: Instruments::Two {
-            pivot_spacing_m: 0.1,
-        },
-        task: TaskSettings {
-            task_s: 20.0,
-            ..TaskSettings::default()
-        },
+        instruments: Instruments::BOX_TRAINER_PAIR,
+        task: TaskSettings::lasting(20.0),
         ..SimConfig::default()
     };
     let s = MetricSettings::default();
@@ -442,10 +437,7 @@ fn one_millimetre_of_white_noise_changes_path_length_by_less_than_5_percent() {
     use laptrace_core::sim::TaskSettings;
     let config = SimConfig {
         seed: 12,
-        task: TaskSettings {
-            task_s: 300.0,
-            ..TaskSettings::default()
-        },
+        task: TaskSettings::lasting(300.0),
         ..SimConfig::default()
     };
     let clean = truth_samples(&config, 0, 11.0, 1000.0);

@@ -257,9 +257,7 @@ fn without_episodes_the_samples_are_unchanged() {
     }
     // Two instruments, episodes on the right one only: the left one's samples stay.
     let two = SimConfig {
-        instruments: Instruments::Two {
-            pivot_spacing_m: 0.1,
-        },
+        instruments: Instruments::BOX_TRAINER_PAIR,
         ..config(60.0, SensorModel::Mpu6050)
     };
     let mut a = Simulator::new(two);

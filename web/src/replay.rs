@@ -862,13 +862,8 @@ mod tests {
         const RATE_HZ: f64 = 200.0;
         let mut sim = Simulator::new(SimConfig {
             sample_rate_hz: RATE_HZ,
-            instruments: Instruments::Two {
-                pivot_spacing_m: 0.1,
-            },
-            task: TaskSettings {
-                task_s: 20.0,
-                ..TaskSettings::default()
-            },
+            instruments: Instruments::BOX_TRAINER_PAIR,
+            task: TaskSettings::lasting(20.0),
             ..SimConfig::default()
         });
         let truth = sim.clone();

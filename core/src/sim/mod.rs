@@ -85,6 +85,14 @@ pub enum Instruments {
     },
 }
 
+impl Instruments {
+    /// Two instruments through ports 0.1 m apart, as in a box trainer: the bimanual set-up
+    /// the tests and benches simulate.
+    pub const BOX_TRAINER_PAIR: Self = Self::Two {
+        pivot_spacing_m: 0.1,
+    };
+}
+
 /// What to simulate.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SimConfig {
@@ -588,9 +596,7 @@ mod tests {
     #[test]
     fn two_instruments_interleave_their_devices() {
         let mut sim = Simulator::new(SimConfig {
-            instruments: Instruments::Two {
-                pivot_spacing_m: 0.1,
-            },
+            instruments: Instruments::BOX_TRAINER_PAIR,
             ..SimConfig::default()
         });
         assert_eq!(sim.samples_per_period(), 2);
@@ -612,9 +618,7 @@ mod tests {
     fn a_stream_of_periods_starts_and_repeats_with_the_infos() {
         use crate::protocol::{Decoder, Event};
         let two = SimConfig {
-            instruments: Instruments::Two {
-                pivot_spacing_m: 0.1,
-            },
+            instruments: Instruments::BOX_TRAINER_PAIR,
             ..SimConfig::default()
         };
         let mut sim = Simulator::new(two);

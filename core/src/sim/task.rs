@@ -205,6 +205,14 @@ impl Default for TaskSettings {
 pub const MAX_TASK_S: f64 = 4.0 * 3600.0;
 
 impl TaskSettings {
+    /// The default task, `task_s` seconds long.
+    pub fn lasting(task_s: f64) -> Self {
+        Self {
+            task_s,
+            ..Self::default()
+        }
+    }
+
     /// The settings with every time made finite, non-negative and bounded (so no value
     /// can make the plan endless), and the tremor amplitudes non-negative.
     pub fn sanitized(&self) -> Self {

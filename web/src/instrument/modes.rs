@@ -239,9 +239,7 @@ mod tests {
         use laptrace_core::protocol::encode;
         use laptrace_core::sim::{Instruments, SimConfig, Simulator};
         let mut sim = Simulator::new(SimConfig {
-            instruments: Instruments::Two {
-                pivot_spacing_m: 0.1,
-            },
+            instruments: Instruments::BOX_TRAINER_PAIR,
             ..SimConfig::default()
         });
         let mut bytes = Vec::new();
