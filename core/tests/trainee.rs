@@ -32,6 +32,17 @@ fn track(rec: &SimRecording, c: &BenchCase, pass: Pass) -> Vec<InstrumentPose> {
         .samples
 }
 
+/// `tip … depth … path … %` of `e` (mm, %): how every case prints its errors beside
+/// those of the same seed without the episode.
+fn errors_mm(e: &TipErrors) -> String {
+    format!(
+        "tip {:.2} depth {:.2} path {:+.1} %",
+        e.tip_rmse_m * 1e3,
+        e.depth_rmse_m * 1e3,
+        e.path_length_error * 100.0
+    )
+}
+
 /// Scores `poses[from..]` against the truth, leaving out samples out of the port (in the
 /// truth or in the estimate).
 fn score_from(poses: &[InstrumentPose], rec: &SimRecording, from: usize) -> TipErrors {
@@ -120,14 +131,10 @@ fn withdrawal(
             let e = score_from(&poses, &rec, after);
             let base = score_from(&track(&plain, &c, pass), &plain, after);
             eprintln!(
-                "{sensor:?} seed {seed} shift {port_shift_m} {pass:?}: flagged {:.1} % of the time out, {late:.2} s late; after: tip {:.2} depth {:.2} path {:+.1} %; without the episode: tip {:.2} depth {:.2} path {:+.1} %",
+                "{sensor:?} seed {seed} shift {port_shift_m} {pass:?}: flagged {:.1} % of the time out, {late:.2} s late; after: {}; without the episode: {}",
                 100.0 * flagged_in_time,
-                e.tip_rmse_m * 1e3,
-                e.depth_rmse_m * 1e3,
-                e.path_length_error * 100.0,
-                base.tip_rmse_m * 1e3,
-                base.depth_rmse_m * 1e3,
-                base.path_length_error * 100.0
+                errors_mm(&e),
+                errors_mm(&base)
             );
             (pass, flagged_in_time, late, e, base)
         })
@@ -205,13 +212,9 @@ fn episode_cost(
     let e = score_from(&track(&rec, &c, pass), &rec, from);
     let base = score_from(&track(&plain, &c, pass), &plain, from);
     eprintln!(
-        "{sensor:?} seed {seed} {episode:?} {pass:?}: tip {:.2} depth {:.2} path {:+.1} %; without: tip {:.2} depth {:.2} path {:+.1} %",
-        e.tip_rmse_m * 1e3,
-        e.depth_rmse_m * 1e3,
-        e.path_length_error * 100.0,
-        base.tip_rmse_m * 1e3,
-        base.depth_rmse_m * 1e3,
-        base.path_length_error * 100.0
+        "{sensor:?} seed {seed} {episode:?} {pass:?}: {}; without: {}",
+        errors_mm(&e),
+        errors_mm(&base)
     );
     (e, base)
 }
