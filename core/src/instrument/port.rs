@@ -64,6 +64,12 @@ pub struct PortSettings {
     pub min_rotation_rad: f64,
     /// Largest standard deviation of the fitted pivot, metres.
     pub max_pivot_sigma_m: f64,
+    /// Factor on the filter's own σ of velocity and accelerometer bias for the fit's drift
+    /// priors. The filter's covariance runs small for a strapdown left unaided for seconds
+    /// (its tilt error's growth into velocity is linearised about a tilt it believes):
+    /// χ² of the drift a reinserted MPU-6050 needed was 40-55 against it after 4.7 s out
+    /// (6 degrees of freedom, gate 22.5), so the port was found 5 s late.
+    pub drift_prior_scale: f64,
     /// Least depth of the tip beyond a fitted pivot, metres (a shaft turned about a point
     /// behind its tip is not in a port).
     pub min_depth_m: f64,
@@ -79,6 +85,7 @@ impl Default for PortSettings {
             max_rms_m: 2e-3,
             min_rotation_rad: 0.08,
             max_pivot_sigma_m: 5e-3,
+            drift_prior_scale: 2.0,
             min_depth_m: 0.02,
         }
     }

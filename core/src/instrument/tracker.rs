@@ -541,9 +541,10 @@ impl Running {
                 .fold(0.0, f64::max)
                 .sqrt()
         };
+        let scale = settings.port.drift_prior_scale;
         let prior = DriftPrior {
-            velocity_sigma_m_s: sd(V),
-            acceleration_sigma_m_s2: sd(BA),
+            velocity_sigma_m_s: scale * sd(V),
+            acceleration_sigma_m_s2: scale * sd(BA),
         };
         let Some(fit) = self
             .port
