@@ -32,8 +32,8 @@ use std::time::Instant;
 
 use glam::DVec3;
 use laptrace_core::instrument::bench::{
-    settings_for, sim_config_with, simulate, spread, BenchCase, ErrorModel, HELD_OUT_SEEDS,
-    TUNING_SEEDS,
+    settings_for, signed_worst_cell, sim_config_with, simulate, BenchCase, ErrorModel,
+    HELD_OUT_SEEDS, TUNING_SEEDS,
 };
 use laptrace_core::instrument::process_batch;
 use laptrace_core::metrics::eval::{
@@ -120,17 +120,7 @@ fn truth_at(seed: u64, task_name: &str, rate_hz: f64) -> Vec<TrajectorySample> {
 
 /// "worst / p90" of |values| in per cent, the worst with its sign.
 fn cell(values: &[f64]) -> String {
-    let abs: Vec<f64> = values.iter().map(|v| v.abs()).collect();
-    let s = spread(&abs);
-    if s.worst.is_infinite() {
-        return format!("failed ({})", values.iter().filter(|v| v.is_nan()).count());
-    }
-    let signed = values
-        .iter()
-        .copied()
-        .find(|v| v.abs() == s.worst)
-        .unwrap_or(f64::NAN);
-    format!("{:+.1} / {:.1}", signed * 100.0, s.p90 * 100.0)
+    signed_worst_cell(values, 100.0, 1)
 }
 
 const NOISE_TASKS: [&str; 3] = ["default", "long_holds", "fastest_moves"];

@@ -53,8 +53,8 @@ use std::time::Instant;
 
 use glam::DVec3;
 use laptrace_core::instrument::bench::{
-    score_tips, settings_for, sim_config, simulate, simulate_episodes, spread, BenchCase,
-    SimRecording, TipErrors,
+    score_tips, settings_for, signed_worst_cell, sim_config, simulate, simulate_episodes, spread,
+    BenchCase, SimRecording, TipErrors,
 };
 use laptrace_core::instrument::{process_batch, InstrumentPose};
 use laptrace_core::sim::rng::Rng;
@@ -395,21 +395,6 @@ fn cell_max(values: &[f64], k: f64, digits: usize, signed: bool) -> String {
     }
 }
 
-/// "worst / p90" of |values| scaled by `k`, the worst with its sign.
-fn cell_abs(values: &[f64], k: f64, digits: usize) -> String {
-    let abs: Vec<f64> = values.iter().map(|v| v.abs()).collect();
-    let s = spread(&abs);
-    if s.worst.is_infinite() {
-        return format!("failed ({})", values.iter().filter(|v| v.is_nan()).count());
-    }
-    let signed = values
-        .iter()
-        .copied()
-        .find(|v| v.abs() == s.worst)
-        .unwrap_or(f64::NAN);
-    format!("{:+.*} / {:.*}", digits, signed * k, digits, s.p90 * k)
-}
-
 /// The flagged share, lower is worse: "lowest / 10th percentile", per cent.
 fn cell_share(values: &[f64]) -> String {
     let missed: Vec<f64> = values.iter().map(|v| 1.0 - v).collect();
@@ -515,8 +500,8 @@ fn main() {
                     pass_name(pass),
                     cell_max(&pick(|s| s.d_tip_m), 1e3, 2, true),
                     cell_max(&pick(|s| s.d_depth_m), 1e3, 2, true),
-                    cell_abs(&pick(|s| s.path_after), 100.0, 1),
-                    cell_abs(&pick(|s| s.d_path), 100.0, 1),
+                    signed_worst_cell(&pick(|s| s.path_after), 100.0, 1),
+                    signed_worst_cell(&pick(|s| s.d_path), 100.0, 1),
                 );
             }
         }

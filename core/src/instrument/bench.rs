@@ -587,6 +587,29 @@ pub fn spread(values: &[f64]) -> Spread {
     }
 }
 
+/// A table cell "worst / p90" of |`values`| times `scale` with `digits` decimals, the worst
+/// with its sign (a path length error says which way it is off); "failed (n)" when `n`
+/// runs failed (NaN).
+pub fn signed_worst_cell(values: &[f64], scale: f64, digits: usize) -> String {
+    let abs: Vec<f64> = values.iter().map(|v| v.abs()).collect();
+    let s = spread(&abs);
+    if s.worst.is_infinite() {
+        return format!("failed ({})", values.iter().filter(|v| v.is_nan()).count());
+    }
+    let signed = values
+        .iter()
+        .copied()
+        .find(|v| v.abs() == s.worst)
+        .unwrap_or(f64::NAN);
+    format!(
+        "{:+.*} / {:.*}",
+        digits,
+        signed * scale,
+        digits,
+        s.p90 * scale
+    )
+}
+
 /// Over many seeds, for one mode: tip, depth and |path| spreads and how many seeds met the
 /// targets.
 #[derive(Debug, Clone, Copy, PartialEq)]
