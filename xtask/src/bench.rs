@@ -274,17 +274,8 @@ pub fn run(args: &[String]) -> Result<()> {
         })?;
     }
     sh::step("LapTrace on BROAD, and the table", || {
-        let mut cmd = sh::cargo_command();
-        cmd.args([
-            "bench",
-            "--locked",
-            "-q",
-            "-p",
-            "laptrace-core",
-            "--bench",
-            "broad",
-            "--",
-        ]);
+        let mut cmd = core_bench("broad");
+        cmd.arg("--");
         if peers {
             cmd.arg("--peers").arg(&peers_out);
         }
@@ -393,19 +384,25 @@ pub fn run(args: &[String]) -> Result<()> {
     }
     if criterion {
         sh::step("live tracker per-sample cost (criterion)", || {
-            let mut cmd = sh::cargo_command();
-            cmd.args([
-                "bench",
-                "--locked",
-                "-q",
-                "-p",
-                "laptrace-core",
-                "--bench",
-                "tracker",
-            ]);
+            let mut cmd = core_bench("tracker");
             cmd.env("LAPTRACE_BROAD_DIR", &broad);
             sh::exec(cmd)
         })?;
     }
     Ok(())
+}
+
+/// `cargo bench` of one of core's benches (`core/benches/NAME.rs`).
+fn core_bench(name: &str) -> std::process::Command {
+    let mut cmd = sh::cargo_command();
+    cmd.args([
+        "bench",
+        "--locked",
+        "-q",
+        "-p",
+        "laptrace-core",
+        "--bench",
+        name,
+    ]);
+    cmd
 }
