@@ -108,7 +108,7 @@ fn first_clear_start(plan: &MotionPlan, earliest_s: f64) -> Option<f64> {
 /// withdrawal into the same port per pass of its task, at the same place in every pass
 /// (the plan repeats), over [`TRAINEE_HORIZON_S`]. The left instrument's first starts at
 /// [`TRAINEE_FIRST_S`] or the first time after it clear of the plan's rests and pivoting;
-/// each next instrument's at least [`TRAINEE_STAGGER_S`] after the one before's ended.
+/// each next instrument's at least 10 s (`TRAINEE_STAGGER_S`) after the one before's ended.
 pub fn trainee_episodes(sim: &Simulator) -> Vec<Vec<Episode>> {
     let devices = sim.samples_per_period();
     let mut earliest_s = TRAINEE_FIRST_S;

@@ -113,7 +113,7 @@ pub struct MpuRanges {
     /// The package's placement on the board, ± radians per rotation axis, common to the
     /// accelerometer and the gyro (one die; not a datasheet figure: ±1°, an assumption).
     pub package_alignment_rad: f64,
-    /// Warm-up temperature rise range, °C (assumption, as [`AnalogRanges::warmup_delta_c`]).
+    /// Warm-up temperature rise range, °C (assumption, as [`AnalogRanges::warmup_delta_c`](super::AnalogRanges::warmup_delta_c)).
     pub warmup_delta_c: [f64; 2],
     /// Warm-up time constant range, seconds (assumption).
     pub warmup_tau_s: [f64; 2],
