@@ -59,7 +59,7 @@ use laptrace_core::instrument::bench::{
 use laptrace_core::instrument::{process_batch, InstrumentPose};
 use laptrace_core::sim::rng::Rng;
 use laptrace_core::sim::{
-    Activity, AnalogReads, Episode, MotionPlan, SensorModel, Simulator, TRAINEE_KNOCK_PEAK_M_S2,
+    AnalogReads, Episode, MotionPlan, SensorModel, Simulator, TRAINEE_KNOCK_PEAK_M_S2,
 };
 use laptrace_core::Pass;
 
@@ -127,41 +127,6 @@ fn pass_name(p: Pass) -> &'static str {
     }
 }
 
-/// When the plan's first calibration phase ends (0 without one), seconds.
-fn calibration_end_s(plan: &MotionPlan) -> f64 {
-    let step = 0.05;
-    let mut seen = false;
-    let mut t = 0.0;
-    while t < plan.duration_s() {
-        let calibrating = plan.activity_at(t) == Activity::Calibration;
-        if seen && !calibrating {
-            return t;
-        }
-        seen |= calibrating;
-        t += step;
-    }
-    0.0
-}
-
-/// Whether the plan neither rests nor calibrates in `[from_s, to_s]` (every 0.05 s).
-fn clear_of_rests(plan: &MotionPlan, from_s: f64, to_s: f64) -> bool {
-    let mut t = from_s;
-    while t <= to_s {
-        if matches!(plan.activity_at(t), Activity::Rest | Activity::Calibration) {
-            return false;
-        }
-        t += 0.05;
-    }
-    true
-}
-
-fn random_unit(rng: &mut Rng) -> DVec3 {
-    let z = rng.range(-1.0, 1.0);
-    let phi = rng.range(0.0, std::f64::consts::TAU);
-    let r = (1.0 - z * z).max(0.0).sqrt();
-    DVec3::new(r * phi.cos(), r * phi.sin(), z)
-}
-
 fn withdrawal(rng: &mut Rng, out_s: (f64, f64), port_shift_m: DVec3) -> Episode {
     Episode::Withdrawal {
         start_s: 0.0,
@@ -202,7 +167,7 @@ fn episodes_for(kind: Kind, seed: u64, plan: &MotionPlan) -> Vec<Episode> {
             }
         }
         Kind::Slip => {
-            let axis = random_unit(&mut rng);
+            let axis = rng.unit_vector();
             Episode::Slip {
                 start_s: 0.0,
                 duration_s: rng.range(0.05, 0.3),
@@ -212,10 +177,10 @@ fn episodes_for(kind: Kind, seed: u64, plan: &MotionPlan) -> Vec<Episode> {
         Kind::Mix => unreachable!(),
     };
     let length_s = episode.end_s() - episode.start_s();
-    let earliest_s = 30.0f64.max(calibration_end_s(plan) + 5.0);
+    let earliest_s = 30.0f64.max(plan.calibration_end_s() + 5.0);
     let latest_s = (plan.duration_s() - TAIL_S - length_s).max(earliest_s);
     let mut start_s = rng.range(earliest_s, latest_s);
-    while start_s < latest_s && !clear_of_rests(plan, start_s - 1.0, start_s + length_s + 1.0) {
+    while start_s < latest_s && !plan.is_clear_of_rests(start_s - 1.0, start_s + length_s + 1.0) {
         start_s += 0.5;
     }
     vec![episode.starting_at(start_s.min(latest_s))]

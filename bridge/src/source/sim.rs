@@ -19,7 +19,7 @@ use std::time::Duration;
 
 use glam::DVec3;
 use laptrace_core::protocol::{encode, Message};
-use laptrace_core::sim::{Activity, Episode, Instruments, MotionPlan, SimConfig, Simulator};
+use laptrace_core::sim::{Episode, Instruments, MotionPlan, SimConfig, Simulator};
 use tokio::time::{Instant, MissedTickBehavior};
 
 use crate::relay::{Feed, Relay};
@@ -85,15 +85,6 @@ fn withdrawal(start_s: f64) -> Episode {
     }
 }
 
-/// Whether `plan` neither rests nor pivots anywhere in `[from_s, to_s]` (every 0.05 s).
-fn clear_of_rests(plan: &MotionPlan, from_s: f64, to_s: f64) -> bool {
-    let steps = ((to_s - from_s) / 0.05).ceil().max(0.0) as usize;
-    (0..=steps).all(|i| {
-        let t = (from_s + i as f64 * 0.05).min(to_s);
-        !matches!(plan.activity_at(t), Activity::Rest | Activity::Calibration)
-    })
-}
-
 /// The first start from `earliest_s` on (every 0.5 s) whose withdrawal is clear of the
 /// plan's rests and pivoting, within one pass of the task.
 fn first_clear_start(plan: &MotionPlan, earliest_s: f64) -> Option<f64> {
@@ -101,7 +92,7 @@ fn first_clear_start(plan: &MotionPlan, earliest_s: f64) -> Option<f64> {
     let steps = (plan.duration_s() / 0.5).ceil() as usize;
     (0..=steps)
         .map(|k| earliest_s + k as f64 * 0.5)
-        .find(|&t| clear_of_rests(plan, t - REST_MARGIN_S, t + length_s + REST_MARGIN_S))
+        .find(|&t| plan.is_clear_of_rests(t - REST_MARGIN_S, t + length_s + REST_MARGIN_S))
 }
 
 /// `--simulate-trainee`'s episodes of each instrument of `sim` (index order): one
@@ -208,20 +199,7 @@ pub async fn run(mut sim: Simulator, mut feed: Feed) {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// When `plan`'s pivoting ends, seconds (0 without any).
-    fn pivoting_ends_s(plan: &MotionPlan) -> f64 {
-        let mut seen = false;
-        for i in 0..(plan.duration_s() / 0.05) as usize {
-            let t = i as f64 * 0.05;
-            let pivoting = plan.activity_at(t) == Activity::Calibration;
-            if seen && !pivoting {
-                return t;
-            }
-            seen |= pivoting;
-        }
-        0.0
-    }
+    use laptrace_core::sim::Activity;
 
     #[test]
     fn without_the_flag_nothing_changes() {
@@ -247,7 +225,7 @@ mod tests {
             "pass {:.1} s / {:.1} s; pivoting ends {:.1} s; first withdrawals at {:.1} s and {:.1} s; {} and {} in all",
             sim.plan_of(0).duration_s(),
             sim.plan_of(1).duration_s(),
-            pivoting_ends_s(sim.plan_of(0)),
+            sim.plan_of(0).calibration_end_s(),
             starts[0][0],
             starts[1][0],
             starts[0].len(),
@@ -255,7 +233,7 @@ mod tests {
         );
         for (i, s) in starts.iter().enumerate() {
             let plan = sim.plan_of(i);
-            assert!(s[0] >= TRAINEE_FIRST_S && s[0] >= pivoting_ends_s(plan) + 5.0);
+            assert!(s[0] >= TRAINEE_FIRST_S && s[0] >= plan.calibration_end_s() + 5.0);
             assert!(s.len() > 100, "device {i}: {} withdrawals", s.len());
             assert!(s
                 .windows(2)

@@ -22,7 +22,7 @@
 
 use glam::{DQuat, DVec3};
 
-use super::motion::{minimum_jerk, Activity, MotionPlan};
+use super::motion::{minimum_jerk, MotionPlan};
 use super::rng::Rng;
 use crate::STANDARD_GRAVITY_M_S2;
 
@@ -250,7 +250,7 @@ impl Episode {
             duration_s: rng.range(0.05, 0.2),
             shift_m: bump_m * DVec3::new(heading.cos(), heading.sin(), 0.0),
         });
-        let axis = random_unit(&mut rng);
+        let axis = rng.unit_vector();
         drawn.push(Episode::Slip {
             start_s: 0.0,
             duration_s: rng.range(0.05, 0.3),
@@ -273,7 +273,7 @@ impl Episode {
         }
 
         let duration_s = plan.duration_s();
-        let calibrated_s = calibration_end_s(plan);
+        let calibrated_s = plan.calibration_end_s();
         let mut earliest_s = 30.0f64.max(calibrated_s + 5.0);
         let mut set = Vec::with_capacity(drawn.len());
         for episode in drawn {
@@ -281,7 +281,7 @@ impl Episode {
             let length_s = episode.end_s() - episode.start_s();
             // Later and later until clear of the rests (every 0.05 s checked, 1 s margin).
             while start_s + length_s + 10.0 <= duration_s
-                && !clear_of_rests(plan, start_s - 1.0, start_s + length_s + 1.0)
+                && !plan.is_clear_of_rests(start_s - 1.0, start_s + length_s + 1.0)
             {
                 start_s += 0.5;
             }
@@ -311,41 +311,6 @@ impl Episode {
 /// A ramp's duration as used (at least [`MIN_RAMP_S`]).
 fn ramp_s(duration_s: f64) -> f64 {
     duration_s.max(MIN_RAMP_S)
-}
-
-/// A unit vector, uniform over the sphere.
-fn random_unit(rng: &mut Rng) -> DVec3 {
-    let z = rng.range(-1.0, 1.0);
-    let phi = rng.range(0.0, std::f64::consts::TAU);
-    let r = (1.0 - z * z).max(0.0).sqrt();
-    DVec3::new(r * phi.cos(), r * phi.sin(), z)
-}
-
-/// When the plan's first calibration phase ends (0 if it has none), seconds.
-fn calibration_end_s(plan: &MotionPlan) -> f64 {
-    let step = 0.05;
-    let n = (plan.duration_s() / step) as usize;
-    let mut seen = false;
-    for i in 0..n {
-        let t = i as f64 * step;
-        let calibrating = plan.activity_at(t) == Activity::Calibration;
-        if seen && !calibrating {
-            return t;
-        }
-        seen |= calibrating;
-    }
-    0.0
-}
-
-/// Whether the plan neither rests nor calibrates anywhere in `[from_s, to_s]` (checked
-/// every 0.05 s).
-fn clear_of_rests(plan: &MotionPlan, from_s: f64, to_s: f64) -> bool {
-    let step = 0.05;
-    let n = ((to_s - from_s) / step).ceil().max(0.0) as usize;
-    (0..=n).all(|i| {
-        let t = (from_s + i as f64 * step).min(to_s);
-        !matches!(plan.activity_at(t), Activity::Rest | Activity::Calibration)
-    })
 }
 
 /// A C² bump, 0 → 1 → 0 over τ ∈ [0, 1] with zero slope and curvature at both ends:
@@ -544,7 +509,7 @@ mod tests {
             for e in &set {
                 assert!(e.is_valid());
                 assert!(e.start_s() >= 30.0 && e.end_s() <= plan.duration_s() - 10.0);
-                assert!(clear_of_rests(plan, e.start_s(), e.end_s()), "{e:?}");
+                assert!(plan.is_clear_of_rests(e.start_s(), e.end_s()), "{e:?}");
                 kinds[match e {
                     Episode::Withdrawal { .. } => 0,
                     Episode::PortBump { .. } => 1,

@@ -203,6 +203,35 @@ impl MotionPlan {
         self.segments[self.segment_index(t)].activity
     }
 
+    /// When the plan's first calibration phase ends (0 if it has none), seconds (sampled
+    /// every 0.05 s).
+    pub fn calibration_end_s(&self) -> f64 {
+        let step = 0.05;
+        let n = (self.duration_s() / step) as usize;
+        let mut seen = false;
+        for i in 0..n {
+            let t = i as f64 * step;
+            let calibrating = self.activity_at(t) == Activity::Calibration;
+            if seen && !calibrating {
+                return t;
+            }
+            seen |= calibrating;
+        }
+        0.0
+    }
+
+    /// Whether the plan neither rests nor calibrates anywhere in `[from_s, to_s]` (sampled
+    /// every 0.05 s and at `to_s`): where an episode may be placed without spoiling the
+    /// rests the tracker re-anchors at or its pivot calibration.
+    pub fn is_clear_of_rests(&self, from_s: f64, to_s: f64) -> bool {
+        let step = 0.05;
+        let n = ((to_s - from_s) / step).ceil().max(0.0) as usize;
+        (0..=n).all(|i| {
+            let t = (from_s + i as f64 * step).min(to_s);
+            !matches!(self.activity_at(t), Activity::Rest | Activity::Calibration)
+        })
+    }
+
     /// Whether the instrument is truly still at `t_s` (a rest: no tremor, no motion).
     pub fn is_still_at(&self, t_s: f64) -> bool {
         self.activity_at(t_s) == Activity::Rest

@@ -63,6 +63,14 @@ impl Rng {
         self.spare_normal = Some(r * s);
         r * c
     }
+
+    /// A direction uniform on the unit sphere (Archimedes: z uniform on [−1, 1]).
+    pub fn unit_vector(&mut self) -> glam::DVec3 {
+        let z = self.range(-1.0, 1.0);
+        let phi = self.range(0.0, std::f64::consts::TAU);
+        let r = (1.0 - z * z).max(0.0).sqrt();
+        glam::DVec3::new(r * phi.cos(), r * phi.sin(), z)
+    }
 }
 
 #[cfg(test)]
